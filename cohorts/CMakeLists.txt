@@ -1,0 +1,1 @@
+# Cohort studies drive the same stages many times (no open issue yet).

@@ -1,0 +1,7 @@
+file(GLOB BCS_PIPELINE_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.c)
+list(REMOVE_ITEM BCS_PIPELINE_SRC ${CMAKE_CURRENT_SOURCE_DIR}/main.c)
+add_library(bcs_pipeline STATIC ${BCS_PIPELINE_SRC})
+target_include_directories(bcs_pipeline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(bcs_pipeline PUBLIC bcs_common bcs_mesher bcs_solver bcs_report)
+add_executable(bcsplan main.c)
+target_link_libraries(bcsplan PRIVATE bcs_pipeline)

@@ -1,0 +1,95 @@
+/* bcs_kernels.h - pointwise physics of MODEL.md sections 4-5 as pure functions.
+ *
+ * Nothing here knows about meshes, elements or matrices: every function maps the state at
+ * one integration point to stresses, tangents, rates or updated state.  Tensors are 3x3
+ * row-major double[9] (symmetric ones stored in full); fourth-order tensors double[81] with
+ * T[((i*3+j)*3+k)*3+l].  Units: mm, h, MPa, cells/mm^3, g/mm^3.
+ */
+#ifndef BCS_KERNELS_H
+#define BCS_KERNELS_H
+
+#include "bcs_error.h"
+
+/* Every constant of MODEL.md section 5. */
+typedef struct bcs_params {
+  /* mechanics */
+  double k0, k1, kf, k2;
+  double t_rho, t_rho_c, K_t, K_t_c;
+  /* transport */
+  double d_rho_phi, d_rho_0, D_c;
+  /* fibroblasts */
+  double p_rho, p_rho_c, p_rho_e, K_rho_c, K_rho_rho, d_rho;
+  double theta_e, gamma_c;
+  /* cytokine */
+  double p_c_rho, p_c_e, K_c_c, d_c;
+  /* collagen */
+  double p_phi, p_phi_c, p_phi_e, K_phi_c, d_phi, d_phi_c, K_phi_rho;
+  /* remodelling */
+  double tau_omega, tau_kappa, gamma_kappa, tau_lp;
+  /* reference values */
+  double rho_phys, c_max;
+} bcs_params;
+
+/* Reference values of MODEL.md section 5 (k0, k1 for f = 0.30, E = 19 kPa). */
+void bcs_params_reference(bcs_params *p);
+/* Set k0, k1 from Young's modulus E (MPa) and Poisson ratio nu. */
+void bcs_params_set_stiffness(bcs_params *p, double E, double nu);
+
+/* Microstructural state at one integration point. */
+typedef struct bcs_ipstate {
+  double phi;       /* collagen, healthy = 1 */
+  double kappa;     /* dispersion in [0, 1/3] */
+  double lp[3];     /* plastic stretches along a0, s0, n0 */
+  double a0[3], s0[3], n0[3]; /* orthonormal frame */
+} bcs_ipstate;
+
+/* Kinematic quantities of the Fe Fp split for total C. */
+typedef struct bcs_kin {
+  double Ce[9];
+  double Je, Jp, J; /* J = det F = Je Jp */
+  double I1e, I4e;
+} bcs_kin;
+int bcs_kinematics(const bcs_ipstate *q, const double C[9], bcs_kin *k);
+
+/* Total 2nd Piola-Kirchhoff stress S = S_pas + S_act at total C.
+ * Optional outputs (NULL to skip):
+ *   dSdC[81]  dS_ij/dC_kl, symmetrised in (k,l): dS = dSdC : dC for symmetric dC
+ *             (the material tangent is 2*dSdC);
+ *   dSdrho[9], dSdc[9]: derivatives with respect to rho and c.
+ * Returns BCS_OK, or BCS_ENUM when det C <= 0 (element inverted). */
+int bcs_stress(const bcs_params *p, const bcs_ipstate *q, double rho, double c, const double C[9],
+               double S[9], double dSdC[81], double dSdrho[9], double dSdc[9]);
+
+/* Potential whose 2 dW/dC equals S at fixed (q, rho, c): W = Jp Psi(Ce) + Jp T f(phi) ln(trA),
+ * f(phi) = phi/(K_t^2 + phi^2) (the active stress is the gradient of the second term).
+ * Used for energy checks and line searches. */
+double bcs_energy(const bcs_params *p, const bcs_ipstate *q, double rho, double c,
+                  const double C[9]);
+
+/* Fibroblast diffusivity D_rho(phi) (mm^2/h) and its derivative. */
+double bcs_D_rho(const bcs_params *p, double phi, double *dD_dphi);
+/* Mechanosensing switch H(Je) and its derivative. */
+double bcs_H(const bcs_params *p, double Je, double *dH_dJe);
+
+/* Sources s_rho, s_c (MODEL.md section 4) at (rho, c, H) and their Jacobian
+ * ds[0] = ds_rho/drho, ds[1] = ds_rho/dc, ds[2] = ds_c/drho, ds[3] = ds_c/dc. */
+void bcs_sources(const bcs_params *p, double rho, double c, double H, double s[2], double ds[4]);
+
+/* Collagen production rate phi_dot_plus at (rho, c, H, phi). */
+double bcs_phi_dot_plus(const bcs_params *p, double rho, double c, double H, double phi);
+
+/* Implicit (backward-Euler) local update of the microstructure over a step dt at fixed
+ * total C, rho, c (values at t_{n+1}): from qold to qnew.  Solved to tolerance by a local
+ * Newton iteration; deterministic where the largest eigenvalues of Ce coincide.
+ * Optional dq_dC[9*9]: derivative of the updated internal variables
+ *   (phi, kappa, lp_a, lp_s, lp_n, and the three components of the rotation of a0 as
+ *    defined in biology.c) with respect to C_kl (symmetrised), row r = variable.
+ * Returns BCS_ENUM (with message) if the local Newton does not converge. */
+int bcs_local_update(const bcs_params *p, double dt, double rho, double c, const double C[9],
+                     const bcs_ipstate *qold, bcs_ipstate *qnew, double *dq_dC, bcs_err *e);
+
+/* Initial states of MODEL.md section 6. */
+void bcs_ipstate_healthy(bcs_ipstate *q);
+void bcs_ipstate_cavity(bcs_ipstate *q);
+
+#endif

@@ -1,0 +1,70 @@
+/* bcs_mech.h - finite-strain quasi-static mechanics on a bcs_mesh (issue 3).
+ *
+ * Owns: quadrature, the element loop (tet4 / tet10), the sparsity pattern (computed once),
+ * the threaded assembly, Dirichlet conditions, Newton-Raphson with line search, and the
+ * CHOLMOD/UMFPACK solves with symbolic analysis reused.  Physics comes only through
+ * bcs_stress() of bcs_kernels.h.
+ *
+ * Fields: the caller owns per-integration-point state q[nelem*nqp] (bcs_ipstate) and nodal
+ * rho[nnodes], c[nnodes]; displacement u[3*nnodes] (node-major: u[3*a + i]).
+ */
+#ifndef BCS_MECH_H
+#define BCS_MECH_H
+
+#include <stdint.h>
+
+#include "bcs_error.h"
+#include "bcs_kernels.h"
+#include "bcs_mesh.h"
+
+typedef struct bcs_mech bcs_mech;
+
+typedef struct bcs_newton_opts {
+  int max_iter;      /* default 25 */
+  double rtol;       /* residual norm relative to the first, default 1e-8 */
+  double atol;       /* absolute residual (N), default 1e-10 */
+  double utol;       /* max |du| (mm), default 1e-8 */
+  int line_search;   /* 1 = backtracking on the energy/residual */
+  int verbose;
+} bcs_newton_opts;
+
+typedef struct bcs_newton_stats {
+  int iterations;
+  int converged;
+  double res0, res;          /* first and last residual norms */
+  double t_assemble, t_factor, t_solve; /* seconds, summed */
+  int factorizations;
+  int64_t ndof, nnz;
+} bcs_newton_stats;
+
+void bcs_newton_opts_default(bcs_newton_opts *o);
+
+/* Create for a mesh; element-wise parameters: params[region-1] for regions 1..3 (breast,
+ * cavity, chest wall), so a region can carry its own k0/k1.  nthreads <= 0: use all cores.
+ * Default Dirichlet set: nodes on BCS_FACE_CLAMP triangles, u = 0. */
+int bcs_mech_create(bcs_mech **M, const bcs_mesh *m, const bcs_params params[3], int nthreads,
+                    bcs_err *e);
+void bcs_mech_destroy(bcs_mech *M);
+
+int bcs_mech_nqp(const bcs_mech *M);                 /* integration points per element */
+/* Reference positions of the integration points (nelem*nqp*3) and their weights*detJ. */
+const double *bcs_mech_qp_X(const bcs_mech *M);
+const double *bcs_mech_qp_w(const bcs_mech *M);
+
+/* Replace the Dirichlet set: fixed[3*nnodes] flags per DOF, values[3*nnodes]. */
+int bcs_mech_set_dirichlet(bcs_mech *M, const unsigned char *fixed, const double *values,
+                           bcs_err *e);
+
+/* Solve Div(F S) = 0 for u (in: initial guess; out: solution).  On failure (no convergence,
+ * inverted element) returns BCS_ENUM with the element and region in the message and leaves
+ * u at the last iterate; never reports an unconverged solve as converged. */
+int bcs_mech_solve(bcs_mech *M, const bcs_ipstate *q, const double *rho, const double *c,
+                   double *u, const bcs_newton_opts *o, bcs_newton_stats *st, bcs_err *e);
+
+/* Right Cauchy-Green C (9 per point) at every integration point for displacement u. */
+int bcs_mech_qp_C(const bcs_mech *M, const double *u, double *C, bcs_err *e);
+
+/* Deformed volume (integral of det F) of the elements of a region (0 = all). */
+double bcs_mech_volume(const bcs_mech *M, const double *u, int region);
+
+#endif

@@ -1,0 +1,35 @@
+/* bcs_solver.h - public interface of the solver stage (issues 3 and 4).
+ *
+ * bcs_solver_run reads DIR/patient.json and DIR/mesh.h5, simulates healing and writes
+ *   DIR/fields.h5 + DIR/fields.xdmf  (saved times: u, rho, c nodal; phi, kappa, Jp, Je, a0
+ *                                     per element (averaged over its integration points))
+ *   DIR/curves.csv                    (one row per accepted step)
+ *   DIR/solve.json                    (status complete|partial, steps, iterations, wall time)
+ *   DIR/checkpoint.h5                 (for --resume)
+ * fields.h5 layout:
+ *   /times float64[K]; /step_000000 ... each with u[N,3] rho[N] c[N] phi[E] kappa[E] Jp[E]
+ *   Je[E] a0[E,3] and attribute time_h; /intact/u[N,3]: the equilibrated intact breast (same
+ *   mesh, cavity elements given healthy tissue) for surface metrics (MODEL.md section 7).
+ * curves.csv columns (first row is the header):
+ *   time_h,dt_h,cavity_volume_fraction,breast_volume_fraction,rho_centre,c_centre,phi_centre,
+ *   jp_cavity_mean,newton_iterations,stagger_iterations
+ */
+#ifndef BCS_SOLVER_H
+#define BCS_SOLVER_H
+
+#include "bcs_error.h"
+
+typedef struct bcs_solve_opts {
+  double until_h;      /* stop time, default 2688 (16 weeks) */
+  double max_dt_h;     /* cap on the time step (0 = automatic) */
+  const char *fidelity;/* tolerances preset, NULL = from patient.json */
+  int resume;          /* continue from DIR/checkpoint.h5 */
+  int progress;        /* 1 = progress line on stderr (driver sets it when isatty) */
+  int nthreads;        /* 0 = all cores */
+  double save_every_h; /* field output interval (default 168 h) */
+} bcs_solve_opts;
+
+void bcs_solve_opts_default(bcs_solve_opts *o);
+int bcs_solver_run(const char *dir, const bcs_solve_opts *o, bcs_err *e);
+
+#endif
