@@ -1,0 +1,99 @@
+/* bcs_mesher.h - the mesh stage: patient geometry -> tagged, validated tetrahedral mesh.
+ *
+ * bcs_mesher_run builds the geometry of MODEL.md section 2 with gmsh's OpenCASCADE kernel
+ * (hemisphere breast of radius p->breast_radius_mm on z = 0, chest-wall slab
+ * 180 x 180 x 20 mm with z in [-20, 0], cavity sphere/ellipsoid with semi-axes
+ * p->semi_axes_mm along the global x, y, z axes at p->centre_mm; no cavity if p->intact),
+ * fragments it into one conforming mesh, meshes it with a graded size field at the level
+ * p->fidelity ("coarse" | "standard" | "fine", optional suffix "-p2" for tet10), checks the
+ * element quality and the enclosed volumes (CGAL), and writes to dir:
+ *   mesh.msh   gmsh MSH 4.1 (physical groups: volumes breast 1, cavity 2, chest wall 3;
+ *              surfaces skin 1, cavity surface 2, clamp 3, slab top 4)
+ *   mesh.h5    canonical bcs_mesh (common/bcs_mesh.h layout)
+ *   mesh.xdmf  XDMF 3 sidecar on mesh.h5 (grid "mesh": tets with cell attribute region;
+ *              grid "boundary": triangles with cell attribute tri_tag); opens in ParaView
+ *   mesh.json  the bcs_mesh_info below
+ * Every file is written to "<name>.tmp" and renamed into place.
+ *
+ * Identical geometry + fidelity + mesher version reuse a cached mesh: the cache folder is
+ * $BCS_CACHE_DIR, else $XDG_CACHE_HOME/bcsplan, else ~/.cache/bcsplan; BCS_CACHE_DIR=off
+ * disables the cache.  The stage is deterministic: same inputs -> byte-identical mesh.msh
+ * and mesh.h5.
+ */
+#ifndef BCS_MESHER_H
+#define BCS_MESHER_H
+
+#include "bcs_error.h"
+#include "bcs_mesh.h"
+#include "bcs_patient.h"
+
+#define BCS_MESHER_VERSION "1"
+
+typedef struct bcs_mesh_info {
+  int order;                      /* 1 (tet4) or 2 (tet10) */
+  long long nnodes, nelem, ntri;  /* nodes, tetrahedra, tagged boundary triangles */
+  double t_mesh_s;                /* meshing wall time (0 if cached) */
+  int cached;                     /* 1 if reused from the cache */
+  double quality_min, quality_mean;
+  long long quality_hist[10];     /* gmsh minSICN in bins of 0.1 over (0, 1] */
+  double cavity_volume_mesh_mm3, cavity_volume_target_mm3;  /* CGAL, cavity boundary tris */
+  double breast_volume_mesh_mm3, breast_volume_target_mm3;  /* skin + base (incl. cavity) */
+  double h_cavity_mm, h_skin_mm, h_far_mm;                  /* target element sizes */
+  char fidelity[24];              /* level used */
+  unsigned long long geometry_key; /* cache key (geometry hash + fidelity + version) */
+} bcs_mesh_info;
+
+/* Run the mesh stage for patient p into directory dir (created if missing).
+ * verbose: 1 lets gmsh print to stdout and prints a summary; 0 is silent.
+ * info (may be NULL) receives the figures above.  Returns BCS_OK or a status with e filled:
+ * BCS_EINPUT (unknown fidelity, geometry that cannot be built), BCS_ELIB (gmsh failure),
+ * BCS_EMESH (inverted/degenerate element, open cavity or breast surface), BCS_EIO. */
+int bcs_mesher_run(const bcs_patient *p, const char *dir, int verbose, bcs_mesh_info *info,
+                   bcs_err *e);
+
+/* Mesh p in memory only (no files, no cache): fills m (caller frees with bcs_mesh_free)
+ * and info.  If msh_path is not NULL, also writes the gmsh .msh file there (not atomically). */
+int bcs_mesher_mesh(const bcs_patient *p, int verbose, const char *msh_path, bcs_mesh *m,
+                    bcs_mesh_info *info, bcs_err *e);
+
+/* Target sizes for a fidelity level and patient (mm); returns BCS_EINPUT for an unknown
+ * level.  order receives 1 or 2. */
+int bcs_mesher_sizes(const bcs_patient *p, const char *fidelity, double *h_cavity,
+                     double *h_skin, double *h_far, int *order, bcs_err *e);
+
+/* Format info as one summary line (no newline) into buf of size n; returns buf. */
+char *bcs_mesh_info_line(const bcs_mesh_info *info, char *buf, unsigned long n);
+
+/* Write info as JSON (json-c) to path atomically. */
+int bcs_mesh_info_write_json(const bcs_mesh_info *info, const char *path, bcs_err *e);
+
+/* Write the XDMF 3 sidecar for mesh m whose heavy data is in h5_name (relative to the
+ * xdmf file) to xdmf_path atomically. */
+int bcs_mesh_write_xdmf(const bcs_mesh *m, const char *h5_name, const char *xdmf_path,
+                        bcs_err *e);
+
+/* ---- CGAL helpers (cgal_shim.cpp; also used by the report stage) ----
+ * Triangles are tri3 index triples (0-based) into x[3*nnodes]. */
+
+/* Signed volume enclosed by a closed triangle surface (positive if the triangles are
+ * oriented outward).  *closed = 1 if the surface is a closed 2-manifold (every edge shared
+ * by exactly two consistently oriented triangles).  On an open surface returns BCS_OK with
+ * *closed = 0 and *volume the (meaningless) divergence-theorem sum. */
+int bcs_surface_volume(const double *x, long long nnodes, const long long *tri3, long long ntri,
+                       double *volume, int *closed, bcs_err *e);
+
+/* Symmetric Hausdorff distance and symmetric RMS distance (mm) between two triangle surfaces:
+ * sample points on each surface (vertices plus triangle interiors), closest-point distance to
+ * the other surface by an AABB tree; hausdorff = max over both directions, rms over all
+ * samples of both directions. */
+int bcs_surface_distance(const double *xa, long long na, const long long *ta, long long nta,
+                         const double *xb, long long nb, const long long *tb, long long ntb,
+                         double *hausdorff, double *rms, bcs_err *e);
+
+/* Extract the tri3 corner triples of the boundary triangles of m with tag `tag` (tag < 0:
+ * boundary of region -tag, i.e. every face of an element of that region not shared with another
+ * element of the same region, oriented outward from the region).  *tri receives a malloc'd
+ * array [3*ntri] (caller frees). */
+int bcs_mesh_surface(const bcs_mesh *m, int tag, long long **tri, long long *ntri, bcs_err *e);
+
+#endif
