@@ -1,0 +1,137 @@
+/* bcs_transport.h - finite-element transport of fibroblasts rho and cytokine c (issue 4).
+ *
+ * Solves, in the reference configuration (MODEL.md section 4),
+ *   rho_dot = -Div Q_rho + s_rho,  Q_rho = -D_rho(phi) C^-1 Grad rho
+ *   c_dot   = -Div Q_c   + s_c,    Q_c   = -D_c C^-1 Grad c
+ * on a tet4 / tet10 bcs_mesh with backward Euler in time and Newton on the coupled nonlinear
+ * system (the sources couple rho and c).  Inside one step C (right Cauchy-Green), phi and
+ * the nodal Je are frozen inputs (staggered coupling: the caller iterates if it wants).
+ *
+ * Discretisation (why rho, c stay non-negative):
+ *   - mass lumped: row-sum for tet4, HRZ (diagonal scaling) for tet10 (row-sum would give
+ *     zero corner masses);
+ *   - sources evaluated at the nodes with the same lumped weights (nodal quadrature), so the
+ *     reaction part is a set of decoupled per-node 2x2 problems;
+ *   - diffusion integrated with bcs_quad_tet(2) (4 points, the mechanics' rule), reading
+ *     C and phi at integration point g of element k from arrays indexed [k*nqp + g]
+ *     (C: 9 doubles per point, row-major).
+ *   Non-negativity is guaranteed for tet4 on meshes whose stiffness matrix is an M-matrix
+ *   (non-obtuse tets, C^-1 not too anisotropic) and for steps with dt * (total proliferation
+ *   rate) < 1; tet10 has no discrete maximum principle (positive off-diagonal stiffness), so
+ *   callers must check stats.min_rho / stats.min_c.
+ *
+ * Unknowns are solved in scaled form (rho/rho_phys, c/c_max); all arrays in this API are in
+ * physical units (cells/mm^3, g/mm^3).  Linear algebra: KLU on the 2-unknowns-per-node
+ * pattern of the node graph (node-major DOF 2a + f, f = 0 rho, f = 1 c; cross-field entries
+ * only in the nodal diagonal blocks); symbolic analysis once in bcs_transport_create, numeric
+ * refactorisation reused.  No allocation in bcs_transport_step (after the first call).
+ *
+ * Dirichlet (default): every node of a BCS_FACE_CLAMP triangle has rho = rho_phys, c = 0;
+ * zero flux elsewhere.  bcs_transport_set_dirichlet replaces that set (per node and field).
+ *
+ * Thread safety: one bcs_transport per thread (it owns its workspace).
+ */
+#ifndef BCS_TRANSPORT_H
+#define BCS_TRANSPORT_H
+
+#include <stdint.h>
+
+#include "bcs_error.h"
+#include "bcs_kernels.h"
+#include "bcs_mesh.h"
+
+typedef struct bcs_transport bcs_transport;
+
+typedef struct bcs_transport_opts {
+  int max_iter;  /* Newton iterations per step, default 20 */
+  double rtol;   /* converged when, for both fields, the scaled residual
+                    max_a |R_a| dt / m_a (dimensionless: change in the scaled field that the
+                    residual represents) <= rtol * max(1, max_a |u_a|); default 1e-10 */
+  int verbose;   /* 1: print one line per Newton iteration to stderr */
+} bcs_transport_opts;
+
+typedef struct bcs_transport_stats {
+  int iterations;       /* Newton iterations (= numeric factorisations) of the last step */
+  int converged;        /* 1 if the last step converged (else the step returned BCS_ENUM) */
+  double res[2];        /* final scaled residual (see opts.rtol) for rho, c */
+  double du[2];         /* inf-norm of the last Newton update, scaled (rho/rho_phys, c/c_max) */
+  double dchange[2];    /* inf-norm of (new - old) over the step, scaled: for step control */
+  double min_rho, min_c;/* minimum nodal values at t_{n+1} (physical units) */
+  double max_rho, max_c;
+  /* Balance of the step (physical units, per hour; lumped integrals):
+   *   rate = (int rho_{n+1} - int rho_n)/dt,  source = int s_rho(t_{n+1}),
+   *   inflow = total reaction at the Dirichlet nodes (flux INTO the domain),
+   *   and rate == source + inflow up to the Newton tolerance. [0] rho, [1] c. */
+  double rate[2], source[2], inflow[2];
+  double t_assemble, t_factor, t_solve; /* seconds spent in the last step */
+} bcs_transport_stats;
+
+void bcs_transport_opts_default(bcs_transport_opts *o);
+
+/* Create for a mesh (kept by pointer: must outlive T) and parameters (copied).  Builds the
+ * node graph, lumped masses, the default Dirichlet set and the KLU symbolic analysis. */
+int bcs_transport_create(bcs_transport **T, const bcs_mesh *m, const bcs_params *p,
+                         bcs_err *e);
+void bcs_transport_destroy(bcs_transport *T);
+
+/* Replace parameters (same mesh; e.g. a cohort sample) / Newton options. */
+void bcs_transport_set_params(bcs_transport *T, const bcs_params *p);
+void bcs_transport_set_opts(bcs_transport *T, const bcs_transport_opts *o);
+
+/* Replace the Dirichlet set.  fixed[2*nnodes]: flag per (node a, field f) at 2a+f;
+ * values[2*nnodes] in physical units (may be NULL: rho_phys for rho, 0 for c).
+ * fixed == NULL removes all Dirichlet conditions (pure zero-flux problem). */
+int bcs_transport_set_dirichlet(bcs_transport *T, const unsigned char *fixed,
+                                const double *values, bcs_err *e);
+
+/* Integration points per element (4: bcs_quad_tet(2)) for the [k*nqp + g] arrays. */
+int bcs_transport_nqp(const bcs_transport *T);
+
+/* Lumped nodal masses m_a (mm^3, nnodes); sum = mesh volume. */
+const double *bcs_transport_lumped_mass(const bcs_transport *T);
+
+/* One backward-Euler step of length dt (h) from (rho_old, c_old) at t_n.
+ *   C_qp     [9*nelem*nqp] right Cauchy-Green at t_{n+1}, or NULL for the identity;
+ *   phi_qp   [nelem*nqp] collagen for D_rho(phi), or NULL for phi = 1;
+ *   Je_nodal [nnodes] elastic Jacobian at the nodes for H(Je), or NULL for Je = 1
+ *            (use bcs_transport_qp_to_nodes to project integration-point values);
+ *   rho, c   [nnodes] in: initial Newton guess (e.g. the old values), out: t_{n+1}.
+ * Dirichlet values are imposed on rho, c before iterating.  Returns BCS_ENUM (message with
+ * iteration count and residuals) if Newton does not converge within max_iter or produces
+ * NaN; then rho, c hold the last iterate and must not be accepted.  st may be NULL. */
+int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const double *c_old,
+                       const double *C_qp, const double *phi_qp, const double *Je_nodal,
+                       double *rho, double *c, bcs_transport_stats *st, bcs_err *e);
+
+/* Project integration-point values qp[(k*nqp + g)*ncomp + i] to nodes
+ * nodal[a*ncomp + i].  Each element's values are represented by the linear field through
+ * its nqp points (exact for fields linear in reference coordinates), evaluated at the
+ * element's nodes when extrapolate = 1, or by the element's weighted mean when
+ * extrapolate = 0 (bounded by the qp values: use for phi, densities); nodes average the
+ * element contributions with the element lumped-mass weights. */
+void bcs_transport_qp_to_nodes(const bcs_transport *T, int ncomp, const double *qp,
+                               int extrapolate, double *nodal);
+
+/* Interpolate a nodal field to integration points, qp[k*nqp + g] = sum_a N_a(xi_g) f_a.
+ * Note: for tet10, non-negative nodal values can interpolate to negative qp values (corner
+ * shape functions are negative at the 4-point rule); clamp_zero = 1 clamps at 0. */
+void bcs_transport_nodes_to_qp(const bcs_transport *T, const double *nodal, int clamp_zero,
+                               double *qp);
+
+/* Lumped integral sum_a m_a f_a of a nodal field (e.g. total cells). */
+double bcs_transport_integral(const bcs_transport *T, const double *f);
+
+/* Lumped integrals of the sources at nodal state (rho, c, Je_nodal may be NULL = 1):
+ * out[0] = int s_rho (cells/h), out[1] = int s_c (g/h). */
+void bcs_transport_source_integral(const bcs_transport *T, const double *rho, const double *c,
+                                   const double *Je_nodal, double out[2]);
+
+/* Boundary flux into the domain over a step (the reaction at the Dirichlet nodes of the
+ * full, unconstrained residual at (rho, c) with the same inputs as bcs_transport_step):
+ * out[0] cells/h, out[1] g/h.  Equals stats.inflow after a step. */
+int bcs_transport_boundary_flux(bcs_transport *T, double dt, const double *rho_old,
+                                const double *c_old, const double *C_qp, const double *phi_qp,
+                                const double *Je_nodal, const double *rho, const double *c,
+                                double out[2], bcs_err *e);
+
+#endif
