@@ -28,7 +28,15 @@ int bcs_err_context(bcs_err *e, const char *fmt, ...) {
   vsnprintf(ctx, sizeof ctx, fmt, ap);
   va_end(ap);
   memcpy(old, e->msg, sizeof old);
-  snprintf(e->msg, sizeof e->msg, "%s: %s", ctx, old);
+  size_t n = strlen(ctx);
+  if (n > sizeof e->msg - 3) n = sizeof e->msg - 3;
+  memcpy(e->msg, ctx, n);
+  e->msg[n] = ':';
+  e->msg[n + 1] = ' ';
+  size_t rest = sizeof e->msg - n - 3, m = strlen(old);
+  if (m > rest) m = rest;
+  memcpy(e->msg + n + 2, old, m);
+  e->msg[n + 2 + m] = '\0';
   return e->code;
 }
 
