@@ -50,4 +50,15 @@ int bcs_patient_read_json(bcs_patient *p, const char *path, bcs_err *e);
 /* 64-bit hash of the geometry-relevant fields (mesh cache key). */
 unsigned long long bcs_patient_geometry_hash(const bcs_patient *p);
 
+/* Added by the inputs stage (implemented in bcs_patient.c):
+ * 1 if s is a fidelity level: coarse | standard | fine, optionally with suffix "-p2". */
+int bcs_fidelity_valid(const char *s);
+/* BI-RADS band letter of a fibroglandular fraction f (A < 0.25 <= B <= 0.50 < C <= 0.75 < D). */
+char bcs_birads_band(double f);
+/* Set fibro_frac, birads, E_MPa (rule of mixtures, MODEL.md section 5), nu = 0.49, k0, k1. */
+void bcs_patient_set_material(bcs_patient *p, double fibro_frac);
+/* Parse a JSON file with json-c; *obj receives a json_object * (release with
+ * json_object_put).  Malformed JSON fails with status `code` and "path:line:col: ...". */
+int bcs_json_read_file(const char *path, int code, void **obj, bcs_err *e);
+
 #endif

@@ -1,0 +1,426 @@
+/* bcs_patient.c - the reference patient, DIR/patient.json write/read (json-c) and the
+ * geometry hash.
+ *
+ * patient.json is written by hand (fixed key order, doubles as %.17g so that reading it
+ * back gives the identical bits) and read with json-c.  "input_hash" is the FNV-1a hash of
+ * the canonical text of every field (the file body without the two trailer keys), so a
+ * hand-edited file is detected on read; delete the "input_hash" key to accept edits.
+ */
+#include "bcs_patient.h"
+
+#include <json-c/json.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bcs_fs.h"
+
+#ifndef BCS_VERSION
+#define BCS_VERSION "unknown"
+#endif
+
+static const double PI = 3.14159265358979323846;
+
+int bcs_fidelity_valid(const char *s) {
+  static const char *lv[] = {"coarse", "standard", "fine"};
+  if (!s) return 0;
+  for (int i = 0; i < 3; i++) {
+    size_t n = strlen(lv[i]);
+    if (strncmp(s, lv[i], n) == 0 && (s[n] == '\0' || strcmp(s + n, "-p2") == 0)) return 1;
+  }
+  return 0;
+}
+
+char bcs_birads_band(double f) {
+  if (f < 0.25) return 'A';
+  if (f <= 0.50) return 'B';
+  if (f <= 0.75) return 'C';
+  return 'D';
+}
+
+void bcs_patient_set_material(bcs_patient *p, double f) {
+  p->fibro_frac = f;
+  p->birads = bcs_birads_band(f);
+  p->E_MPa = (1.0 - f) * 0.010 + f * 0.040; /* 10 kPa fat, 40 kPa fibroglandular */
+  p->nu = 0.49;
+  p->k0_MPa = p->E_MPa / (2.0 * (1.0 + p->nu));
+  p->k1_MPa = p->E_MPa / (3.0 * (1.0 - 2.0 * p->nu));
+}
+
+void bcs_patient_reference(bcs_patient *p) {
+  memset(p, 0, sizeof *p);
+  const double R = 85.824, r = 30.21096;
+  const double c[3] = {-17.5, 22.5, 35.5};
+  p->side = BCS_SIDE_RIGHT;
+  snprintf(p->location, sizeof p->location, "reference");
+  double h = atan2(c[0], c[1]) * 6.0 / PI; /* th = 2 pi H / 12, x = d sin th, y = d cos th */
+  if (h < 0) h += 12.0;
+  p->clock_h = h;
+  p->distance_mm = hypot(c[0], c[1]);
+  p->height_mm = c[2];
+  p->depth_mm = R - sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+  bcs_patient_set_material(p, 0.30);
+  p->breast_radius_mm = R;
+  p->breast_volume_mm3 = 2.0 / 3.0 * PI * R * R * R;
+  p->cavity_shape = BCS_CAVITY_SPHERE;
+  p->axes_ratio[0] = p->axes_ratio[1] = p->axes_ratio[2] = 1.0;
+  p->cavity_volume_mm3 = 4.0 / 3.0 * PI * r * r * r;
+  p->cbvp_pct = 100.0 * p->cavity_volume_mm3 / p->breast_volume_mm3;
+  p->semi_axes_mm[0] = p->semi_axes_mm[1] = p->semi_axes_mm[2] = r;
+  memcpy(p->centre_mm, c, sizeof c);
+  snprintf(p->fidelity, sizeof p->fidelity, "standard");
+  p->until_h = 2688.0;
+  p->max_dt_h = 0.0;
+  p->intact = 0;
+}
+
+/* ---- canonical text ---- */
+
+typedef struct sbuf {
+  char *s;
+  size_t n, cap;
+  int oom;
+} sbuf;
+
+static void sb_printf(sbuf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void sb_printf(sbuf *b, const char *fmt, ...) {
+  if (b->oom) return;
+  for (;;) {
+    va_list ap;
+    va_start(ap, fmt);
+    int k = vsnprintf(b->s ? b->s + b->n : NULL, b->s ? b->cap - b->n : 0, fmt, ap);
+    va_end(ap);
+    if (k < 0) {
+      b->oom = 1;
+      return;
+    }
+    if (b->s && b->n + (size_t)k < b->cap) {
+      b->n += (size_t)k;
+      return;
+    }
+    size_t nc = b->cap ? b->cap * 2 : 4096;
+    while (nc < b->n + (size_t)k + 1) nc *= 2;
+    char *ns = realloc(b->s, nc);
+    if (!ns) {
+      b->oom = 1;
+      return;
+    }
+    b->s = ns;
+    b->cap = nc;
+  }
+}
+
+/* -0.0 -> +0.0 so that equal values print (and hash) equally. */
+static double z(double v) { return v + 0.0; }
+
+static void sb_vec3(sbuf *b, const char *key, const double v[3]) {
+  sb_printf(b, "  \"%s\": [%.17g, %.17g, %.17g],\n", key, z(v[0]), z(v[1]), z(v[2]));
+}
+
+/* Every field in a fixed order; the strings are from fixed vocabularies (validated). */
+static void patient_body(const bcs_patient *p, sbuf *b) {
+  sb_printf(b, "  \"cbvp_pct\": %.17g,\n", z(p->cbvp_pct));
+  sb_printf(b, "  \"side\": \"%s\",\n", p->side == BCS_SIDE_LEFT ? "left" : "right");
+  sb_printf(b, "  \"location\": \"%s\",\n", p->location);
+  sb_printf(b, "  \"clock_h\": %.17g,\n", z(p->clock_h));
+  sb_printf(b, "  \"distance_mm\": %.17g,\n", z(p->distance_mm));
+  sb_printf(b, "  \"height_mm\": %.17g,\n", z(p->height_mm));
+  sb_printf(b, "  \"depth_mm\": %.17g,\n", z(p->depth_mm));
+  sb_printf(b, "  \"birads\": \"%c\",\n", p->birads);
+  sb_printf(b, "  \"fibro_frac\": %.17g,\n", z(p->fibro_frac));
+  sb_printf(b, "  \"breast_volume_mm3\": %.17g,\n", z(p->breast_volume_mm3));
+  sb_printf(b, "  \"cavity_shape\": \"%s\",\n",
+            p->cavity_shape == BCS_CAVITY_ELLIPSOID ? "ellipsoid" : "sphere");
+  sb_vec3(b, "axes_ratio", p->axes_ratio);
+  sb_printf(b, "  \"fidelity\": \"%s\",\n", p->fidelity);
+  sb_printf(b, "  \"breast_radius_mm\": %.17g,\n", z(p->breast_radius_mm));
+  sb_printf(b, "  \"cavity_volume_mm3\": %.17g,\n", z(p->cavity_volume_mm3));
+  sb_vec3(b, "semi_axes_mm", p->semi_axes_mm);
+  sb_vec3(b, "centre_mm", p->centre_mm);
+  sb_printf(b, "  \"E_MPa\": %.17g,\n", z(p->E_MPa));
+  sb_printf(b, "  \"nu\": %.17g,\n", z(p->nu));
+  sb_printf(b, "  \"k0_MPa\": %.17g,\n", z(p->k0_MPa));
+  sb_printf(b, "  \"k1_MPa\": %.17g,\n", z(p->k1_MPa));
+  sb_printf(b, "  \"until_h\": %.17g,\n", z(p->until_h));
+  sb_printf(b, "  \"max_dt_h\": %.17g,\n", z(p->max_dt_h));
+  sb_printf(b, "  \"intact\": %s,\n", p->intact ? "true" : "false");
+}
+
+static int valid_location(const char *s) {
+  static const char *v[] = {"UOQ", "UIQ", "LOQ", "LIQ", "central", "clock", "reference"};
+  for (int i = 0; i < 7; i++)
+    if (strcmp(s, v[i]) == 0) return 1;
+  return 0;
+}
+
+/* Structural checks of a patient before writing (programming errors upstream). */
+static int check_patient(const bcs_patient *p, const char *where, bcs_err *e) {
+  if (!valid_location(p->location))
+    return bcs_fail(e, BCS_EINPUT, "%s: location '%.16s' is not one of UOQ UIQ LOQ LIQ central "
+                    "clock reference", where, p->location);
+  if (!bcs_fidelity_valid(p->fidelity))
+    return bcs_fail(e, BCS_EINPUT, "%s: fidelity '%.24s' is not coarse|standard|fine "
+                    "(optionally -p2)", where, p->fidelity);
+  if (p->birads < 'A' || p->birads > 'D')
+    return bcs_fail(e, BCS_EINPUT, "%s: birads must be one of A B C D", where);
+  return BCS_OK;
+}
+
+int bcs_patient_write_json(const bcs_patient *p, const char *path, bcs_err *e) {
+  BCS_TRY(check_patient(p, path, e));
+  sbuf b = {0};
+  patient_body(p, &b);
+  if (b.oom) {
+    free(b.s);
+    return bcs_fail(e, BCS_ENOMEM, "out of memory formatting '%s'", path);
+  }
+  unsigned long long h = bcs_hash64(b.s, b.n, BCS_HASH_SEED);
+  sbuf f = {0};
+  sb_printf(&f, "{\n%s  \"bcsplan_version\": \"%s\",\n  \"input_hash\": \"%016llx\"\n}\n", b.s,
+            BCS_VERSION, h);
+  free(b.s);
+  if (f.oom) {
+    free(f.s);
+    return bcs_fail(e, BCS_ENOMEM, "out of memory formatting '%s'", path);
+  }
+  int rc = bcs_write_text(path, f.s, e);
+  free(f.s);
+  return rc;
+}
+
+/* ---- reading ---- */
+
+/* Line and column (1-based) of byte offset off in text. */
+static void line_col(const char *text, size_t off, int *line, int *col) {
+  *line = 1;
+  *col = 1;
+  for (size_t i = 0; i < off && text[i]; i++) {
+    if (text[i] == '\n') {
+      (*line)++;
+      *col = 1;
+    } else {
+      (*col)++;
+    }
+  }
+}
+
+static const char *PATIENT_KEYS[] = {
+    "cbvp_pct", "side", "location", "clock_h", "distance_mm", "height_mm", "depth_mm",
+    "birads", "fibro_frac", "breast_volume_mm3", "cavity_shape", "axes_ratio", "fidelity",
+    "breast_radius_mm", "cavity_volume_mm3", "semi_axes_mm", "centre_mm", "E_MPa", "nu",
+    "k0_MPa", "k1_MPa", "until_h", "max_dt_h", "intact", "bcsplan_version", "input_hash"};
+#define NKEYS (sizeof PATIENT_KEYS / sizeof PATIENT_KEYS[0])
+
+static int get_num(json_object *o, const char *path, const char *key, double lo, double hi,
+                   int lo_open, double *out, bcs_err *e) {
+  json_object *v;
+  if (!json_object_object_get_ex(o, key, &v))
+    return bcs_fail(e, BCS_ESTATE, "%s: key \"%s\" is missing (re-run `bcsplan mesh` or "
+                    "`bcsplan plan` to regenerate the run folder)", path, key);
+  if (!json_object_is_type(v, json_type_double) && !json_object_is_type(v, json_type_int))
+    return bcs_fail(e, BCS_ESTATE, "%s: \"%s\" must be a number", path, key);
+  double x = json_object_get_double(v);
+  if (!isfinite(x) || x > hi || (lo_open ? x <= lo : x < lo))
+    return bcs_fail(e, BCS_ESTATE, "%s: \"%s\" = %.17g is outside %s%g, %g]", path, key, x,
+                    lo_open ? "(" : "[", lo, hi);
+  *out = x;
+  return BCS_OK;
+}
+
+static int get_str(json_object *o, const char *path, const char *key, const char **out,
+                   bcs_err *e) {
+  json_object *v;
+  if (!json_object_object_get_ex(o, key, &v))
+    return bcs_fail(e, BCS_ESTATE, "%s: key \"%s\" is missing (re-run `bcsplan mesh` or "
+                    "`bcsplan plan` to regenerate the run folder)", path, key);
+  if (!json_object_is_type(v, json_type_string))
+    return bcs_fail(e, BCS_ESTATE, "%s: \"%s\" must be a string", path, key);
+  *out = json_object_get_string(v);
+  return BCS_OK;
+}
+
+static int get_vec3(json_object *o, const char *path, const char *key, double out[3],
+                    bcs_err *e) {
+  json_object *v;
+  if (!json_object_object_get_ex(o, key, &v))
+    return bcs_fail(e, BCS_ESTATE, "%s: key \"%s\" is missing", path, key);
+  if (!json_object_is_type(v, json_type_array) || json_object_array_length(v) != 3)
+    return bcs_fail(e, BCS_ESTATE, "%s: \"%s\" must be an array of 3 numbers", path, key);
+  for (int i = 0; i < 3; i++) {
+    json_object *x = json_object_array_get_idx(v, (size_t)i);
+    if (!json_object_is_type(x, json_type_double) && !json_object_is_type(x, json_type_int))
+      return bcs_fail(e, BCS_ESTATE, "%s: \"%s\"[%d] must be a number", path, key, i);
+    out[i] = json_object_get_double(x);
+    if (!isfinite(out[i]))
+      return bcs_fail(e, BCS_ESTATE, "%s: \"%s\"[%d] is not finite", path, key, i);
+  }
+  return BCS_OK;
+}
+
+static int parse_patient(json_object *o, const char *path, bcs_patient *p, bcs_err *e) {
+  if (!json_object_is_type(o, json_type_object))
+    return bcs_fail(e, BCS_ESTATE, "%s: the top level must be a JSON object", path);
+  json_object_object_foreach(o, key, val) {
+    (void)val;
+    size_t i = 0;
+    while (i < NKEYS && strcmp(key, PATIENT_KEYS[i]) != 0) i++;
+    if (i == NKEYS)
+      return bcs_fail(e, BCS_ESTATE, "%s: unknown key \"%s\" (patient.json holds only the "
+                      "resolved bcs_patient fields)", path, key);
+  }
+  memset(p, 0, sizeof *p);
+  const char *s;
+  const double BIG = 1e300;
+  BCS_TRY(get_num(o, path, "cbvp_pct", 0, 100, 1, &p->cbvp_pct, e));
+  BCS_TRY(get_str(o, path, "side", &s, e));
+  if (strcmp(s, "left") == 0) p->side = BCS_SIDE_LEFT;
+  else if (strcmp(s, "right") == 0) p->side = BCS_SIDE_RIGHT;
+  else return bcs_fail(e, BCS_ESTATE, "%s: \"side\" must be \"left\" or \"right\"", path);
+  BCS_TRY(get_str(o, path, "location", &s, e));
+  if (!valid_location(s) || strlen(s) >= sizeof p->location)
+    return bcs_fail(e, BCS_ESTATE, "%s: \"location\" '%s' is not one of UOQ UIQ LOQ LIQ "
+                    "central clock reference", path, s);
+  snprintf(p->location, sizeof p->location, "%s", s);
+  BCS_TRY(get_num(o, path, "clock_h", 0, 12, 0, &p->clock_h, e));
+  BCS_TRY(get_num(o, path, "distance_mm", 0, BIG, 0, &p->distance_mm, e));
+  BCS_TRY(get_num(o, path, "height_mm", 0, BIG, 0, &p->height_mm, e));
+  BCS_TRY(get_num(o, path, "depth_mm", 0, BIG, 0, &p->depth_mm, e));
+  BCS_TRY(get_str(o, path, "birads", &s, e));
+  if (strlen(s) != 1 || s[0] < 'A' || s[0] > 'D')
+    return bcs_fail(e, BCS_ESTATE, "%s: \"birads\" must be one of \"A\" \"B\" \"C\" \"D\"", path);
+  p->birads = s[0];
+  BCS_TRY(get_num(o, path, "fibro_frac", 0, 1, 0, &p->fibro_frac, e));
+  if (bcs_birads_band(p->fibro_frac) != p->birads)
+    return bcs_fail(e, BCS_ESTATE, "%s: \"birads\" %c does not match fibro_frac %g (band %c)",
+                    path, p->birads, p->fibro_frac, bcs_birads_band(p->fibro_frac));
+  BCS_TRY(get_num(o, path, "breast_volume_mm3", 0, BIG, 1, &p->breast_volume_mm3, e));
+  BCS_TRY(get_str(o, path, "cavity_shape", &s, e));
+  if (strcmp(s, "sphere") == 0) p->cavity_shape = BCS_CAVITY_SPHERE;
+  else if (strcmp(s, "ellipsoid") == 0) p->cavity_shape = BCS_CAVITY_ELLIPSOID;
+  else return bcs_fail(e, BCS_ESTATE, "%s: \"cavity_shape\" must be \"sphere\" or "
+                       "\"ellipsoid\"", path);
+  BCS_TRY(get_vec3(o, path, "axes_ratio", p->axes_ratio, e));
+  BCS_TRY(get_str(o, path, "fidelity", &s, e));
+  if (!bcs_fidelity_valid(s))
+    return bcs_fail(e, BCS_ESTATE, "%s: \"fidelity\" '%s' is not coarse|standard|fine "
+                    "(optionally with -p2)", path, s);
+  snprintf(p->fidelity, sizeof p->fidelity, "%s", s);
+  BCS_TRY(get_num(o, path, "breast_radius_mm", 0, BIG, 1, &p->breast_radius_mm, e));
+  BCS_TRY(get_num(o, path, "cavity_volume_mm3", 0, BIG, 1, &p->cavity_volume_mm3, e));
+  BCS_TRY(get_vec3(o, path, "semi_axes_mm", p->semi_axes_mm, e));
+  BCS_TRY(get_vec3(o, path, "centre_mm", p->centre_mm, e));
+  for (int i = 0; i < 3; i++)
+    if (!(p->semi_axes_mm[i] > 0) || !(p->axes_ratio[i] > 0))
+      return bcs_fail(e, BCS_ESTATE, "%s: \"semi_axes_mm\" and \"axes_ratio\" must be "
+                      "positive", path);
+  BCS_TRY(get_num(o, path, "E_MPa", 0, BIG, 1, &p->E_MPa, e));
+  BCS_TRY(get_num(o, path, "nu", -1, 0.5, 1, &p->nu, e));
+  if (p->nu >= 0.5)
+    return bcs_fail(e, BCS_ESTATE, "%s: \"nu\" must be below 0.5", path);
+  BCS_TRY(get_num(o, path, "k0_MPa", 0, BIG, 1, &p->k0_MPa, e));
+  BCS_TRY(get_num(o, path, "k1_MPa", 0, BIG, 1, &p->k1_MPa, e));
+  BCS_TRY(get_num(o, path, "until_h", 0, 2 * 2688.0, 1, &p->until_h, e));
+  BCS_TRY(get_num(o, path, "max_dt_h", 0, BIG, 0, &p->max_dt_h, e));
+  json_object *v;
+  if (!json_object_object_get_ex(o, "intact", &v) || !json_object_is_type(v, json_type_boolean))
+    return bcs_fail(e, BCS_ESTATE, "%s: \"intact\" must be true or false", path);
+  p->intact = json_object_get_boolean(v) ? 1 : 0;
+  /* geometric consistency (relative 1e-9: the values were printed with 17 digits) */
+  double vs = 4.0 / 3.0 * PI * p->semi_axes_mm[0] * p->semi_axes_mm[1] * p->semi_axes_mm[2];
+  if (fabs(vs - p->cavity_volume_mm3) > 1e-9 * p->cavity_volume_mm3)
+    return bcs_fail(e, BCS_ESTATE, "%s: cavity_volume_mm3 %.17g does not match the semi-axes "
+                    "(%.17g)", path, p->cavity_volume_mm3, vs);
+  double R = p->breast_radius_mm, vb = 2.0 / 3.0 * PI * R * R * R;
+  if (fabs(vb - p->breast_volume_mm3) > 1e-9 * vb)
+    return bcs_fail(e, BCS_ESTATE, "%s: breast_volume_mm3 %.17g does not match "
+                    "breast_radius_mm (%.17g)", path, p->breast_volume_mm3, vb);
+  if (json_object_object_get_ex(o, "input_hash", &v)) {
+    if (!json_object_is_type(v, json_type_string))
+      return bcs_fail(e, BCS_ESTATE, "%s: \"input_hash\" must be a string", path);
+    sbuf b = {0};
+    patient_body(p, &b);
+    if (b.oom) {
+      free(b.s);
+      return bcs_fail(e, BCS_ENOMEM, "out of memory checking '%s'", path);
+    }
+    char hex[32];
+    snprintf(hex, sizeof hex, "%016llx",
+             (unsigned long long)bcs_hash64(b.s, b.n, BCS_HASH_SEED));
+    free(b.s);
+    if (strcmp(hex, json_object_get_string(v)) != 0)
+      return bcs_fail(e, BCS_ESTATE, "%s: input_hash %s does not match the contents (%s): the "
+                      "file was edited or is corrupt; regenerate it with `bcsplan mesh`, or "
+                      "delete the \"input_hash\" key to accept a deliberate edit",
+                      path, json_object_get_string(v), hex);
+  }
+  return BCS_OK;
+}
+
+int bcs_json_read_file(const char *path, int code, void **obj, bcs_err *e) {
+  char *text = NULL;
+  size_t len = 0;
+  *obj = NULL;
+  BCS_TRY(bcs_read_text(path, &text, &len, e));
+  json_tokener *tok = json_tokener_new();
+  if (!tok) {
+    free(text);
+    return bcs_fail(e, BCS_ENOMEM, "out of memory parsing '%s'", path);
+  }
+  json_object *o = json_tokener_parse_ex(tok, text, (int)len);
+  enum json_tokener_error jerr = json_tokener_get_error(tok);
+  size_t off = json_tokener_get_parse_end(tok);
+  const char *why = NULL;
+  if (jerr == json_tokener_continue || (!o && jerr == json_tokener_success)) {
+    why = "unexpected end of input";
+    off = len;
+  } else if (jerr != json_tokener_success) {
+    why = json_tokener_error_desc(jerr);
+  } else {
+    for (size_t i = off; i < len; i++)
+      if (text[i] != ' ' && text[i] != '\n' && text[i] != '\r' && text[i] != '\t') {
+        why = "unexpected characters after the top-level value";
+        off = i;
+        break;
+      }
+  }
+  int rc = BCS_OK;
+  if (why) {
+    int line, col;
+    line_col(text, off, &line, &col);
+    rc = bcs_fail(e, code, "%s:%d:%d: malformed JSON: %s", path, line, col, why);
+    json_object_put(o);
+    o = NULL;
+  }
+  json_tokener_free(tok);
+  free(text);
+  *obj = o;
+  return rc;
+}
+
+int bcs_patient_read_json(bcs_patient *p, const char *path, bcs_err *e) {
+  void *vo = NULL;
+  if (bcs_json_read_file(path, BCS_ESTATE, &vo, e))
+    return bcs_err_context(e, "reading the run folder's patient.json (regenerate it with "
+                           "`bcsplan mesh`)");
+  json_object *o = vo;
+  int rc = parse_patient(o, path, p, e);
+  json_object_put(o);
+  return rc;
+}
+
+/* ---- geometry hash ---- */
+
+unsigned long long bcs_patient_geometry_hash(const bcs_patient *p) {
+  sbuf b = {0};
+  sb_printf(&b, "bcs-geometry-v1 R=%.17g shape=%d s=%.17g,%.17g,%.17g c=%.17g,%.17g,%.17g "
+            "fidelity=%s intact=%d", z(p->breast_radius_mm), p->cavity_shape,
+            z(p->semi_axes_mm[0]), z(p->semi_axes_mm[1]), z(p->semi_axes_mm[2]),
+            z(p->centre_mm[0]), z(p->centre_mm[1]), z(p->centre_mm[2]), p->fidelity,
+            p->intact ? 1 : 0);
+  /* On allocation failure hash what we have (still deterministic for the same inputs). */
+  unsigned long long h = b.s ? bcs_hash64(b.s, b.n, BCS_HASH_SEED) : 0ULL;
+  free(b.s);
+  return h;
+}

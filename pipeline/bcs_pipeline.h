@@ -1,0 +1,169 @@
+/* bcs_pipeline.h - public interface of the pipeline library: patient inputs (command line
+ * and patient file), their resolution into a bcs_patient, and the `bcsplan` command line.
+ *
+ * Patient file: JSON, parsed with json-c (Debian libjson-c-dev).  Keys are the long options
+ * without dashes (breast_volume, max_dt with underscores):
+ *   cbvp (number, %), location ("UOQ"|"UIQ"|"LOQ"|"LIQ"|"central"), clock ("H:MM" or decimal
+ *   hours), side ("left"|"right"), distance (mm), depth (mm), density ("A".."D"),
+ *   fibroglandular (number, %), breast_volume (cm^3), cavity ("sphere"|"ellipsoid"),
+ *   axes ("A:B:C" or [A, B, C]), fidelity (string), until (h), max_dt (h), intact (bool).
+ * Unknown keys are an error.  Command-line values override the file; the exclusive pairs
+ * (location/clock, density/fibroglandular) override as a pair: a command-line --clock
+ * replaces a file "location" and vice versa, and a command-line --cavity sphere drops a file
+ * "axes".  Giving both members of a pair in the same source is an error.
+ *
+ * Resolution rules (MODEL.md sections 2 and 5):
+ * - Defaults are the reference patient of MODEL.md section 2: breast radius 85.824 mm
+ *   (breast volume 2/3 pi R^3 = 1323.98 cm^3), cavity sphere r = 30.21096 mm (115.5 cm^3,
+ *   so the default CBVP is 2 r^3/R^3 = 8.7236 %, quoted as 8.7 %), right side, centre
+ *   (-17.5, 22.5, 35.5) mm, f = 0.30.  So no patient values reproduce the reference patient
+ *   exactly, and e.g. `--side left` alone gives its mirror image (x -> -x).
+ * - Clock H (surgeon facing the patient): 12 superior (+y), 3 towards the patient's left
+ *   (+x); a point at distance d from the nipple axis lies at (d sin th, d cos th), th =
+ *   2 pi H / 12.  Clocks are absolute (not mirrored by side).  Quadrant bisectors: right
+ *   breast UOQ 10:30, UIQ 1:30, LOQ 7:30, LIQ 4:30; left breast UOQ 1:30, UIQ 10:30,
+ *   LOQ 4:30, LIQ 7:30; central = on the axis.  Without --location/--clock the direction is
+ *   the reference one (10:44.25 on a right breast, 1:15.75 on a left one).
+ * - Centre from --distance D (from the nipple axis) and --depth P (below the skin, along the
+ *   ray from the hemisphere centre (origin) through the cavity centre):
+ *     neither: reference distance d_ref = sqrt(17.5^2 + 22.5^2) = 28.504 mm and height
+ *              h_ref = 35.5 mm in the clock direction; if the cavity does not fit there, the
+ *              nearest fitting point on the segment from that point to (0, 0, R/2);
+ *     D only : (D sin th, D cos th, h_ref), no search;
+ *     P only : (R - P) times the unit vector of the reference point in that direction;
+ *     both   : at distance R - P from the origin and D from the axis (height
+ *              sqrt((R-P)^2 - D^2); needs D <= R - P).
+ *   central with --distance > 0 is contradictory.
+ * - Cavity volume = CBVP x breast volume; sphere radius, or ellipsoid semi-axes
+ *   proportional to A:B:C (along x, y, z) with the same volume.
+ * - Fit: the cavity keeps BCS_TISSUE_MARGIN_MM to the skin and to the chest-wall plane z = 0.
+ *   The test is exact for both shapes: skin clearance = R - (largest distance of a cavity
+ *   point from the origin), computed for an ellipsoid from the trust-region (secular)
+ *   equation; chest-wall clearance = centre z - semi-axis along z.  A cavity that fits
+ *   nowhere is an input error naming the largest CBVP that fits at that location.
+ * - Density: BI-RADS letter -> band midpoint (A 12.5 %, B 37.5 %, C 63 %, D 87.5 %) unless a
+ *   fibroglandular percentage is given; the letter is always recomputed from f.
+ *   E = (1 - f) 10 kPa + f 40 kPa, nu = 0.49.
+ *
+ * Every validation happens in bcs_inputs_parse / bcs_inputs_resolve, before anything is
+ * written; errors are BCS_EINPUT with a message naming the field, the accepted range and
+ * why.
+ */
+#ifndef BCS_PIPELINE_H
+#define BCS_PIPELINE_H
+
+#include "bcs_error.h"
+#include "bcs_patient.h"
+
+/* ---- reference geometry (MODEL.md section 2) ---- */
+#define BCS_REF_BREAST_RADIUS_MM 85.824
+#define BCS_REF_CAVITY_RADIUS_MM 30.21096
+#define BCS_REF_CENTRE_X_MM (-17.5) /* right breast */
+#define BCS_REF_CENTRE_Y_MM 22.5
+#define BCS_REF_CENTRE_Z_MM 35.5
+#define BCS_REF_FIBRO_FRAC 0.30
+
+/* Accepted ranges (why: see bcs_inputs.c messages). */
+#define BCS_BREAST_VOLUME_MIN_CM3 100.0  /* plausible clinical range of breast volumes */
+#define BCS_BREAST_VOLUME_MAX_CM3 3000.0
+#define BCS_UNTIL_MAX_H (2.0 * 2688.0)   /* twice the calibrated 16 weeks */
+
+/* ---- raw patient values (as given, before resolution) ---- */
+enum bcs_input_field {
+  BCS_IN_CBVP = 1u << 0,
+  BCS_IN_LOCATION = 1u << 1,
+  BCS_IN_CLOCK = 1u << 2,
+  BCS_IN_SIDE = 1u << 3,
+  BCS_IN_DISTANCE = 1u << 4,
+  BCS_IN_DEPTH = 1u << 5,
+  BCS_IN_DENSITY = 1u << 6,
+  BCS_IN_FIBRO = 1u << 7,
+  BCS_IN_BREAST_VOLUME = 1u << 8,
+  BCS_IN_CAVITY = 1u << 9,
+  BCS_IN_AXES = 1u << 10,
+  BCS_IN_FIDELITY = 1u << 11,
+  BCS_IN_UNTIL = 1u << 12,
+  BCS_IN_MAX_DT = 1u << 13,
+  BCS_IN_INTACT = 1u << 14
+};
+
+typedef struct bcs_patient_input {
+  unsigned set;       /* bcs_input_field bits of the values given */
+  unsigned from_file; /* bits of values that came from the patient file (for messages) */
+  double cbvp_pct;
+  char location[16];  /* UOQ UIQ LOQ LIQ central */
+  double clock_h;     /* [0, 12) */
+  int side;           /* bcs_side */
+  double distance_mm, depth_mm;
+  char density;       /* 'A'..'D' */
+  double fibro_pct;
+  double breast_volume_cm3;
+  int cavity_shape;   /* bcs_cavity_shape */
+  double axes[3];
+  char fidelity[24];
+  double until_h, max_dt_h;
+  int intact;
+} bcs_patient_input;
+
+/* Empty input (nothing set). */
+void bcs_patient_input_init(bcs_patient_input *in);
+
+/* Read a patient file (JSON) into in (values are validated for type and range; keys not in
+ * the list above, malformed JSON (with line and column) and contradictory pairs fail). */
+int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err *e);
+
+/* Resolve raw values into a complete patient (defaults, centre, size, fit, material). */
+int bcs_inputs_resolve(const bcs_patient_input *in, bcs_patient *p, bcs_err *e);
+
+/* Largest CBVP (%) whose cavity fits at the location of in (same shape, breast volume,
+ * direction and distance/depth rules as bcs_inputs_resolve; in->cbvp_pct is ignored).
+ * Returns 0 in *cbvp_pct when nothing fits there. */
+int bcs_inputs_largest_cbvp(const bcs_patient_input *in, double *cbvp_pct, bcs_err *e);
+
+/* ---- geometry helpers (exposed for tests and cohorts) ---- */
+
+/* Parse "H:MM" (H 1..12 or 0, MM 00..59) or "H" into decimal hours in [0, 12). */
+int bcs_parse_clock(const char *s, double *hours);
+/* Clock of a quadrant bisector for a side; -1 for "central" or an unknown name. */
+double bcs_quadrant_clock(const char *quadrant, int side);
+/* Unit direction in the chest-wall plane of a clock position: (sin th, cos th). */
+void bcs_clock_direction(double hours, double dir[2]);
+/* Largest distance from the origin of a point of the axis-aligned ellipsoid with centre c
+ * and semi-axes s (exact up to rounding; a sphere when s[0] = s[1] = s[2]). */
+double bcs_ellipsoid_max_distance(const double c[3], const double s[3]);
+/* Smallest clearance (mm) of the cavity to the skin (hemisphere radius R) and the
+ * chest-wall plane z = 0; the cavity fits iff this is >= BCS_TISSUE_MARGIN_MM. */
+double bcs_cavity_clearance(double R, const double c[3], const double s[3]);
+
+/* ---- command line ---- */
+enum bcs_command {
+  BCS_CMD_NONE = 0,
+  BCS_CMD_PLAN,
+  BCS_CMD_MESH,
+  BCS_CMD_SOLVE,
+  BCS_CMD_REPORT,
+  BCS_CMD_HELP,
+  BCS_CMD_VERSION
+};
+
+typedef struct bcs_cli {
+  int command;             /* bcs_command */
+  char dir[4096];          /* run folder (--out DIR, or the DIR of solve/report) */
+  char patient_file[4096]; /* "" if none */
+  int verbose;             /* -v / --verbose: let the stages print details */
+  /* solve only (plan/mesh put these into the patient) */
+  int resume;
+  int has_until, has_max_dt, has_fidelity;
+  double until_h, max_dt_h;
+  char fidelity[24];
+} bcs_cli;
+
+/* Parse argv (argv[0] is the program).  For plan and mesh, p receives the resolved patient
+ * (file values overridden by options); for solve/report only cli is filled (p untouched).
+ * Nothing is written.  Returns BCS_OK or BCS_EINPUT (message names the option). */
+int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_err *e);
+
+/* The --help text. */
+const char *bcs_usage(void);
+
+#endif
