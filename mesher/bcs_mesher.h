@@ -35,9 +35,11 @@ typedef struct bcs_mesh_info {
   double t_mesh_s;                /* meshing wall time (0 if cached) */
   int cached;                     /* 1 if reused from the cache */
   double quality_min, quality_mean;
-  long long quality_hist[10];     /* gmsh minSICN in bins of 0.1 over (0, 1] */
+  long long quality_hist[10];     /* gamma = 3 r_in / r_circ in bins of 0.1 over (0, 1] */
   double cavity_volume_mesh_mm3, cavity_volume_target_mm3;  /* CGAL, cavity boundary tris */
   double breast_volume_mesh_mm3, breast_volume_target_mm3;  /* skin + base (incl. cavity) */
+  double cavity_volume_fe_mm3, breast_volume_fe_mm3; /* sum of element volumes as the solver
+                                  sees them (tet10: quadrature of the curved map) */
   double h_cavity_mm, h_skin_mm, h_far_mm;                  /* target element sizes */
   char fidelity[24];              /* level used */
   unsigned long long geometry_key; /* cache key (geometry hash + fidelity + version) */
@@ -90,10 +92,33 @@ int bcs_surface_distance(const double *xa, long long na, const long long *ta, lo
                          const double *xb, long long nb, const long long *tb, long long ntb,
                          double *hausdorff, double *rms, bcs_err *e);
 
-/* Extract the tri3 corner triples of the boundary triangles of m with tag `tag` (tag < 0:
- * boundary of region -tag, i.e. every face of an element of that region not shared with another
- * element of the same region, oriented outward from the region).  *tri receives a malloc'd
- * array [3*ntri] (caller frees). */
+/* ---- mesh checks and boundary extraction (mesh_io.c) ---- */
+
+/* gamma = 3 r_in / r_circ of the tetrahedron p0..p3 (1 regular, 0 degenerate), negative if
+ * the corner volume is negative (inverted). */
+double bcs_tet_gamma(const double *p0, const double *p1, const double *p2, const double *p3);
+
+/* Quality of every element: gamma of the corners; for tet10 also the Jacobian determinant of
+ * the curved map sampled at 37 points (element rejected if not positive there).  Fills
+ * min/mean/histogram (bins of 0.1) and, if region_volume != NULL, region_volume[r] for
+ * r = 0..3 (element volumes, tet10 by exact quadrature).  Returns BCS_EMESH naming the element
+ * and region of the first inverted or degenerate element. */
+int bcs_mesh_quality(const bcs_mesh *m, double *qmin, double *qmean, long long hist[10],
+                     double *region_volume, bcs_err *e);
+
+/* tri3 corner triples of the boundary triangles of m with face tag `tag' (BCS_FACE_*).
+ * *tri receives a malloc'd array [3*ntri] (caller frees). */
 int bcs_mesh_surface(const bcs_mesh *m, int tag, long long **tri, long long *ntri, bcs_err *e);
+
+/* tri3 corner triples of the boundary of the union of the regions in region_mask (bit
+ * 1u << BCS_REGION_*): every element face not shared by two elements of the union, oriented
+ * outward.  E.g. (1u<<BCS_REGION_BREAST)|(1u<<BCS_REGION_CAVITY) gives skin + base. */
+int bcs_mesh_region_boundary(const bcs_mesh *m, unsigned region_mask, long long **tri,
+                             long long *ntri, bcs_err *e);
+
+/* Orient every tagged boundary triangle outward from its owner region (skin: breast, cavity
+ * surface: cavity, clamp and slab top: chest wall); BCS_EMESH if a triangle is not a face of
+ * an element of its owner region. */
+int bcs_mesh_orient_tris(bcs_mesh *m, bcs_err *e);
 
 #endif
