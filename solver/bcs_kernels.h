@@ -92,4 +92,25 @@ int bcs_local_update(const bcs_params *p, double dt, double rho, double c, const
 void bcs_ipstate_healthy(bcs_ipstate *q);
 void bcs_ipstate_cavity(bcs_ipstate *q);
 
+/* ---- additions (kernels engineer) ---- */
+
+/* Rows of dq_dC / dSdq: the internal variables of one integration point. Rows 5..7 are the
+ * infinitesimal rotation omega of the whole frame: d a0 = omega x a0, d s0 = omega x s0,
+ * d n0 = omega x n0.  Row 8 is reserved (always 0). */
+enum { BCS_Q_PHI = 0, BCS_Q_KAPPA = 1, BCS_Q_LP = 2, BCS_Q_ROT = 5, BCS_NQ = 9 };
+
+/* Derivative of S with respect to the internal variables in the row layout above:
+ * dSdq[r*9 + ij] = dS_ij/dq_r at fixed C, rho, c.  With dq_dC from bcs_local_update the
+ * consistent tangent is dSdC + sum_r dSdq[r] (x) dq_dC[r].  Returns BCS_ENUM if det C <= 0. */
+int bcs_stress_dq(const bcs_params *p, const bcs_ipstate *q, double rho, double c,
+                  const double C[9], double dSdq[81]);
+
+/* Derivatives of the sources with respect to H: ds_dH[0] = ds_rho/dH, ds_dH[1] = ds_c/dH. */
+void bcs_sources_dH(const bcs_params *p, double rho, double c, double H, double ds_dH[2]);
+
+/* Symmetric 3x3 eigen-decomposition (cyclic Jacobi, deterministic): lam[0] >= lam[1] >=
+ * lam[2], row i of V is the unit eigenvector of lam[i], signed so that its largest-magnitude
+ * component is positive.  Returns BCS_ENUM on non-finite input. */
+int bcs_eig_sym3(const double A[9], double lam[3], double V[9]);
+
 #endif

@@ -1,0 +1,675 @@
+/* biology.c - cell, cytokine and collagen kinetics of MODEL.md section 4, initial states of
+ * section 6, and the implicit local update of the microstructure.
+ *
+ * Local update (bcs_local_update): backward Euler over dt at fixed total C, rho, c (t_{n+1}).
+ * Unknowns at t_{n+1}: phi, kappa, lp (3) and the frame (a0, s0, n0).  Equations:
+ *   phi  = phi_n + dt (r - (d_phi + c rho d_phi_c) phi),   r = P(rho, c, H(Je))/(K_phi_rho + phi),
+ *          Je = sqrt(det C)/Jp,  Jp = lp_a lp_s lp_n          (all at n+1: fully implicit)
+ *   lp_i = lp_i,n + dt r/tau_lp g(le_i),  le_i = sqrt(e_i.C e_i)/lp_i (e_i of the new frame),
+ *          g = dead zone (le - 0.95 below 0.95, le - 1.05 above 1.05, else 0)
+ *   kappa = kappa_n + dt r/tau_kappa ((lmed/lmax)^gamma_kappa/3 - kappa), eigenvalues of Ce(n+1)
+ *   frame: the reference law a0_dot = k (I - a0 a0) e_max, k = 2 pi r lmax w/tau_omega, keeps
+ *          a0 in the plane (a0, e_max) and gives d theta/dt = -k sin(theta) for the angle theta
+ *          between a0 and e_max.  Backward Euler on that angle with e_max and k at n+1:
+ *          theta_{n+1} + dt k sin(theta_{n+1}) = theta_n,  theta_n = angle(a0_n, e_max(n+1)),
+ *          and the new frame is the old frame turned by the minimal rotation (axis a0_n x e_max)
+ *          through theta_n - theta_{n+1}: the same rotation carries s0, n0, so the frame stays
+ *          orthonormal to round-off.  e_max is signed so that e_max . a0_n >= 0 (fibres are
+ *          unoriented), so theta_n is in [0, pi/2] and the angle equation has one root.
+ *   Coincident eigenvalues (choice documented here): the rotation rate carries the weight
+ *          w = g^2/(g^2 + eps^2), g = (lmax - lmed)/lmax, eps = BCS_ROT_EPS = 1e-3.  w -> 0 where
+ *          e_max is undefined, so the update is deterministic and continuous there (and exactly
+ *          no rotation at g = 0); for gaps above ~1e-2 the reference rate is kept within 1 %.
+ * Solution: given the frame, the (phi, lp) subsystem couples only through the scalar Jp: for
+ *   given r each lp_i is the root of a strictly increasing piecewise function, computed in closed
+ *   form per branch (the branch is fixed by le at lp_n, so the dead-zone kinks need no Newton);
+ *   phi given P is the positive root of a quadratic.  Jp then solves the scalar equation
+ *   Jp = prod lp_i(r(Jp)), bracketed by the lp at H = 0 and H = 1 and solved by Illinois
+ *   regula falsi.  kappa is then explicit.  The frame is found by a fixed-point iteration on a0
+ *   (the map is a contraction for dt small enough: its sensitivity is O(dt r)); relaxation is
+ *   reduced when it stalls, and non-convergence returns BCS_ENUM so the caller cuts dt.
+ *   The converged state is checked against the residuals of all equations above.
+ * Linearisation dq_dC: implicit-function theorem on the 8 residuals R(y, C) = 0 with
+ *   y = (phi, kappa, lp_a, lp_s, lp_n, omega) (omega the frame rotation, see bcs_kernels.h):
+ *   dy/dC = -R_y^-1 R_C.  R_y, R_C are exact: the residuals are coded once in forward-mode dual
+ *   numbers, with the eigenvalue/eigenvector derivatives dl_i = v_i.dCe v_i,
+ *   de_max = sum_j v_j (v_j.dCe v_max)/(lmax - l_j).  Exact where the state is away from the
+ *   dead-zone kinks and eigenvalue crossings (one-sided there).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "bcs_kernels.h"
+
+#define BCS_ROT_EPS 1e-3
+#define BCS_PI 3.14159265358979323846
+
+/* ------------------------------------------------------------------ scalar kinetics */
+
+/* 1/(1+exp(-x)) without overflow */
+static double logistic(double x) {
+  if (x >= 0.0) return 1.0 / (1.0 + exp(-x));
+  double ex = exp(x);
+  return ex / (1.0 + ex);
+}
+
+double bcs_D_rho(const bcs_params *p, double phi, double *dD_dphi) {
+  double v = (((182.01 * phi - 655.0) * phi + 875.66) * phi - 521.57) * phi * phi + 118.9 * phi;
+  double dv = (((5.0 * 182.01 * phi - 4.0 * 655.0) * phi + 3.0 * 875.66) * phi - 2.0 * 521.57) *
+                  phi + 118.9;
+  /* switch 1 - 1/(1+exp(-500(phi-1))) = logistic(-500(phi-1)) */
+  double x = -500.0 * (phi - 1.0);
+  double sw = logistic(x);
+  double dsw = -500.0 * sw * (1.0 - sw);
+  double u = 0.001 * v;
+  double poly = p->d_rho_phi * u * u / 6.0;
+  if (dD_dphi) *dD_dphi = p->d_rho_phi * 2.0 * u * 0.001 * dv / 6.0 * sw + poly * dsw;
+  return poly * sw + p->d_rho_0;
+}
+
+double bcs_H(const bcs_params *p, double Je, double *dH_dJe) {
+  double H = logistic(p->gamma_c * (Je - p->theta_e));
+  if (dH_dJe) *dH_dJe = p->gamma_c * H * (1.0 - H);
+  return H;
+}
+
+void bcs_sources(const bcs_params *p, double rho, double c, double H, double s[2], double ds[4]) {
+  double hc = c / (p->K_rho_c + c);
+  double A = p->p_rho + p->p_rho_c * hc + p->p_rho_e * H;
+  double lg = 1.0 - rho / p->K_rho_rho;
+  s[0] = A * lg * rho - p->d_rho * rho;
+  double num = p->p_c_rho * c + p->p_c_e * H, den = p->K_c_c + c;
+  s[1] = num * rho / den - p->d_c * c;
+  if (ds) {
+    ds[0] = A * (1.0 - 2.0 * rho / p->K_rho_rho) - p->d_rho;
+    ds[1] = p->p_rho_c * p->K_rho_c / ((p->K_rho_c + c) * (p->K_rho_c + c)) * lg * rho;
+    ds[2] = num / den;
+    ds[3] = (p->p_c_rho * p->K_c_c - p->p_c_e * H) * rho / (den * den) - p->d_c;
+  }
+}
+
+void bcs_sources_dH(const bcs_params *p, double rho, double c, double H, double ds_dH[2]) {
+  (void)H;
+  ds_dH[0] = p->p_rho_e * (1.0 - rho / p->K_rho_rho) * rho;
+  ds_dH[1] = p->p_c_e * rho / (p->K_c_c + c);
+}
+
+static double prod_P(const bcs_params *p, double rho, double c, double H) {
+  return (p->p_phi + p->p_phi_c * c / (p->K_phi_c + c) + p->p_phi_e * H) * rho;
+}
+
+double bcs_phi_dot_plus(const bcs_params *p, double rho, double c, double H, double phi) {
+  return prod_P(p, rho, c, H) / (p->K_phi_rho + phi);
+}
+
+void bcs_ipstate_healthy(bcs_ipstate *q) {
+  memset(q, 0, sizeof *q);
+  q->phi = 1.0;
+  q->kappa = 1.0 / 3.0;
+  q->lp[0] = q->lp[1] = q->lp[2] = 1.0;
+  q->a0[0] = 1.0;
+  q->s0[1] = 1.0;
+  q->n0[2] = 1.0;
+}
+
+void bcs_ipstate_cavity(bcs_ipstate *q) {
+  bcs_ipstate_healthy(q);
+  q->phi = 0.01;
+}
+
+/* ------------------------------------------------------------------ eigen solver */
+
+int bcs_eig_sym3(const double A[9], double lam[3], double V[9]) {
+  double a[3][3], v[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+  double scale = 0.0;
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++) {
+      a[i][j] = 0.5 * (A[i * 3 + j] + A[j * 3 + i]);
+      if (!isfinite(a[i][j])) return BCS_ENUM;
+      scale += a[i][j] * a[i][j];
+    }
+  static const int P[3][2] = {{0, 1}, {0, 2}, {1, 2}};
+  for (int sweep = 0; sweep < 60; sweep++) {
+    double off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+    if (off <= 1e-36 * scale || off == 0.0) break;
+    for (int r = 0; r < 3; r++) {
+      int pp = P[r][0], qq = P[r][1];
+      double apq = a[pp][qq];
+      if (apq == 0.0) continue;
+      double th = (a[qq][qq] - a[pp][pp]) / (2.0 * apq);
+      double t = fabs(th) > 1e150 ? 0.5 / th
+                                  : (th >= 0 ? 1.0 : -1.0) / (fabs(th) + sqrt(th * th + 1.0));
+      double cs = 1.0 / sqrt(t * t + 1.0), sn = t * cs;
+      /* a <- G^T a G, v <- v G with G the rotation in the (pp,qq) plane */
+      for (int k = 0; k < 3; k++) {
+        double akp = a[k][pp], akq = a[k][qq];
+        a[k][pp] = cs * akp - sn * akq;
+        a[k][qq] = sn * akp + cs * akq;
+      }
+      for (int k = 0; k < 3; k++) {
+        double apk = a[pp][k], aqk = a[qq][k];
+        a[pp][k] = cs * apk - sn * aqk;
+        a[qq][k] = sn * apk + cs * aqk;
+      }
+      for (int k = 0; k < 3; k++) {
+        double vkp = v[k][pp], vkq = v[k][qq];
+        v[k][pp] = cs * vkp - sn * vkq;
+        v[k][qq] = sn * vkp + cs * vkq;
+      }
+    }
+  }
+  int idx[3] = {0, 1, 2};
+  for (int i = 0; i < 3; i++)
+    for (int j = i + 1; j < 3; j++)
+      if (a[idx[j]][idx[j]] > a[idx[i]][idx[i]]) {
+        int t = idx[i];
+        idx[i] = idx[j];
+        idx[j] = t;
+      }
+  for (int i = 0; i < 3; i++) {
+    lam[i] = a[idx[i]][idx[i]];
+    double e[3] = {v[0][idx[i]], v[1][idx[i]], v[2][idx[i]]};
+    double n = sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+    int big = 0;
+    for (int k = 1; k < 3; k++)
+      if (fabs(e[k]) > fabs(e[big]) * (1.0 + 1e-12)) big = k;
+    double sg = e[big] < 0 ? -1.0 : 1.0;
+    for (int k = 0; k < 3; k++) V[i * 3 + k] = sg * e[k] / n;
+  }
+  return BCS_OK;
+}
+
+/* ------------------------------------------------------------------ dual numbers */
+
+typedef struct dl {
+  double v, d;
+} dl;
+
+static dl K(double v) { return (dl){v, 0.0}; }
+static dl add(dl a, dl b) { return (dl){a.v + b.v, a.d + b.d}; }
+static dl sub(dl a, dl b) { return (dl){a.v - b.v, a.d - b.d}; }
+static dl mul(dl a, dl b) { return (dl){a.v * b.v, a.d * b.v + a.v * b.d}; }
+static dl scl(dl a, double s) { return (dl){a.v * s, a.d * s}; }
+static dl dvd(dl a, dl b) { return (dl){a.v / b.v, (a.d * b.v - a.v * b.d) / (b.v * b.v)}; }
+static dl dsq(dl a) {
+  double s = sqrt(a.v);
+  return (dl){s, a.d / (2.0 * s)};
+}
+static dl dpw(dl a, double e) {
+  double s = pow(a.v, e);
+  return (dl){s, a.v > 0 ? e * s / a.v * a.d : 0.0};
+}
+static dl dsin(dl a) { return (dl){sin(a.v), cos(a.v) * a.d}; }
+static dl dcos(dl a) { return (dl){cos(a.v), -sin(a.v) * a.d}; }
+static dl datan2(dl y, dl x) {
+  double r2 = x.v * x.v + y.v * y.v;
+  return (dl){atan2(y.v, x.v), (x.v * y.d - y.v * x.d) / r2};
+}
+static dl dot3(const dl a[3], const dl b[3]) {
+  return add(add(mul(a[0], b[0]), mul(a[1], b[1])), mul(a[2], b[2]));
+}
+static void cross3(const dl a[3], const dl b[3], dl c[3]) {
+  c[0] = sub(mul(a[1], b[2]), mul(a[2], b[1]));
+  c[1] = sub(mul(a[2], b[0]), mul(a[0], b[2]));
+  c[2] = sub(mul(a[0], b[1]), mul(a[1], b[0]));
+}
+static dl qform(const dl C[9], const dl e[3]) { /* e.C e */
+  dl s = K(0.0);
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++) s = add(s, mul(mul(e[i], C[i * 3 + j]), e[j]));
+  return s;
+}
+static dl det3d(const dl A[9]) {
+  dl t0 = sub(mul(A[4], A[8]), mul(A[5], A[7]));
+  dl t1 = sub(mul(A[3], A[8]), mul(A[5], A[6]));
+  dl t2 = sub(mul(A[3], A[7]), mul(A[4], A[6]));
+  return add(sub(mul(A[0], t0), mul(A[1], t1)), mul(A[2], t2));
+}
+
+/* ------------------------------------------------------------------ local update pieces */
+
+static const double *frame_vec_old(const bcs_ipstate *q, int i) {
+  return i == 0 ? q->a0 : (i == 1 ? q->s0 : q->n0);
+}
+
+typedef struct ctx {
+  const bcs_params *p;
+  double dt, rho, c;
+  const bcs_ipstate *qn;
+} ctx;
+
+static dl dead_zone(dl le) {
+  if (le.v > 1.05) return sub(le, K(1.05));
+  if (le.v < 0.95) return sub(le, K(0.95));
+  return K(0.0);
+}
+
+/* r = phi_dot_plus at (Jp, phi) for total C (dual). */
+static dl rate_r(const ctx *X, dl J, dl Jp, dl phi) {
+  const bcs_params *p = X->p;
+  dl Je = dvd(J, Jp);
+  double Hv = logistic(p->gamma_c * (Je.v - p->theta_e));
+  dl H = {Hv, p->gamma_c * Hv * (1.0 - Hv) * Je.d};
+  dl P = scl(add(K(p->p_phi + p->p_phi_c * X->c / (p->K_phi_c + X->c)), scl(H, p->p_phi_e)),
+             X->rho);
+  return dvd(P, add(phi, K(p->K_phi_rho)));
+}
+
+/* Frame map: from the iterate frame e[3][3] (rows a0, s0, n0), lp, r and C to the new frame
+ * enew (old frame turned by the backward-Euler rotation) and ratio = lmed/lmax of Ce.
+ * Returns BCS_ENUM on a failed eigen solve. */
+static int frame_map(const ctx *X, dl e[3][3], const dl lp[3], dl r, const dl C[9],
+                     dl enew[3][3], dl *ratio) {
+  const bcs_params *p = X->p;
+  const bcs_ipstate *qn = X->qn;
+  dl Fi[9], T[9], Ce[9];
+  for (int i = 0; i < 9; i++) Fi[i] = K(0.0);
+  for (int m = 0; m < 3; m++) {
+    dl w = dvd(K(1.0), lp[m]);
+    for (int i = 0; i < 3; i++)
+      for (int j = 0; j < 3; j++) Fi[i * 3 + j] = add(Fi[i * 3 + j], mul(w, mul(e[m][i], e[m][j])));
+  }
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++) {
+      dl s = K(0.0);
+      for (int m = 0; m < 3; m++) s = add(s, mul(C[i * 3 + m], Fi[m * 3 + j]));
+      T[i * 3 + j] = s;
+    }
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++) {
+      dl s = K(0.0);
+      for (int m = 0; m < 3; m++) s = add(s, mul(Fi[i * 3 + m], T[m * 3 + j]));
+      Ce[i * 3 + j] = s;
+    }
+  double Cv[9], dC[9], lamv[3], V[9];
+  for (int i = 0; i < 9; i++) {
+    Cv[i] = Ce[i].v;
+    dC[i] = 0.5 * (Ce[i].d + Ce[(i % 3) * 3 + i / 3].d);
+  }
+  if (bcs_eig_sym3(Cv, lamv, V)) return BCS_ENUM;
+  /* sign of e_max: towards the old fibre */
+  const double *an = qn->a0;
+  if (V[0] * an[0] + V[1] * an[1] + V[2] * an[2] < 0.0)
+    for (int k = 0; k < 3; k++) V[k] = -V[k];
+  dl lam[3];
+  double dCv[3][3]; /* dCe v_j */
+  for (int j = 0; j < 3; j++)
+    for (int i = 0; i < 3; i++)
+      dCv[j][i] = dC[i * 3 + 0] * V[j * 3 + 0] + dC[i * 3 + 1] * V[j * 3 + 1] +
+                  dC[i * 3 + 2] * V[j * 3 + 2];
+  for (int j = 0; j < 3; j++)
+    lam[j] = (dl){lamv[j], V[j * 3] * dCv[j][0] + V[j * 3 + 1] * dCv[j][1] + V[j * 3 + 2] * dCv[j][2]};
+  *ratio = dvd(lam[1], lam[0]);
+  dl g = dvd(sub(lam[0], lam[1]), lam[0]);
+  for (int m = 0; m < 3; m++)
+    for (int i = 0; i < 3; i++) enew[m][i] = K(frame_vec_old(qn, m)[i]);
+  if (!(g.v > 1e-150)) return BCS_OK; /* coincident: w = 0 and dw = 0, no rotation */
+  dl emax[3];
+  for (int i = 0; i < 3; i++) {
+    double d = 0.0;
+    for (int j = 1; j < 3; j++) {
+      double gap = lamv[0] - lamv[j];
+      if (gap > 1e-300) {
+        double c1 = (V[j * 3] * dCv[0][0] + V[j * 3 + 1] * dCv[0][1] + V[j * 3 + 2] * dCv[0][2]) / gap;
+        d += V[j * 3 + i] * c1;
+      }
+    }
+    emax[i] = (dl){V[i], d};
+  }
+  dl g2 = mul(g, g);
+  dl w = dvd(g2, add(g2, K(BCS_ROT_EPS * BCS_ROT_EPS)));
+  dl beta = scl(mul(mul(r, lam[0]), w), X->dt * 2.0 * BCS_PI / p->tau_omega);
+  dl a_n[3] = {K(an[0]), K(an[1]), K(an[2])};
+  dl m3[3];
+  cross3(a_n, emax, m3);
+  dl ct = dot3(a_n, emax);
+  dl mm = dot3(m3, m3);
+  dl rho1, rho2;
+  if (mm.v > 1e-14) {
+    dl st = dsq(mm);
+    dl thn = datan2(st, ct);
+    /* theta + beta sin(theta) = theta_n on [0, theta_n]: f increasing and concave */
+    double th = thn.v / (1.0 + beta.v), lo = 0.0, hi = thn.v;
+    for (int it = 0; it < 100; it++) {
+      double f = th + beta.v * sin(th) - thn.v;
+      if (f > 0) hi = th; else lo = th;
+      double thn1 = th - f / (1.0 + beta.v * cos(th));
+      if (!(thn1 > lo && thn1 < hi)) thn1 = 0.5 * (lo + hi);
+      if (fabs(thn1 - th) <= 1e-17 + 1e-16 * th) {
+        th = thn1;
+        break;
+      }
+      th = thn1;
+    }
+    dl thd = {th, (thn.d - sin(th) * beta.d) / (1.0 + beta.v * cos(th))};
+    dl del = sub(thn, thd);
+    rho1 = dvd(dsin(del), st);
+    rho2 = dvd(sub(K(1.0), dcos(del)), mm);
+  } else { /* a0_n (anti)aligned with e_max to 1e-7: small-angle limit, error O(theta^3) */
+    rho1 = dvd(beta, add(K(1.0), beta));
+    rho2 = scl(mul(rho1, rho1), 0.5);
+  }
+  for (int m = 0; m < 3; m++) {
+    dl v[3], mv[3];
+    for (int i = 0; i < 3; i++) v[i] = K(frame_vec_old(qn, m)[i]);
+    cross3(m3, v, mv);
+    dl mdv = dot3(m3, v);
+    dl cfac = sub(K(1.0), mul(rho2, mm));
+    for (int i = 0; i < 3; i++)
+      enew[m][i] = add(add(mul(v[i], cfac), mul(rho1, mv[i])), mul(mul(rho2, m3[i]), mdv));
+  }
+  return BCS_OK;
+}
+
+/* Residuals R[8] of the backward-Euler equations at y = (phi, kappa, lp[3], omega[3]), the
+ * frame being exp(omega x) fstar to first order (omega.v = 0). */
+static int residual(const ctx *X, const double fstar[3][3], const dl y[8], const dl C[9],
+                    dl R[8]) {
+  const bcs_params *p = X->p;
+  const bcs_ipstate *qn = X->qn;
+  dl e[3][3];
+  for (int m = 0; m < 3; m++) {
+    dl f[3] = {K(fstar[m][0]), K(fstar[m][1]), K(fstar[m][2])}, wf[3];
+    cross3(y + 5, f, wf);
+    for (int i = 0; i < 3; i++) e[m][i] = add(f[i], wf[i]);
+  }
+  dl phi = y[0], kap = y[1];
+  const dl *lp = y + 2;
+  dl J = dsq(det3d(C));
+  dl Jp = mul(mul(lp[0], lp[1]), lp[2]);
+  dl r = rate_r(X, J, Jp, phi);
+  double dtot = p->d_phi + X->c * X->rho * p->d_phi_c;
+  R[0] = sub(sub(phi, K(qn->phi)), scl(sub(r, scl(phi, dtot)), X->dt));
+  for (int i = 0; i < 3; i++) {
+    dl le = dvd(dsq(qform(C, e[i])), lp[i]);
+    R[2 + i] = sub(sub(lp[i], K(qn->lp[i])), scl(mul(r, dead_zone(le)), X->dt / p->tau_lp));
+  }
+  dl enew[3][3], ratio;
+  if (frame_map(X, e, lp, r, C, enew, &ratio)) return BCS_ENUM;
+  dl target = scl(dpw(ratio, p->gamma_kappa), 1.0 / 3.0);
+  R[1] = sub(sub(kap, K(qn->kappa)), scl(mul(r, sub(target, kap)), X->dt / p->tau_kappa));
+  dl om[3] = {K(0), K(0), K(0)};
+  for (int m = 0; m < 3; m++) {
+    dl dlt[3], cr[3];
+    for (int i = 0; i < 3; i++) dlt[i] = sub(enew[m][i], e[m][i]);
+    cross3(e[m], dlt, cr);
+    for (int i = 0; i < 3; i++) om[i] = add(om[i], scl(cr[i], 0.5));
+  }
+  for (int i = 0; i < 3; i++) R[5 + i] = om[i];
+  return BCS_OK;
+}
+
+/* ---- inner solve at a given frame: phi, lp, r from the scalar Jp equation ---- */
+
+typedef struct inner {
+  double sig[3]; /* sqrt(e_i.C e_i) */
+  double J, dtot, P0, Pe; /* P = P0 + Pe H */
+} inner;
+
+/* phi_{n+1} and r for production P (positive root of the backward-Euler quadratic) */
+static double phi_of_P(const ctx *X, const inner *I, double P, double *r) {
+  const bcs_params *p = X->p;
+  double a2 = 1.0 + X->dt * I->dtot, Kp = p->K_phi_rho, phin = X->qn->phi;
+  double b = a2 * Kp - phin, cc = phin * Kp + X->dt * P;
+  if (cc < 0.0) cc = 0.0;
+  double disc = sqrt(b * b + 4.0 * a2 * cc);
+  double phi = b >= 0.0 ? 2.0 * cc / (b + disc) : (disc - b) / (2.0 * a2);
+  *r = P / (Kp + phi);
+  return phi;
+}
+
+/* lp_i at rate r: root of x = lp_n + beta g(sig/x), branch fixed by le at lp_n */
+static double lp_of_r(const ctx *X, const inner *I, int i, double r) {
+  double lpn = X->qn->lp[i], beta = X->dt * r / X->p->tau_lp, sig = I->sig[i];
+  double le0 = sig / lpn, t;
+  if (le0 > 1.05) t = 1.05;
+  else if (le0 < 0.95) t = 0.95;
+  else return lpn;
+  if (!(beta > 0.0)) return lpn;
+  double b = lpn - t * beta;
+  double disc = sqrt(b * b + 4.0 * beta * sig);
+  return b >= 0.0 ? 0.5 * (b + disc) : 2.0 * beta * sig / (disc - b);
+}
+
+static double jp_residual(const ctx *X, const inner *I, double Jp, double out[5]) {
+  double H = logistic(X->p->gamma_c * (I->J / Jp - X->p->theta_e));
+  double r, phi = phi_of_P(X, I, I->P0 + I->Pe * H, &r);
+  double pr = 1.0;
+  for (int i = 0; i < 3; i++) {
+    out[2 + i] = lp_of_r(X, I, i, r);
+    pr *= out[2 + i];
+  }
+  out[0] = phi;
+  out[1] = r;
+  return Jp - pr;
+}
+
+/* Solve the (phi, lp) subsystem at frame e; out = (phi, r, lp[3]). */
+static int inner_solve(const ctx *X, const double e[3][3], const double C[9], double out[5]) {
+  const bcs_params *p = X->p;
+  inner I;
+  for (int i = 0; i < 3; i++) {
+    double s = 0.0;
+    for (int k = 0; k < 3; k++)
+      for (int l = 0; l < 3; l++) s += e[i][k] * C[k * 3 + l] * e[i][l];
+    I.sig[i] = sqrt(s);
+  }
+  double detC = C[0] * (C[4] * C[8] - C[5] * C[7]) - C[1] * (C[3] * C[8] - C[5] * C[6]) +
+                C[2] * (C[3] * C[7] - C[4] * C[6]);
+  I.J = sqrt(detC);
+  I.dtot = p->d_phi + X->c * X->rho * p->d_phi_c;
+  I.P0 = (p->p_phi + p->p_phi_c * X->c / (p->K_phi_c + X->c)) * X->rho;
+  I.Pe = p->p_phi_e * X->rho;
+  /* bracket: each lp_i is monotone in r, r is monotone in H in [0, 1] */
+  double r0, r1;
+  phi_of_P(X, &I, I.P0, &r0);
+  phi_of_P(X, &I, I.P0 + I.Pe, &r1);
+  double lo = 1.0, hi = 1.0;
+  for (int i = 0; i < 3; i++) {
+    double x0 = lp_of_r(X, &I, i, r0), x1 = lp_of_r(X, &I, i, r1);
+    lo *= fmin(x0, x1);
+    hi *= fmax(x0, x1);
+  }
+  double tmp[5];
+  double flo = jp_residual(X, &I, lo, tmp), fhi = jp_residual(X, &I, hi, tmp);
+  double Jp = lo;
+  if (flo >= 0.0) Jp = lo;
+  else if (fhi <= 0.0) Jp = hi;
+  else {
+    int side = 0;
+    for (int it = 0; it < 200; it++) {
+      double x = hi - fhi * (hi - lo) / (fhi - flo);
+      if (!(x > lo && x < hi)) x = 0.5 * (lo + hi);
+      double fx = jp_residual(X, &I, x, tmp);
+      Jp = x;
+      if (fx == 0.0 || hi - lo <= 1e-15 * hi) break;
+      if (fx < 0.0) {
+        lo = x;
+        flo = fx;
+        if (side == -1) fhi *= 0.5;
+        side = -1;
+      } else {
+        hi = x;
+        fhi = fx;
+        if (side == 1) flo *= 0.5;
+        side = 1;
+      }
+      if (fabs(fx) <= 1e-16 * x) break;
+    }
+  }
+  jp_residual(X, &I, Jp, out);
+  return BCS_OK;
+}
+
+/* minimal rotation taking a0_n to a (|a| = 1, a.a0_n > -1) applied to the old frame */
+static void frame_from_a(const bcs_ipstate *qn, const double a[3], double e[3][3]) {
+  const double *an = qn->a0;
+  double m[3] = {an[1] * a[2] - an[2] * a[1], an[2] * a[0] - an[0] * a[2],
+                 an[0] * a[1] - an[1] * a[0]};
+  double c = an[0] * a[0] + an[1] * a[1] + an[2] * a[2];
+  for (int k = 0; k < 3; k++) {
+    const double *v = frame_vec_old(qn, k);
+    double mv[3] = {m[1] * v[2] - m[2] * v[1], m[2] * v[0] - m[0] * v[2],
+                    m[0] * v[1] - m[1] * v[0]};
+    double md = m[0] * v[0] + m[1] * v[1] + m[2] * v[2];
+    for (int i = 0; i < 3; i++) e[k][i] = v[i] * c + mv[i] + m[i] * md / (1.0 + c);
+  }
+  if (c > 1.0 - 1e-300 && m[0] == 0.0 && m[1] == 0.0 && m[2] == 0.0)
+    for (int k = 0; k < 3; k++) memcpy(e[k], frame_vec_old(qn, k), 3 * sizeof(double));
+}
+
+/* Gaussian elimination with partial pivoting: A (n x n) x = B (n x m), B overwritten. */
+static int solve_small(int n, int m, double *A, double *B) {
+  for (int k = 0; k < n; k++) {
+    int piv = k;
+    for (int i = k + 1; i < n; i++)
+      if (fabs(A[i * n + k]) > fabs(A[piv * n + k])) piv = i;
+    if (!(fabs(A[piv * n + k]) > 1e-300)) return BCS_ENUM;
+    if (piv != k) {
+      for (int j = 0; j < n; j++) {
+        double t = A[k * n + j]; A[k * n + j] = A[piv * n + j]; A[piv * n + j] = t;
+      }
+      for (int j = 0; j < m; j++) {
+        double t = B[k * m + j]; B[k * m + j] = B[piv * m + j]; B[piv * m + j] = t;
+      }
+    }
+    for (int i = k + 1; i < n; i++) {
+      double f = A[i * n + k] / A[k * n + k];
+      if (f == 0.0) continue;
+      for (int j = k; j < n; j++) A[i * n + j] -= f * A[k * n + j];
+      for (int j = 0; j < m; j++) B[i * m + j] -= f * B[k * m + j];
+    }
+  }
+  for (int k = n - 1; k >= 0; k--)
+    for (int j = 0; j < m; j++) {
+      double s = B[k * m + j];
+      for (int i = k + 1; i < n; i++) s -= A[k * n + i] * B[i * m + j];
+      B[k * m + j] = s / A[k * n + k];
+    }
+  return BCS_OK;
+}
+
+int bcs_local_update(const bcs_params *p, double dt, double rho, double c, const double C[9],
+                     const bcs_ipstate *qold, bcs_ipstate *qnew, double *dq_dC, bcs_err *e) {
+  ctx X = {p, dt, rho > 0.0 ? rho : 0.0, c > 0.0 ? c : 0.0, qold};
+  double detC = C[0] * (C[4] * C[8] - C[5] * C[7]) - C[1] * (C[3] * C[8] - C[5] * C[6]) +
+                C[2] * (C[3] * C[7] - C[4] * C[6]);
+  if (!(detC > 0.0) || !isfinite(detC))
+    return bcs_fail(e, BCS_ENUM,
+                    "local update: det C = %g <= 0 (inverted element); cut the time step", detC);
+  if (!(dt >= 0.0))
+    return bcs_fail(e, BCS_ENUM, "local update: negative time step %g", dt);
+  /* fixed point on a0 with relaxation */
+  double a[3] = {qold->a0[0], qold->a0[1], qold->a0[2]};
+  double fr[3][3], out[5] = {0}, alpha = 1.0, last = INFINITY;
+  int conv = 0, it;
+  dl lpd[3], Cd[9], enew[3][3], ratio = {0, 0};
+  for (int i = 0; i < 9; i++) Cd[i] = K(C[i]);
+  for (it = 0; it < 300; it++) {
+    frame_from_a(qold, a, fr);
+    inner_solve(&X, (const double(*)[3])fr, C, out);
+    dl ed[3][3];
+    for (int m = 0; m < 3; m++)
+      for (int i = 0; i < 3; i++) ed[m][i] = K(fr[m][i]);
+    for (int i = 0; i < 3; i++) lpd[i] = K(out[2 + i]);
+    if (frame_map(&X, ed, lpd, K(out[1]), Cd, enew, &ratio))
+      return bcs_fail(e, BCS_ENUM, "local update: eigen-decomposition of Ce failed (non-finite)");
+    double an[3] = {enew[0][0].v, enew[0][1].v, enew[0][2].v};
+    double diff = fabs(an[0] - a[0]) + fabs(an[1] - a[1]) + fabs(an[2] - a[2]);
+    if (diff <= 1e-15) {
+      conv = 1;
+      break;
+    }
+    if (diff > 0.7 * last && alpha > 1.0 / 64) alpha *= 0.5;
+    last = diff;
+    double nn = 0.0;
+    for (int i = 0; i < 3; i++) {
+      a[i] += alpha * (an[i] - a[i]);
+      nn += a[i] * a[i];
+    }
+    nn = sqrt(nn);
+    for (int i = 0; i < 3; i++) a[i] /= nn;
+  }
+  if (!conv)
+    return bcs_fail(e, BCS_ENUM,
+                    "local update: fibre-frame fixed point did not converge in %d iterations "
+                    "(dt = %g h, phi_dot_plus = %g /h, last change %g); cut the time step",
+                    it, dt, out[1], last);
+  /* final state on the converged frame (enew from the last map: equals fr to 1e-15) */
+  double ff[3][3];
+  for (int m = 0; m < 3; m++) {
+    double n = 0.0;
+    for (int i = 0; i < 3; i++) n += enew[m][i].v * enew[m][i].v;
+    n = sqrt(n);
+    for (int i = 0; i < 3; i++) ff[m][i] = enew[m][i].v / n;
+  }
+  inner_solve(&X, (const double(*)[3])ff, C, out);
+  bcs_ipstate q = *qold;
+  q.phi = out[0];
+  q.lp[0] = out[2];
+  q.lp[1] = out[3];
+  q.lp[2] = out[4];
+  {
+    double rk = dt * out[1] / p->tau_kappa;
+    double target = pow(ratio.v, p->gamma_kappa) / 3.0;
+    /* ratio from the frame before the last inner solve: refresh it on ff */
+    dl ed[3][3], en2[3][3], rt;
+    for (int m = 0; m < 3; m++)
+      for (int i = 0; i < 3; i++) ed[m][i] = K(ff[m][i]);
+    for (int i = 0; i < 3; i++) lpd[i] = K(out[2 + i]);
+    if (frame_map(&X, ed, lpd, K(out[1]), Cd, en2, &rt))
+      return bcs_fail(e, BCS_ENUM, "local update: eigen-decomposition of Ce failed (non-finite)");
+    target = pow(rt.v, p->gamma_kappa) / 3.0;
+    q.kappa = (qold->kappa + rk * target) / (1.0 + rk);
+  }
+  memcpy(q.a0, ff[0], sizeof q.a0);
+  memcpy(q.s0, ff[1], sizeof q.s0);
+  memcpy(q.n0, ff[2], sizeof q.n0);
+  /* residual check of every equation */
+  dl y[8] = {K(q.phi), K(q.kappa), K(q.lp[0]), K(q.lp[1]), K(q.lp[2]), K(0), K(0), K(0)};
+  dl R[8];
+  if (residual(&X, (const double(*)[3])ff, y, Cd, R))
+    return bcs_fail(e, BCS_ENUM, "local update: residual evaluation failed");
+  double scale[8] = {fmax(q.phi, 1e-3), 1.0, q.lp[0], q.lp[1], q.lp[2], 1, 1, 1};
+  for (int i = 0; i < 8; i++)
+    if (!(fabs(R[i].v) <= 1e-11 * scale[i]))
+      return bcs_fail(e, BCS_ENUM,
+                      "local update: residual %d = %g after convergence (dt = %g h); cut the "
+                      "time step",
+                      i, R[i].v, dt);
+  if (!(q.phi >= 0.0) || !isfinite(q.lp[0] * q.lp[1] * q.lp[2]) || !(q.lp[0] > 0) ||
+      !(q.lp[1] > 0) || !(q.lp[2] > 0))
+    return bcs_fail(e, BCS_ENUM, "local update: non-physical state (phi %g, lp %g %g %g)", q.phi,
+                    q.lp[0], q.lp[1], q.lp[2]);
+  if (dq_dC) {
+    double Ry[64], RC[8 * 9];
+    for (int j = 0; j < 8; j++) {
+      dl yy[8];
+      for (int i = 0; i < 8; i++) yy[i] = (dl){y[i].v, i == j ? 1.0 : 0.0};
+      residual(&X, (const double(*)[3])ff, yy, Cd, R);
+      for (int i = 0; i < 8; i++) Ry[i * 8 + j] = R[i].d;
+    }
+    for (int k = 0; k < 3; k++)
+      for (int l = 0; l < 3; l++) {
+        int kl = k * 3 + l;
+        if (l < k) {
+          for (int i = 0; i < 8; i++) RC[i * 9 + kl] = RC[i * 9 + l * 3 + k];
+          continue;
+        }
+        dl Cp[9];
+        for (int i = 0; i < 9; i++) Cp[i] = K(C[i]);
+        Cp[kl].d = 1.0;
+        Cp[l * 3 + k].d = 1.0;
+        double h = (k == l) ? 1.0 : 0.5; /* symmetrised: dq = D : dC, D_kl = D_lk */
+        residual(&X, (const double(*)[3])ff, y, Cp, R);
+        for (int i = 0; i < 8; i++) RC[i * 9 + kl] = -h * R[i].d;
+      }
+    if (solve_small(8, 9, Ry, RC))
+      return bcs_fail(e, BCS_ENUM, "local update: singular local Jacobian (dt = %g h)", dt);
+    memcpy(dq_dC, RC, 72 * sizeof(double));
+    for (int i = 72; i < 81; i++) dq_dC[i] = 0.0;
+  }
+  *qnew = q;
+  return BCS_OK;
+}
