@@ -24,8 +24,15 @@ typedef struct bcs_newton_opts {
   double rtol;       /* residual norm relative to the first, default 1e-8 */
   double atol;       /* absolute residual (N), default 1e-10 */
   double utol;       /* max |du| (mm), default 1e-8 */
-  int line_search;   /* 1 = backtracking on the energy/residual */
-  int verbose;
+  int line_search;   /* 1 = backtracking on the residual norm (default 1) */
+  int verbose;       /* 1 = one line per iteration on stderr; 0 = silent */
+  /* Modified Newton (factor reuse), default off.  When on, the last factorisation is kept
+   * (also across calls of bcs_mech_solve, e.g. from one time step to the next) and the tangent
+   * is refactored only when an iteration reduces the residual by less than reuse_ratio
+   * (res_new > reuse_ratio * res_old), when the line search has to cut a step taken with an
+   * old factor, or when Dirichlet values change. */
+  int reuse_factor;
+  double reuse_ratio; /* default 0.25 */
 } bcs_newton_opts;
 
 typedef struct bcs_newton_stats {
@@ -35,6 +42,9 @@ typedef struct bcs_newton_stats {
   double t_assemble, t_factor, t_solve; /* seconds, summed */
   int factorizations;
   int64_t ndof, nnz;
+  int line_search_cuts;      /* step halvings */
+  double du_max;             /* max |du| of the last step (mm) */
+  int lu_fallback;           /* 1 if a tangent was not SPD and UMFPACK was used */
 } bcs_newton_stats;
 
 void bcs_newton_opts_default(bcs_newton_opts *o);
@@ -66,5 +76,45 @@ int bcs_mech_qp_C(const bcs_mech *M, const double *u, double *C, bcs_err *e);
 
 /* Deformed volume (integral of det F) of the elements of a region (0 = all). */
 double bcs_mech_volume(const bcs_mech *M, const double *u, int region);
+
+/* ---- additions (mech engineer) ---------------------------------------------------------
+ * Quadrature: every element uses the degree-2, 4-point rule bcs_quad_tet(2) (tet4 and
+ * tet10), so integration-point arrays are [elem*4 + g] for every consumer.  For tet10 this
+ * integrates the (quadratic) mass-like terms exactly and the stiffness of straight elements
+ * at fixed material exactly; it is the rule the transport and healing code share.
+ * The mesh passed to bcs_mech_create must stay alive (and unchanged) while M exists. */
+
+/* Reference volume of the elements of a region (0 = all): sum of quadrature weights*detJ. */
+double bcs_mech_ref_volume(const bcs_mech *M, int region);
+
+/* Internal force f = int B^T S (all 3*nnodes DOFs, Dirichlet ones included: there it is the
+ * reaction) and, if with_K, the raw tangent df/du (no Dirichlet rows removed) into the
+ * matrix returned by bcs_mech_matrix.  BCS_ENUM if det F <= 0 somewhere. */
+int bcs_mech_assemble(bcs_mech *M, const bcs_ipstate *q, const double *rho, const double *c,
+                      const double *u, double *f, int with_K, bcs_err *e);
+/* The assembled matrix: n = 3*nnodes, compressed columns with both triangles stored. */
+void bcs_mech_matrix(const bcs_mech *M, int *n, const int **Ap, const int **Ai,
+                     const double **Ax);
+
+/* Energy int W dV (bcs_energy) at u (for checks). */
+int bcs_mech_energy(const bcs_mech *M, const bcs_ipstate *q, const double *rho,
+                    const double *c, const double *u, double *E, bcs_err *e);
+
+/* Second Piola-Kirchhoff stress S (9 per point) at every integration point. */
+int bcs_mech_qp_S(const bcs_mech *M, const bcs_ipstate *q, const double *rho, const double *c,
+                  const double *u, double *S, bcs_err *e);
+
+/* Optional replacement of the pointwise law (tests; NULL restores bcs_stress).  Must fill S
+ * and, when dSdC != NULL, dSdC with the bcs_stress conventions. */
+typedef int (*bcs_mech_stress_fn)(void *ctx, const bcs_params *p, const bcs_ipstate *q,
+                                  double rho, double c, const double C[9], double S[9],
+                                  double dSdC[81]);
+void bcs_mech_set_stress(bcs_mech *M, bcs_mech_stress_fn fn, void *ctx);
+
+/* Drop the kept factorisation (modified Newton). */
+void bcs_mech_forget_factor(bcs_mech *M);
+
+/* Number of element colours of the lock-free assembly. */
+int bcs_mech_ncolors(const bcs_mech *M);
 
 #endif

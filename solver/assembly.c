@@ -1,0 +1,266 @@
+/* assembly.c - sparsity pattern (once per mesh), element colouring and the threaded,
+ * lock-free, thread-count-independent element loop.  See bcs_assembly.h. */
+#include "bcs_assembly.h"
+
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+
+void bcs_pattern_free(bcs_pattern *P) {
+  if (!P) return;
+  free(P->Ap);
+  free(P->Ai);
+  free(P->nstart);
+  free(P->deg);
+  free(P->emap);
+  free(P->cptr);
+  free(P->celem);
+  memset(P, 0, sizeof *P);
+}
+
+static int cmp_i64(const void *a, const void *b) {
+  int64_t x = *(const int64_t *)a, y = *(const int64_t *)b;
+  return (x > y) - (x < y);
+}
+
+/* Greedy colouring with up to 64*NW colours, conflicts through shared corner nodes (an edge
+ * node is shared only if its two corners are). */
+#define NW 8
+static int colour_elements(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
+  int64_t nn = m->nnodes, ne = m->nelem;
+  uint64_t *mask = calloc((size_t)(nn * NW + 1), sizeof(uint64_t));
+  int *col = malloc(sizeof(int) * (size_t)(ne + 1));
+  if (!mask || !col) {
+    free(mask);
+    free(col);
+    return bcs_fail(e, BCS_ENOMEM, "assembly: out of memory colouring %lld elements", (long long)ne);
+  }
+  int ncol = 0;
+  for (int64_t k = 0; k < ne; k++) {
+    uint64_t used[NW] = {0};
+    const int64_t *c = m->cells + k * m->npe;
+    for (int a = 0; a < 4; a++)
+      for (int w = 0; w < NW; w++) used[w] |= mask[c[a] * NW + w];
+    int cc = -1;
+    for (int w = 0; w < NW && cc < 0; w++)
+      if (~used[w]) cc = w * 64 + __builtin_ctzll(~used[w]);
+    if (cc < 0) {
+      free(mask);
+      free(col);
+      return bcs_fail(e, BCS_EMESH, "assembly: element %lld needs more than %d colours (a node "
+                      "shared by too many elements?)", (long long)k, 64 * NW);
+    }
+    col[k] = cc;
+    if (cc + 1 > ncol) ncol = cc + 1;
+    for (int a = 0; a < 4; a++) mask[c[a] * NW + cc / 64] |= (uint64_t)1 << (cc % 64);
+  }
+  free(mask);
+  P->ncolor = ncol;
+  P->cptr = calloc((size_t)ncol + 1, sizeof(int64_t));
+  P->celem = malloc(sizeof(int64_t) * (size_t)(ne + 1));
+  if (!P->cptr || !P->celem) {
+    free(col);
+    return bcs_fail(e, BCS_ENOMEM, "assembly: out of memory for the colour lists");
+  }
+  for (int64_t k = 0; k < ne; k++) P->cptr[col[k] + 1]++;
+  for (int c = 0; c < ncol; c++) P->cptr[c + 1] += P->cptr[c];
+  int64_t *fill = malloc(sizeof(int64_t) * (size_t)(ncol + 1));
+  if (!fill) {
+    free(col);
+    return bcs_fail(e, BCS_ENOMEM, "assembly: out of memory for the colour lists");
+  }
+  memcpy(fill, P->cptr, sizeof(int64_t) * (size_t)ncol);
+  for (int64_t k = 0; k < ne; k++) P->celem[fill[col[k]]++] = k;
+  free(fill);
+  free(col);
+  return BCS_OK;
+}
+
+int bcs_pattern_build(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
+  memset(P, 0, sizeof *P);
+  int64_t nn = m->nnodes, ne = m->nelem;
+  int npe = m->npe;
+  P->nnodes = nn;
+  P->nelem = ne;
+  P->npe = npe;
+  if (3 * nn > 2147483600LL)
+    return bcs_fail(e, BCS_EINPUT, "assembly: %lld nodes exceed the 32-bit DOF index range",
+                    (long long)nn);
+  P->n = (int)(3 * nn);
+  /* node -> elements */
+  int64_t *n2e_ptr = calloc((size_t)(nn + 1), sizeof(int64_t));
+  int64_t *n2e = malloc(sizeof(int64_t) * (size_t)(ne * npe + 1));
+  if (!n2e_ptr || !n2e) {
+    free(n2e_ptr);
+    free(n2e);
+    return bcs_fail(e, BCS_ENOMEM, "assembly: out of memory (node-element map)");
+  }
+  for (int64_t i = 0; i < ne * npe; i++) n2e_ptr[m->cells[i] + 1]++;
+  for (int64_t a = 0; a < nn; a++) n2e_ptr[a + 1] += n2e_ptr[a];
+  {
+    int64_t *fill = malloc(sizeof(int64_t) * (size_t)(nn + 1));
+    if (!fill) {
+      free(n2e_ptr);
+      free(n2e);
+      return bcs_fail(e, BCS_ENOMEM, "assembly: out of memory (node-element map)");
+    }
+    memcpy(fill, n2e_ptr, sizeof(int64_t) * (size_t)nn);
+    for (int64_t k = 0; k < ne; k++)
+      for (int a = 0; a < npe; a++) n2e[fill[m->cells[k * npe + a]]++] = k;
+    free(fill);
+  }
+  /* neighbour lists: two passes (count, then fill) with a scratch buffer per node */
+  P->nstart = calloc((size_t)(nn + 1), sizeof(int64_t));
+  P->deg = calloc((size_t)(nn + 1), sizeof(int));
+  int64_t maxbuf = 0;
+  for (int64_t a = 0; a < nn; a++) {
+    int64_t c = (n2e_ptr[a + 1] - n2e_ptr[a]) * npe;
+    if (c > maxbuf) maxbuf = c;
+  }
+  int64_t *buf = malloc(sizeof(int64_t) * (size_t)(maxbuf + 1));
+  int64_t *nbr = NULL;
+  int rc = BCS_OK;
+  if (!P->nstart || !P->deg || !buf) {
+    rc = bcs_fail(e, BCS_ENOMEM, "assembly: out of memory (neighbour lists)");
+    goto done;
+  }
+  for (int pass = 0; pass < 2; pass++) {
+    for (int64_t a = 0; a < nn; a++) {
+      int64_t cnt = 0;
+      for (int64_t q = n2e_ptr[a]; q < n2e_ptr[a + 1]; q++)
+        for (int b = 0; b < npe; b++) buf[cnt++] = m->cells[n2e[q] * npe + b];
+      qsort(buf, (size_t)cnt, sizeof(int64_t), cmp_i64);
+      int64_t u = 0;
+      for (int64_t i = 0; i < cnt; i++)
+        if (u == 0 || buf[i] != buf[u - 1]) buf[u++] = buf[i];
+      if (pass == 0) {
+        P->deg[a] = (int)u;
+      } else {
+        memcpy(nbr + P->nstart[a], buf, sizeof(int64_t) * (size_t)u);
+      }
+    }
+    if (pass == 0) {
+      for (int64_t a = 0; a < nn; a++) P->nstart[a + 1] = P->nstart[a] + P->deg[a];
+      P->nnz = 9 * P->nstart[nn];
+      if (P->nnz > 2147483600LL) {
+        rc = bcs_fail(e, BCS_EINPUT, "assembly: %lld nonzeros exceed the 32-bit index range of "
+                      "the solver; use a coarser mesh", (long long)P->nnz);
+        goto done;
+      }
+      nbr = malloc(sizeof(int64_t) * (size_t)(P->nstart[nn] + 1));
+      if (!nbr) {
+        rc = bcs_fail(e, BCS_ENOMEM, "assembly: out of memory (neighbour lists)");
+        goto done;
+      }
+    }
+  }
+  /* CSC arrays */
+  P->Ap = malloc(sizeof(int) * (size_t)(P->n + 1));
+  P->Ai = malloc(sizeof(int) * (size_t)(P->nnz + 1));
+  P->emap = malloc(sizeof(int) * (size_t)(ne * npe * npe + 1));
+  if (!P->Ap || !P->Ai || !P->emap) {
+    rc = bcs_fail(e, BCS_ENOMEM, "assembly: out of memory for a pattern of %lld nonzeros",
+                  (long long)P->nnz);
+    goto done;
+  }
+  for (int64_t b = 0; b < nn; b++) {
+    int d = P->deg[b];
+    for (int j = 0; j < 3; j++) {
+      int64_t start = 9 * P->nstart[b] + 3 * (int64_t)j * d;
+      P->Ap[3 * b + j] = (int)start;
+      for (int q = 0; q < d; q++)
+        for (int i = 0; i < 3; i++) P->Ai[start + 3 * q + i] = (int)(3 * nbr[P->nstart[b] + q] + i);
+    }
+  }
+  P->Ap[P->n] = (int)P->nnz;
+  for (int64_t k = 0; k < ne; k++) {
+    const int64_t *c = m->cells + k * npe;
+    for (int a = 0; a < npe; a++)
+      for (int b = 0; b < npe; b++) {
+        const int64_t *lst = nbr + P->nstart[c[b]];
+        int lo = 0, hi = P->deg[c[b]] - 1;
+        while (lo < hi) { /* binary search of node c[a] in nbr(c[b]) */
+          int mid = (lo + hi) / 2;
+          if (lst[mid] < c[a]) lo = mid + 1;
+          else hi = mid;
+        }
+        P->emap[(k * npe + a) * npe + b] = (int)(9 * P->nstart[c[b]] + 3 * lo);
+      }
+  }
+  rc = colour_elements(P, m, e);
+done:
+  free(buf);
+  free(nbr);
+  free(n2e);
+  free(n2e_ptr);
+  if (rc) bcs_pattern_free(P);
+  return rc;
+}
+
+/* ---------------------------------------------------------------- threaded loop */
+
+/* One colour is one parallel region: its elements share no node, so the threads write
+ * disjoint entries.  Threads are created per colour and joined (a few tens of microseconds per
+ * colour, negligible against the element work); if a thread cannot be created the caller runs
+ * its share, so the result never depends on how many threads actually ran. */
+typedef struct run_arg {
+  const bcs_pattern *P;
+  bcs_elem_fn fn;
+  void *ctx;
+  int64_t i0, i1;
+  int tid;
+  int64_t bad;
+  int status;
+} run_arg;
+
+static void *run_share(void *arg) {
+  run_arg *A = arg;
+  for (int64_t i = A->i0; i < A->i1; i++) {
+    int64_t k = A->P->celem[i];
+    int s = A->fn(A->ctx, k, A->tid);
+    if (s && (A->bad < 0 || k < A->bad)) {
+      A->bad = k;
+      A->status = s;
+    }
+  }
+  return NULL;
+}
+
+int bcs_assembly_run(const bcs_pattern *P, int nthreads, bcs_elem_fn fn, void *ctx,
+                     int64_t *bad, bcs_err *e) {
+  (void)e;
+  if (nthreads < 1) nthreads = 1;
+  if (nthreads > 64) nthreads = 64;
+  run_arg A[64];
+  pthread_t th[64];
+  int64_t kb = -1;
+  int st = 0;
+  for (int c = 0; c < P->ncolor; c++) {
+    int64_t c0 = P->cptr[c], len = P->cptr[c + 1] - c0;
+    int nt = len < 64 ? 1 : nthreads; /* tiny colours: not worth a thread */
+    int created[64] = {0};
+    for (int t = 0; t < nt; t++) {
+      A[t].P = P;
+      A[t].fn = fn;
+      A[t].ctx = ctx;
+      A[t].i0 = c0 + len * t / nt;
+      A[t].i1 = c0 + len * (t + 1) / nt;
+      A[t].tid = t;
+      A[t].bad = -1;
+      A[t].status = 0;
+    }
+    for (int t = 1; t < nt; t++) created[t] = pthread_create(&th[t], NULL, run_share, &A[t]) == 0;
+    run_share(&A[0]);
+    for (int t = 1; t < nt; t++) {
+      if (created[t]) pthread_join(th[t], NULL);
+      else run_share(&A[t]);
+    }
+    for (int t = 0; t < nt; t++)
+      if (A[t].bad >= 0 && (kb < 0 || A[t].bad < kb)) {
+        kb = A[t].bad;
+        st = A[t].status;
+      }
+  }
+  if (bad) *bad = kb;
+  return st;
+}

@@ -1,0 +1,705 @@
+/* mech.c - total-Lagrangian tet4/tet10 elements, Dirichlet handling and Newton-Raphson for
+ * Div(F S) = 0 (bcs_mech.h).  Physics only through bcs_stress (or a test replacement).
+ *
+ * Element: R_ai = sum_g w_g P_iJ dN_a/dX_J with P = F S;
+ *          K_ai,bk = sum_g w_g dN_a/dX_J A_iJkL dN_b/dX_L,
+ *          A_iJkL = delta_ik S_LJ + 2 F_iI dS_IJ/dC_KL F_kK   (geometric + material).
+ * Dirichlet DOFs: their rows and columns are removed from the Newton system (diagonal set to
+ * the mean free diagonal, right-hand side 0), which keeps the matrix symmetric; a change of the
+ * prescribed values is applied as a lifting (-K_fd * dg on the right-hand side) so the first
+ * iteration spreads it over the interior instead of distorting the boundary elements.
+ */
+#include "bcs_mech.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "bcs_assembly.h"
+#include "bcs_fem.h"
+#include "bcs_fs.h"
+#include "bcs_linsolve.h"
+
+#define NQP 4
+
+struct bcs_mech {
+  const bcs_mesh *m;
+  bcs_params par[3];
+  int nthreads;
+  int npe, nqp;
+  int64_t ne, nn;
+  int ndof;
+  double N[NQP][10];
+  double *dNdX;  /* [ne*nqp*npe*3] */
+  double *w;     /* [ne*nqp] weight * detJ */
+  double *qpX;   /* [ne*nqp*3] */
+  bcs_pattern P;
+  double *Ax;    /* [nnz] raw assembled tangent */
+  double *Kd;    /* [nnz] tangent with Dirichlet rows/columns removed (factored copy) */
+  unsigned char *fixed; /* [ndof] */
+  double *fixval;       /* [ndof] */
+  int nfixed;
+  bcs_linsolve *ls;
+  int have_factor;
+  bcs_mech_stress_fn sfn;
+  void *sctx;
+};
+
+static int default_stress(void *ctx, const bcs_params *p, const bcs_ipstate *q, double rho,
+                          double c, const double C[9], double S[9], double dSdC[81]) {
+  (void)ctx;
+  return bcs_stress(p, q, rho, c, C, S, dSdC, NULL, NULL);
+}
+
+static const char *region_name(int r) {
+  return r == BCS_REGION_BREAST ? "breast" : r == BCS_REGION_CAVITY ? "cavity"
+         : r == BCS_REGION_CHEST ? "chest wall" : "unknown";
+}
+
+void bcs_newton_opts_default(bcs_newton_opts *o) {
+  memset(o, 0, sizeof *o);
+  o->max_iter = 25;
+  o->rtol = 1e-8;
+  o->atol = 1e-10;
+  o->utol = 1e-8;
+  o->line_search = 1;
+  o->verbose = 0;
+  o->reuse_factor = 0;
+  o->reuse_ratio = 0.25;
+}
+
+void bcs_mech_destroy(bcs_mech *M) {
+  if (!M) return;
+  free(M->dNdX);
+  free(M->w);
+  free(M->qpX);
+  bcs_pattern_free(&M->P);
+  free(M->Ax);
+  free(M->Kd);
+  free(M->fixed);
+  free(M->fixval);
+  bcs_linsolve_destroy(M->ls);
+  free(M);
+}
+
+int bcs_mech_create(bcs_mech **out, const bcs_mesh *m, const bcs_params params[3], int nthreads,
+                    bcs_err *e) {
+  *out = NULL;
+  if (!m || (m->npe != 4 && m->npe != 10) || m->nelem <= 0 || m->nnodes <= 0)
+    return bcs_fail(e, BCS_EINPUT, "mech: mesh must be tet4 or tet10 with elements (npe %d)",
+                    m ? m->npe : -1);
+  bcs_mech *M = calloc(1, sizeof *M);
+  if (!M) return bcs_fail(e, BCS_ENOMEM, "mech: out of memory");
+  M->m = m;
+  for (int r = 0; r < 3; r++) M->par[r] = params[r];
+  if (nthreads <= 0) {
+    long nc = sysconf(_SC_NPROCESSORS_ONLN);
+    nthreads = nc > 0 ? (int)nc : 1;
+  }
+  M->nthreads = nthreads > 64 ? 64 : nthreads;
+  M->npe = m->npe;
+  M->nqp = NQP;
+  M->ne = m->nelem;
+  M->nn = m->nnodes;
+  M->sfn = default_stress;
+  bcs_quad Q;
+  if (bcs_quad_tet(2, &Q) != 0 || Q.n != NQP) {
+    bcs_mech_destroy(M);
+    return bcs_fail(e, BCS_ESTATE, "mech: bcs_quad_tet(2) did not give the 4-point rule");
+  }
+  int npe = M->npe;
+  double dNr[NQP][10][3];
+  for (int g = 0; g < NQP; g++) bcs_shape_tet(npe, Q.xi[g], M->N[g], dNr[g]);
+  M->dNdX = malloc(sizeof(double) * (size_t)(M->ne * NQP * npe * 3));
+  M->w = malloc(sizeof(double) * (size_t)(M->ne * NQP));
+  M->qpX = malloc(sizeof(double) * (size_t)(M->ne * NQP * 3));
+  if (!M->dNdX || !M->w || !M->qpX) {
+    bcs_mech_destroy(M);
+    return bcs_fail(e, BCS_ENOMEM, "mech: out of memory for %lld elements", (long long)m->nelem);
+  }
+  for (int64_t k = 0; k < M->ne; k++) {
+    double X[10][3];
+    for (int a = 0; a < npe; a++)
+      for (int i = 0; i < 3; i++) X[a][i] = m->x[3 * m->cells[k * npe + a] + i];
+    for (int g = 0; g < NQP; g++) {
+      double *d = M->dNdX + ((k * NQP + g) * npe) * 3;
+      double det = bcs_grad_tet(npe, (const double(*)[3])X, (const double(*)[3])dNr[g],
+                                (double(*)[3])d);
+      if (!(det > 0)) {
+        int r = m->region[k];
+        bcs_mech_destroy(M);
+        return bcs_fail(e, BCS_EMESH, "mech: element %lld (region %d, %s) has a non-positive "
+                        "reference Jacobian %g at point %d: inverted or degenerate element",
+                        (long long)k, r, region_name(r), det, g);
+      }
+      M->w[k * NQP + g] = Q.w[g] * det;
+      for (int i = 0; i < 3; i++) {
+        double s = 0;
+        for (int a = 0; a < npe; a++) s += M->N[g][a] * X[a][i];
+        M->qpX[(k * NQP + g) * 3 + i] = s;
+      }
+    }
+    int r = m->region[k];
+    if (r < 1 || r > 3) {
+      bcs_mech_destroy(M);
+      return bcs_fail(e, BCS_EMESH, "mech: element %lld has region %d (expected 1..3)",
+                      (long long)k, r);
+    }
+  }
+  int rc = bcs_pattern_build(&M->P, m, e);
+  if (rc) {
+    bcs_mech_destroy(M);
+    return rc;
+  }
+  M->ndof = M->P.n;
+  M->Ax = calloc((size_t)M->P.nnz + 1, sizeof(double));
+  M->Kd = calloc((size_t)M->P.nnz + 1, sizeof(double));
+  M->fixed = calloc((size_t)M->ndof, 1);
+  M->fixval = calloc((size_t)M->ndof, sizeof(double));
+  if (!M->Ax || !M->Kd || !M->fixed || !M->fixval) {
+    bcs_mech_destroy(M);
+    return bcs_fail(e, BCS_ENOMEM, "mech: out of memory for %lld nonzeros", (long long)M->P.nnz);
+  }
+  /* default Dirichlet set: clamp triangles */
+  for (int64_t t = 0; t < m->ntri; t++)
+    if (m->tri_tag[t] == BCS_FACE_CLAMP)
+      for (int a = 0; a < m->tri_npe; a++)
+        for (int i = 0; i < 3; i++) M->fixed[3 * m->tris[t * m->tri_npe + a] + i] = 1;
+  M->nfixed = 0;
+  for (int i = 0; i < M->ndof; i++) M->nfixed += M->fixed[i];
+  rc = bcs_linsolve_create(&M->ls, M->ndof, M->P.Ap, M->P.Ai, e);
+  if (rc) {
+    bcs_mech_destroy(M);
+    return rc;
+  }
+  *out = M;
+  return BCS_OK;
+}
+
+int bcs_mech_nqp(const bcs_mech *M) { return M->nqp; }
+const double *bcs_mech_qp_X(const bcs_mech *M) { return M->qpX; }
+const double *bcs_mech_qp_w(const bcs_mech *M) { return M->w; }
+int bcs_mech_ncolors(const bcs_mech *M) { return M->P.ncolor; }
+
+void bcs_mech_set_stress(bcs_mech *M, bcs_mech_stress_fn fn, void *ctx) {
+  M->sfn = fn ? fn : default_stress;
+  M->sctx = fn ? ctx : NULL;
+  M->have_factor = 0;
+}
+
+void bcs_mech_forget_factor(bcs_mech *M) { M->have_factor = 0; }
+
+int bcs_mech_set_dirichlet(bcs_mech *M, const unsigned char *fixed, const double *values,
+                           bcs_err *e) {
+  (void)e;
+  int changed = 0;
+  M->nfixed = 0;
+  for (int i = 0; i < M->ndof; i++) {
+    unsigned char f = fixed[i] ? 1 : 0;
+    if (f != M->fixed[i]) changed = 1;
+    M->fixed[i] = f;
+    M->fixval[i] = f ? (values ? values[i] : 0.0) : 0.0;
+    M->nfixed += f;
+  }
+  if (changed) M->have_factor = 0; /* the reduced matrix changed */
+  return BCS_OK;
+}
+
+void bcs_mech_matrix(const bcs_mech *M, int *n, const int **Ap, const int **Ai,
+                     const double **Ax) {
+  if (n) *n = M->ndof;
+  if (Ap) *Ap = M->P.Ap;
+  if (Ai) *Ai = M->P.Ai;
+  if (Ax) *Ax = M->Ax;
+}
+
+/* ---------------------------------------------------------------- point kinematics */
+
+static double det3(const double F[9]) {
+  return F[0] * (F[4] * F[8] - F[5] * F[7]) - F[1] * (F[3] * F[8] - F[5] * F[6]) +
+         F[2] * (F[3] * F[7] - F[4] * F[6]);
+}
+
+/* F = I + sum_a u_a (x) dN_a at point (k, g). */
+static void point_F(const bcs_mech *M, int64_t k, int g, const double (*ue)[3], double F[9]) {
+  const double *d = M->dNdX + ((k * NQP + g) * M->npe) * 3;
+  for (int i = 0; i < 9; i++) F[i] = (i % 4 == 0) ? 1.0 : 0.0;
+  for (int a = 0; a < M->npe; a++)
+    for (int i = 0; i < 3; i++)
+      for (int J = 0; J < 3; J++) F[3 * i + J] += ue[a][i] * d[3 * a + J];
+}
+
+static void FtF(const double F[9], double C[9]) {
+  for (int I = 0; I < 3; I++)
+    for (int J = 0; J < 3; J++) {
+      double s = 0;
+      for (int k = 0; k < 3; k++) s += F[3 * k + I] * F[3 * k + J];
+      C[3 * I + J] = s;
+    }
+}
+
+static void gather(const bcs_mech *M, int64_t k, const double *u, double (*ue)[3]) {
+  const int64_t *c = M->m->cells + k * M->npe;
+  for (int a = 0; a < M->npe; a++)
+    for (int i = 0; i < 3; i++) ue[a][i] = u ? u[3 * c[a] + i] : 0.0;
+}
+
+/* ---------------------------------------------------------------- element loop */
+
+typedef struct asm_ctx {
+  bcs_mech *M;
+  const bcs_ipstate *q;
+  const double *rho, *c, *u;
+  double *f;     /* internal force (ndof) or NULL */
+  double *Ax;    /* matrix values or NULL */
+  double *S_out; /* per-point S or NULL */
+  double *E_out; /* per-element energy or NULL */
+  /* first failure per thread slot */
+  int bad_g[64];
+  double bad_J[64];
+} asm_ctx;
+
+static int elem_fn(void *vctx, int64_t k, int tid) {
+  asm_ctx *A = vctx;
+  bcs_mech *M = A->M;
+  const bcs_mesh *m = M->m;
+  const int npe = M->npe;
+  const int64_t *cn = m->cells + k * npe;
+  const bcs_params *par = &M->par[m->region[k] - 1];
+  double ue[10][3];
+  gather(M, k, A->u, ue);
+  double fe[10][3];
+  memset(fe, 0, sizeof fe);
+  double Ke[30][30];
+  int wantK = A->Ax != NULL;
+  if (wantK) memset(Ke, 0, sizeof Ke);
+  double Eel = 0;
+  for (int g = 0; g < NQP; g++) {
+    const double *d = M->dNdX + ((k * NQP + g) * npe) * 3;
+    const double wg = M->w[k * NQP + g];
+    double F[9], C[9], S[9], dSdC[81];
+    point_F(M, k, g, (const double(*)[3])ue, F);
+    double J = det3(F);
+    if (!(J > 0)) {
+      A->bad_g[tid] = g;
+      A->bad_J[tid] = J;
+      return BCS_ENUM;
+    }
+    FtF(F, C);
+    double rg = 0, cg = 0;
+    for (int a = 0; a < npe; a++) {
+      if (A->rho) rg += M->N[g][a] * A->rho[cn[a]];
+      if (A->c) cg += M->N[g][a] * A->c[cn[a]];
+    }
+    const bcs_ipstate *qs = &A->q[k * NQP + g];
+    if (A->E_out) {
+      Eel += wg * bcs_energy(par, qs, rg, cg, C);
+      continue;
+    }
+    int s = M->sfn(M->sctx, par, qs, rg, cg, C, S, wantK ? dSdC : NULL);
+    if (s) {
+      A->bad_g[tid] = g;
+      A->bad_J[tid] = J;
+      return s;
+    }
+    for (int i = 0; i < 9; i++)
+      if (!isfinite(S[i])) {
+        A->bad_g[tid] = g;
+        A->bad_J[tid] = J;
+        return BCS_ENUM + 100; /* non-finite stress */
+      }
+    if (A->S_out) memcpy(A->S_out + 9 * (k * NQP + g), S, sizeof S);
+    if (A->f) {
+      double P[9];
+      for (int i = 0; i < 3; i++)
+        for (int J2 = 0; J2 < 3; J2++)
+          P[3 * i + J2] = F[3 * i] * S[J2] + F[3 * i + 1] * S[3 + J2] + F[3 * i + 2] * S[6 + J2];
+      for (int a = 0; a < npe; a++)
+        for (int i = 0; i < 3; i++)
+          fe[a][i] += wg * (P[3 * i] * d[3 * a] + P[3 * i + 1] * d[3 * a + 1] +
+                            P[3 * i + 2] * d[3 * a + 2]);
+    }
+    if (wantK) {
+      /* T1[I][J][m][L] = sum_K dSdC[IJKL] F_mK ; A[i][J][m][L] = 2 sum_I F_iI T1 + geometric */
+      double T1[81], Am[81];
+      for (int IJ = 0; IJ < 9; IJ++)
+        for (int mm = 0; mm < 3; mm++)
+          for (int L = 0; L < 3; L++) {
+            const double *D = dSdC + IJ * 9;
+            T1[(IJ * 3 + mm) * 3 + L] =
+                D[0 * 3 + L] * F[3 * mm] + D[1 * 3 + L] * F[3 * mm + 1] + D[2 * 3 + L] * F[3 * mm + 2];
+          }
+      for (int i = 0; i < 3; i++)
+        for (int J2 = 0; J2 < 3; J2++)
+          for (int mL = 0; mL < 9; mL++) {
+            double s2 = 0;
+            for (int I = 0; I < 3; I++) s2 += F[3 * i + I] * T1[((I * 3 + J2) * 9) + mL];
+            Am[(i * 3 + J2) * 9 + mL] = 2.0 * s2;
+          }
+      for (int i = 0; i < 3; i++)
+        for (int J2 = 0; J2 < 3; J2++)
+          for (int L = 0; L < 3; L++) Am[(i * 3 + J2) * 9 + i * 3 + L] += S[3 * L + J2];
+      /* G[a][i][m][L] = sum_J d_aJ A[i][J][m][L]; Ke[(a,i),(b,m)] += w sum_L G d_bL */
+      for (int a = 0; a < npe; a++) {
+        double G[3][9];
+        for (int i = 0; i < 3; i++)
+          for (int mL = 0; mL < 9; mL++)
+            G[i][mL] = wg * (d[3 * a] * Am[(i * 3 + 0) * 9 + mL] + d[3 * a + 1] * Am[(i * 3 + 1) * 9 + mL] +
+                             d[3 * a + 2] * Am[(i * 3 + 2) * 9 + mL]);
+        for (int b = 0; b < npe; b++) {
+          const double *db = d + 3 * b;
+          for (int i = 0; i < 3; i++)
+            for (int mm = 0; mm < 3; mm++)
+              Ke[3 * a + i][3 * b + mm] +=
+                  G[i][mm * 3] * db[0] + G[i][mm * 3 + 1] * db[1] + G[i][mm * 3 + 2] * db[2];
+        }
+      }
+    }
+  }
+  if (A->E_out) {
+    A->E_out[k] = Eel;
+    return 0;
+  }
+  if (A->f)
+    for (int a = 0; a < npe; a++)
+      for (int i = 0; i < 3; i++) A->f[3 * cn[a] + i] += fe[a][i];
+  if (wantK)
+    for (int a = 0; a < npe; a++)
+      for (int b = 0; b < npe; b++) {
+        int64_t base = bcs_pattern_pos(&M->P, m->cells, k, a, b, 0, 0);
+        int64_t dj = 3 * (int64_t)M->P.deg[cn[b]];
+        for (int j = 0; j < 3; j++)
+          for (int i = 0; i < 3; i++) A->Ax[base + dj * j + i] += Ke[3 * a + i][3 * b + j];
+      }
+  return 0;
+}
+
+static int run_elements(bcs_mech *M, asm_ctx *A, bcs_err *e) {
+  for (int t = 0; t < 64; t++) {
+    A->bad_g[t] = -1;
+    A->bad_J[t] = 0;
+  }
+  int64_t bad = -1;
+  int s = bcs_assembly_run(&M->P, M->nthreads, elem_fn, A, &bad, e);
+  if (s) {
+    /* recompute the failing point serially for the message (the thread slot is unknown) */
+    double ue[10][3], F[9];
+    gather(M, bad, A->u, ue);
+    int gb = 0;
+    double Jb = 0;
+    for (int g = 0; g < NQP; g++) {
+      point_F(M, bad, g, (const double(*)[3])ue, F);
+      double J = det3(F);
+      if (g == 0 || J < Jb) {
+        Jb = J;
+        gb = g;
+      }
+    }
+    int r = M->m->region[bad];
+    const double *X = M->qpX + 3 * (bad * NQP + gb);
+    if (!(Jb > 0))
+      return bcs_fail(e, BCS_ENUM, "mech: element %lld (region %d, %s) is inverted: det F = %.3g "
+                      "<= 0 at integration point %d, X = (%.2f, %.2f, %.2f) mm; the load or step "
+                      "is too large for this mesh (reduce the step or refine)",
+                      (long long)bad, r, region_name(r), Jb, gb, X[0], X[1], X[2]);
+    return bcs_fail(e, BCS_ENUM, "mech: the stress law failed (%s) in element %lld (region %d, "
+                    "%s) near X = (%.2f, %.2f, %.2f) mm",
+                    s == BCS_ENUM + 100 ? "non-finite stress" : bcs_status_name(s),
+                    (long long)bad, r, region_name(r), X[0], X[1], X[2]);
+  }
+  return BCS_OK;
+}
+
+int bcs_mech_assemble(bcs_mech *M, const bcs_ipstate *q, const double *rho, const double *c,
+                      const double *u, double *f, int with_K, bcs_err *e) {
+  asm_ctx A;
+  memset(&A, 0, sizeof A);
+  A.M = M;
+  A.q = q;
+  A.rho = rho;
+  A.c = c;
+  A.u = u;
+  A.f = f;
+  A.Ax = with_K ? M->Ax : NULL;
+  if (f) memset(f, 0, sizeof(double) * (size_t)M->ndof);
+  if (with_K) memset(M->Ax, 0, sizeof(double) * (size_t)M->P.nnz);
+  return run_elements(M, &A, e);
+}
+
+int bcs_mech_qp_S(const bcs_mech *M, const bcs_ipstate *q, const double *rho, const double *c,
+                  const double *u, double *S, bcs_err *e) {
+  asm_ctx A;
+  memset(&A, 0, sizeof A);
+  A.M = (bcs_mech *)M;
+  A.q = q;
+  A.rho = rho;
+  A.c = c;
+  A.u = u;
+  A.S_out = S;
+  return run_elements((bcs_mech *)M, &A, e);
+}
+
+int bcs_mech_energy(const bcs_mech *M, const bcs_ipstate *q, const double *rho,
+                    const double *c, const double *u, double *E, bcs_err *e) {
+  double *Ee = malloc(sizeof(double) * (size_t)M->ne);
+  if (!Ee) return bcs_fail(e, BCS_ENOMEM, "mech: out of memory (energy)");
+  asm_ctx A;
+  memset(&A, 0, sizeof A);
+  A.M = (bcs_mech *)M;
+  A.q = q;
+  A.rho = rho;
+  A.c = c;
+  A.u = u;
+  A.E_out = Ee;
+  int s = run_elements((bcs_mech *)M, &A, e);
+  double sum = 0;
+  for (int64_t k = 0; k < M->ne; k++) sum += Ee[k];
+  free(Ee);
+  *E = sum;
+  return s;
+}
+
+int bcs_mech_qp_C(const bcs_mech *M, const double *u, double *C, bcs_err *e) {
+  (void)e;
+  for (int64_t k = 0; k < M->ne; k++) {
+    double ue[10][3], F[9];
+    gather(M, k, u, ue);
+    for (int g = 0; g < NQP; g++) {
+      point_F(M, k, g, (const double(*)[3])ue, F);
+      FtF(F, C + 9 * (k * NQP + g));
+    }
+  }
+  return BCS_OK;
+}
+
+double bcs_mech_volume(const bcs_mech *M, const double *u, int region) {
+  double v = 0;
+  for (int64_t k = 0; k < M->ne; k++) {
+    if (region && M->m->region[k] != region) continue;
+    double ue[10][3], F[9];
+    gather(M, k, u, ue);
+    for (int g = 0; g < NQP; g++) {
+      point_F(M, k, g, (const double(*)[3])ue, F);
+      v += M->w[k * NQP + g] * det3(F);
+    }
+  }
+  return v;
+}
+
+double bcs_mech_ref_volume(const bcs_mech *M, int region) {
+  double v = 0;
+  for (int64_t k = 0; k < M->ne; k++) {
+    if (region && M->m->region[k] != region) continue;
+    for (int g = 0; g < NQP; g++) v += M->w[k * NQP + g];
+  }
+  return v;
+}
+
+/* ---------------------------------------------------------------- Newton */
+
+static double norm_free(const bcs_mech *M, const double *r) {
+  double s = 0;
+  for (int i = 0; i < M->ndof; i++)
+    if (!M->fixed[i]) s += r[i] * r[i];
+  return sqrt(s);
+}
+
+/* Kd = Ax with Dirichlet rows/columns replaced by identity*dscale; y = -(K_fd dg) (lifting
+ * contribution to the right-hand side of the free rows), dg zero on free DOFs. */
+static void reduce_matrix(bcs_mech *M, const double *dg, double *y) {
+  const int *Ap = M->P.Ap, *Ai = M->P.Ai;
+  double dsum = 0;
+  int nd = 0;
+  for (int j = 0; j < M->ndof; j++)
+    if (!M->fixed[j])
+      for (int p = Ap[j]; p < Ap[j + 1]; p++)
+        if (Ai[p] == j) {
+          dsum += fabs(M->Ax[p]);
+          nd++;
+        }
+  double dscale = nd ? dsum / nd : 1.0;
+  if (!(dscale > 0)) dscale = 1.0;
+  if (y) memset(y, 0, sizeof(double) * (size_t)M->ndof);
+  for (int j = 0; j < M->ndof; j++) {
+    int fj = M->fixed[j];
+    for (int p = Ap[j]; p < Ap[j + 1]; p++) {
+      int i = Ai[p];
+      if (fj && y && dg[j] != 0.0 && !M->fixed[i]) y[i] -= M->Ax[p] * dg[j];
+      if (fj || M->fixed[i]) M->Kd[p] = (i == j) ? dscale : 0.0;
+      else M->Kd[p] = M->Ax[p];
+    }
+  }
+}
+
+int bcs_mech_solve(bcs_mech *M, const bcs_ipstate *q, const double *rho, const double *c,
+                   double *u, const bcs_newton_opts *o, bcs_newton_stats *st, bcs_err *e) {
+  bcs_newton_opts od;
+  if (!o) {
+    bcs_newton_opts_default(&od);
+    o = &od;
+  }
+  bcs_newton_stats S;
+  memset(&S, 0, sizeof S);
+  S.ndof = M->ndof;
+  S.nnz = M->P.nnz;
+  const int n = M->ndof;
+  double *f = calloc((size_t)n + 1, sizeof(double));
+  double *ft = malloc(sizeof(double) * (size_t)n);
+  double *du = malloc(sizeof(double) * (size_t)n);
+  double *ut = malloc(sizeof(double) * (size_t)n);
+  double *dg = malloc(sizeof(double) * (size_t)n);
+  double *y = malloc(sizeof(double) * (size_t)n);
+  int rc = BCS_OK;
+  int it = 0;
+  double res = 0, res_ref = 0, du_last = INFINITY;
+  if (!f || !ft || !du || !ut || !dg || !y) {
+    rc = bcs_fail(e, BCS_ENOMEM, "mech: out of memory for Newton vectors (%d DOFs)", n);
+    goto out;
+  }
+  bcs_linsolve_reset_mode(M->ls);
+  bcs_linsolve_stats ls0;
+  bcs_linsolve_get_stats(M->ls, &ls0);
+  double t0 = bcs_wtime();
+  rc = bcs_mech_assemble(M, q, rho, c, u, f, 0, e);
+  S.t_assemble += bcs_wtime() - t0;
+  if (rc) {
+    bcs_err_context(e, "mech: at the initial guess");
+    goto out;
+  }
+  res = norm_free(M, f);
+  res_ref = res;
+  S.res0 = res;
+  int force_refactor = 0;
+  if (o->verbose)
+    fprintf(stderr, "mech: %d DOFs (%d fixed), %lld nonzeros, %d colours, %d threads; res0 %.3e\n",
+            n, M->nfixed, (long long)M->P.nnz, M->P.ncolor, M->nthreads, res);
+  for (;;) {
+    int bc_pending = 0;
+    for (int i = 0; i < n; i++) {
+      dg[i] = M->fixed[i] ? M->fixval[i] - u[i] : 0.0;
+      if (dg[i] != 0.0) bc_pending = 1;
+    }
+    if (!isfinite(res)) {
+      rc = bcs_fail(e, BCS_ENUM, "mech: residual is not finite at Newton iteration %d", it);
+      goto out;
+    }
+    if (!bc_pending && (res <= o->atol || (res <= o->rtol * res_ref && du_last <= o->utol))) {
+      S.converged = 1;
+      break;
+    }
+    if (it >= o->max_iter) {
+      rc = bcs_fail(e, BCS_ENUM, "mech: Newton did not converge in %d iterations (residual %.3e N, "
+                    "%.3e of the largest %.3e; last max|du| %.3e mm; tolerances rtol %.1e, atol "
+                    "%.1e N, utol %.1e mm): the step is not accepted; reduce the load/time step",
+                    it, res, res_ref > 0 ? res / res_ref : 0.0, res_ref, du_last, o->rtol,
+                    o->atol, o->utol);
+      goto out;
+    }
+    int refactor = !o->reuse_factor || !M->have_factor || force_refactor || bc_pending;
+    int stale = !refactor;
+    if (refactor) {
+      t0 = bcs_wtime();
+      rc = bcs_mech_assemble(M, q, rho, c, u, f, 1, e);
+      if (!rc) reduce_matrix(M, dg, y);
+      S.t_assemble += bcs_wtime() - t0;
+      if (rc) goto out;
+      M->have_factor = 0;
+      rc = bcs_linsolve_factor(M->ls, M->Kd, e);
+      if (rc) {
+        bcs_err_context(e, "mech: Newton iteration %d", it);
+        goto out;
+      }
+      M->have_factor = 1;
+      S.factorizations++;
+      force_refactor = 0;
+    } else {
+      memset(y, 0, sizeof(double) * (size_t)n);
+    }
+    for (int i = 0; i < n; i++) du[i] = M->fixed[i] ? 0.0 : -f[i] + y[i];
+    rc = bcs_linsolve_solve(M->ls, du, du, e);
+    if (rc) goto out;
+    for (int i = 0; i < n; i++)
+      if (M->fixed[i]) du[i] = dg[i];
+    /* backtracking line search on the free residual norm */
+    double alpha = 1.0, res_t = INFINITY;
+    int accepted = 0, cuts = 0;
+    bcs_err et;
+    bcs_err_clear(&et);
+    int last_fail = 0;
+    for (int ls = 0; ls <= 12; ls++) {
+      for (int i = 0; i < n; i++) ut[i] = u[i] + alpha * du[i];
+      t0 = bcs_wtime();
+      int s = bcs_mech_assemble(M, q, rho, c, ut, ft, 0, &et);
+      S.t_assemble += bcs_wtime() - t0;
+      last_fail = s;
+      if (!s) {
+        res_t = norm_free(M, ft);
+        if (!o->line_search || bc_pending || res_t <= (1.0 - 1e-4 * alpha) * res || !isfinite(res)) {
+          accepted = isfinite(res_t);
+          if (accepted) break;
+        }
+        if (stale) break; /* old factor: refactor instead of cutting */
+      }
+      alpha *= 0.5;
+      cuts++;
+    }
+    if (!accepted && stale && !last_fail) {
+      force_refactor = 1;
+      if (o->verbose) fprintf(stderr, "mech: iter %d: old factor gives no descent, refactoring\n", it);
+      it++;
+      continue;
+    }
+    if (!accepted && last_fail) {
+      if (stale) {
+        force_refactor = 1;
+        it++;
+        continue;
+      }
+      rc = bcs_fail(e, et.code ? et.code : BCS_ENUM, "%s (Newton iteration %d, step cut to %.2g)",
+                    et.msg, it, alpha * 2);
+      goto out;
+    }
+    if (!accepted) {
+      /* no decrease even with the smallest step: take it (the iteration limit catches a
+       * stagnating solve, which is then reported as not converged) */
+      res_t = norm_free(M, ft);
+    }
+    S.line_search_cuts += cuts;
+    memcpy(u, ut, sizeof(double) * (size_t)n);
+    memcpy(f, ft, sizeof(double) * (size_t)n);
+    double dmax = 0;
+    for (int i = 0; i < n; i++) dmax = fmax(dmax, fabs(alpha * du[i]));
+    du_last = dmax;
+    if (o->reuse_factor && res > 0 && res_t > o->reuse_ratio * res) force_refactor = 1;
+    if (o->verbose)
+      fprintf(stderr, "mech: iter %2d  res %.3e  rel %.3e  max|du| %.3e mm  alpha %.3g%s\n", it + 1,
+              res_t, res_ref > 0 ? res_t / fmax(res_ref, res_t) : 0.0, dmax, alpha,
+              refactor ? "  (new factor)" : "");
+    res = res_t;
+    if (res > res_ref) res_ref = res;
+    it++;
+  }
+out:
+  {
+    bcs_linsolve_stats ls1;
+    bcs_linsolve_get_stats(M->ls, &ls1);
+    S.t_factor = (ls1.t_factor - ls0.t_factor) + (ls1.t_analyse - ls0.t_analyse);
+    S.t_solve = ls1.t_solve - ls0.t_solve;
+    S.lu_fallback = ls1.n_lu > ls0.n_lu;
+  }
+  S.iterations = it;
+  S.res = norm_free(M, f ? f : u);
+  S.du_max = du_last;
+  if (st) *st = S;
+  if (o->verbose && !rc)
+    fprintf(stderr, "mech: converged in %d iterations (%d factorisations)\n", it, S.factorizations);
+  free(f);
+  free(ft);
+  free(du);
+  free(ut);
+  free(dg);
+  free(y);
+  return rc;
+}
