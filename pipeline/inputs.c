@@ -1,0 +1,885 @@
+/* inputs.c - patient inputs: command line and patient file (json-c) -> validated raw values
+ * -> resolved bcs_patient (defaults, cavity centre and size, fit, material).
+ * The rules are stated in bcs_pipeline.h.  Nothing here writes files.
+ */
+#include <ctype.h>
+#include <json-c/json.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+
+#include "bcs_pipeline.h"
+
+static const double PI = 3.14159265358979323846;
+static const double REF_D_MM = 28.504385627478449; /* hypot(17.5, 22.5), checked in tests */
+
+/* ---- field table ---- */
+
+typedef struct fdef {
+  unsigned bit;
+  const char *opt; /* command-line option */
+  const char *key; /* patient-file key */
+  int kind;        /* 0 number, 1 string, 2 clock (string or number), 3 axes, 4 bool */
+} fdef;
+
+static const fdef FIELDS[] = {
+    {BCS_IN_CBVP, "--cbvp", "cbvp", 0},
+    {BCS_IN_LOCATION, "--location", "location", 1},
+    {BCS_IN_CLOCK, "--clock", "clock", 2},
+    {BCS_IN_SIDE, "--side", "side", 1},
+    {BCS_IN_DISTANCE, "--distance", "distance", 0},
+    {BCS_IN_DEPTH, "--depth", "depth", 0},
+    {BCS_IN_DENSITY, "--density", "density", 1},
+    {BCS_IN_FIBRO, "--fibroglandular", "fibroglandular", 0},
+    {BCS_IN_BREAST_VOLUME, "--breast-volume", "breast_volume", 0},
+    {BCS_IN_CAVITY, "--cavity", "cavity", 1},
+    {BCS_IN_AXES, "--axes", "axes", 3},
+    {BCS_IN_FIDELITY, "--fidelity", "fidelity", 1},
+    {BCS_IN_UNTIL, "--until", "until", 0},
+    {BCS_IN_MAX_DT, "--max-dt", "max_dt", 0},
+    {BCS_IN_INTACT, "--intact", "intact", 4},
+};
+#define NFIELDS ((int)(sizeof FIELDS / sizeof FIELDS[0]))
+
+static const fdef *field_by_bit(unsigned bit) {
+  for (int i = 0; i < NFIELDS; i++)
+    if (FIELDS[i].bit == bit) return &FIELDS[i];
+  return NULL;
+}
+
+/* Name of a field as the user wrote it: "--cbvp" or "\"cbvp\" (file.json)". */
+typedef struct fname {
+  char s[4200];
+} fname;
+static fname name_of(unsigned bit, const char *file) {
+  fname n;
+  const fdef *f = field_by_bit(bit);
+  if (file)
+    snprintf(n.s, sizeof n.s, "\"%s\" (%s)", f ? f->key : "?", file);
+  else
+    snprintf(n.s, sizeof n.s, "%s", f ? f->opt : "?");
+  return n;
+}
+
+void bcs_patient_input_init(bcs_patient_input *in) {
+  memset(in, 0, sizeof *in);
+  in->side = BCS_SIDE_RIGHT;
+  in->cavity_shape = BCS_CAVITY_SPHERE;
+  in->axes[0] = in->axes[1] = in->axes[2] = 1.0;
+}
+
+/* ---- scalar parsing ---- */
+
+static int parse_number(const char *s, double *x) {
+  if (!s || !*s) return 0;
+  char *end = NULL;
+  double v = strtod(s, &end);
+  while (end && isspace((unsigned char)*end)) end++;
+  if (!end || *end != '\0' || end == s || !isfinite(v)) return 0;
+  *x = v;
+  return 1;
+}
+
+int bcs_parse_clock(const char *s, double *hours) {
+  if (!s || !*s) return BCS_EINPUT;
+  const char *colon = strchr(s, ':');
+  if (colon) {
+    int hh = 0, mm = 0, nh = 0, nm = 0;
+    const char *c = s;
+    while (isdigit((unsigned char)*c) && nh < 2) hh = hh * 10 + (*c++ - '0'), nh++;
+    if (nh == 0 || c != colon) return BCS_EINPUT;
+    c++;
+    while (isdigit((unsigned char)*c) && nm < 2) mm = mm * 10 + (*c++ - '0'), nm++;
+    if (nm != 2 || *c != '\0' || hh > 12 || mm > 59) return BCS_EINPUT;
+    double h = hh + mm / 60.0;
+    if (h >= 12.0) h -= 12.0;
+    if (h >= 12.0) return BCS_EINPUT; /* 12:xx with xx > 0 is 0:xx */
+    *hours = h;
+    return BCS_OK;
+  }
+  double h;
+  if (!parse_number(s, &h) || h < 0 || h > 12) return BCS_EINPUT;
+  if (h >= 12.0) h -= 12.0;
+  *hours = h;
+  return BCS_OK;
+}
+
+double bcs_quadrant_clock(const char *q, int side) {
+  static const struct {
+    const char *name;
+    double right;
+  } Q[] = {{"UOQ", 10.5}, {"UIQ", 1.5}, {"LOQ", 7.5}, {"LIQ", 4.5}};
+  for (int i = 0; i < 4; i++)
+    if (strcmp(q, Q[i].name) == 0)
+      return side == BCS_SIDE_LEFT ? 12.0 - Q[i].right : Q[i].right; /* mirror x */
+  return -1.0;
+}
+
+void bcs_clock_direction(double hours, double dir[2]) {
+  double th = 2.0 * PI * hours / 12.0;
+  dir[0] = sin(th);
+  dir[1] = cos(th);
+}
+
+/* ---- fit geometry ---- */
+
+double bcs_ellipsoid_max_distance(const double c[3], const double s[3]) {
+  if (s[0] == s[1] && s[1] == s[2]) return sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) + s[0];
+  /* Maximise |c + D u|^2 over |u| = 1, D = diag(s): the trust-region problem with
+   * A = D^2, b = D c.  The maximiser is u = (lambda I - A)^-1 b with lambda >= max s_i^2
+   * and |u| = 1 (secular equation, monotone in lambda, solved by bisection).  In the
+   * "hard case" (b has no component along the largest axis) |u| < 1 at lambda = max s_i^2
+   * and the remainder goes along that axis. */
+  double a2[3], b[3], amax2 = 0, nb = 0;
+  int imax = 0;
+  for (int i = 0; i < 3; i++) {
+    a2[i] = s[i] * s[i];
+    b[i] = s[i] * c[i];
+    nb += b[i] * b[i];
+    if (a2[i] > amax2) amax2 = a2[i], imax = i;
+  }
+  nb = sqrt(nb);
+  double lo = amax2, hi = amax2 + nb;
+  for (int it = 0; it < 200 && hi > lo; it++) {
+    double mid = 0.5 * (lo + hi);
+    if (mid <= lo || mid >= hi) break;
+    double g = 0;
+    for (int i = 0; i < 3; i++) {
+      double d = mid - a2[i];
+      g += d > 0 ? b[i] * b[i] / (d * d) : (b[i] != 0 ? INFINITY : 0);
+    }
+    if (g > 1) lo = mid;
+    else hi = mid;
+  }
+  double u[3], uu = 0;
+  for (int i = 0; i < 3; i++) {
+    double d = hi - a2[i];
+    u[i] = d > 0 ? b[i] / d : 0;
+    uu += u[i] * u[i];
+  }
+  if (uu < 1) { /* hard case (or bisection round-off): complete along the largest axis */
+    double rest = 1 - uu + u[imax] * u[imax];
+    u[imax] = (c[imax] < 0 ? -1 : 1) * sqrt(rest);
+  } else {
+    double k = 1 / sqrt(uu);
+    for (int i = 0; i < 3; i++) u[i] *= k;
+  }
+  double r2 = 0;
+  for (int i = 0; i < 3; i++) {
+    double y = c[i] + s[i] * u[i];
+    r2 += y * y;
+  }
+  return sqrt(r2);
+}
+
+double bcs_cavity_clearance(double R, const double c[3], const double s[3]) {
+  double skin = R - bcs_ellipsoid_max_distance(c, s);
+  double chest = c[2] - s[2];
+  return skin < chest ? skin : chest;
+}
+
+/* Geometry context of one resolution: breast, cavity shape and where the centre may go. */
+typedef struct geo {
+  double R, Vb;
+  double ratio[3];  /* semi-axes per unit scale (sphere: 1,1,1) */
+  int fixed;        /* 1: centre fixed at P0; 0: segment P0 -> P1 */
+  double P0[3], P1[3];
+} geo;
+
+static void semi_for_cbvp(const geo *g, double cbvp, double s[3]) {
+  double V = cbvp / 100.0 * g->Vb;
+  double k = cbrt(3.0 * V / (4.0 * PI * g->ratio[0] * g->ratio[1] * g->ratio[2]));
+  for (int i = 0; i < 3; i++) s[i] = k * g->ratio[i];
+}
+
+static void seg_point(const geo *g, double t, double P[3]) {
+  for (int i = 0; i < 3; i++) P[i] = g->P0[i] + t * (g->P1[i] - g->P0[i]);
+}
+
+static double slack(const geo *g, double t, const double s[3]) {
+  double P[3];
+  seg_point(g, t, P);
+  return bcs_cavity_clearance(g->R, P, s) - BCS_TISSUE_MARGIN_MM;
+}
+
+/* Smallest t in [0, 1] (0 if fixed) at which a cavity of semi-axes s fits; -1 if none.
+ * The slack is concave in t (R minus a convex support-type function, min with a linear
+ * one), so golden-section finds its maximum and bisection the first feasible t. */
+static double first_fit(const geo *g, const double s[3]) {
+  if (slack(g, 0, s) >= 0) return 0;
+  if (g->fixed) return -1;
+  const double gr = 0.61803398874989485;
+  double a = 0, b = 1, x1 = b - gr * (b - a), x2 = a + gr * (b - a);
+  double f1 = slack(g, x1, s), f2 = slack(g, x2, s);
+  for (int it = 0; it < 120; it++) {
+    if (f1 < f2) {
+      a = x1, x1 = x2, f1 = f2, x2 = a + gr * (b - a), f2 = slack(g, x2, s);
+    } else {
+      b = x2, x2 = x1, f2 = f1, x1 = b - gr * (b - a), f1 = slack(g, x1, s);
+    }
+  }
+  double tm = f1 > f2 ? x1 : x2;
+  if (slack(g, 1, s) > slack(g, tm, s)) tm = 1;
+  if (slack(g, tm, s) < 0) return -1;
+  double lo = 0, hi = tm; /* slack(lo) < 0 <= slack(hi), nondecreasing on [0, tm] */
+  for (int it = 0; it < 200; it++) {
+    double mid = 0.5 * (lo + hi);
+    if (mid <= lo || mid >= hi) break;
+    if (slack(g, mid, s) >= 0) hi = mid;
+    else lo = mid;
+  }
+  return hi;
+}
+
+/* Largest CBVP (%) that fits somewhere allowed by g (0 if none); fitting is monotone in
+ * the CBVP because a smaller cavity with the same centre lies inside the larger one. */
+static double largest_cbvp(const geo *g) {
+  double s[3];
+  semi_for_cbvp(g, 1e-9, s);
+  if (first_fit(g, s) < 0) return 0;
+  double lo = 1e-9, hi = 100;
+  for (int it = 0; it < 200; it++) {
+    double mid = 0.5 * (lo + hi);
+    if (mid <= lo || mid >= hi) break;
+    semi_for_cbvp(g, mid, s);
+    if (first_fit(g, s) >= 0) lo = mid;
+    else hi = mid;
+  }
+  return lo;
+}
+
+/* ---- resolution ---- */
+
+/* Name of a raw input field for messages, according to where it came from. */
+#define FN(bit) name_of(bit, (in->from_file & (bit)) ? "patient file" : NULL).s
+
+/* Human name of the location of p (after the direction is set). */
+static void location_name(const bcs_patient *p, char *buf, size_t n) {
+  int hh = (int)floor(p->clock_h), mm = (int)floor((p->clock_h - hh) * 60.0 + 0.5);
+  if (mm == 60) hh++, mm = 0;
+  if (hh == 0) hh = 12;
+  if (!strcmp(p->location, "reference"))
+    snprintf(buf, n, "the reference location (UOQ, %d:%02d)", hh, mm);
+  else if (!strcmp(p->location, "clock"))
+    snprintf(buf, n, "%d:%02d o'clock", hh, mm);
+  else
+    snprintf(buf, n, "%s", p->location);
+}
+
+static const char *side_name(int side) { return side == BCS_SIDE_LEFT ? "left" : "right"; }
+
+static double midpoint_of_band(char d) {
+  switch (d) {
+    case 'A': return 0.125;
+    case 'B': return 0.375;
+    case 'C': return 0.63;
+    default: return 0.875;
+  }
+}
+
+/* Set up the geometry context (breast, shape ratios, allowed centres) and the pieces of p
+ * that do not depend on the cavity size.  Fails for contradictory or impossible inputs. */
+static int setup_geometry(const bcs_patient_input *in, bcs_patient *p, geo *g, char *where,
+                          size_t nwhere, bcs_err *e) {
+  bcs_patient_reference(p);
+  memset(g, 0, sizeof *g);
+  if (in->set & BCS_IN_SIDE) p->side = in->side;
+  if (in->set & BCS_IN_BREAST_VOLUME) {
+    p->breast_volume_mm3 = in->breast_volume_cm3 * 1000.0;
+    p->breast_radius_mm = cbrt(3.0 * p->breast_volume_mm3 / (2.0 * PI));
+  }
+  g->R = p->breast_radius_mm;
+  g->Vb = p->breast_volume_mm3;
+  /* shape */
+  int ell = (in->set & BCS_IN_CAVITY) && in->cavity_shape == BCS_CAVITY_ELLIPSOID;
+  if (ell && !(in->set & BCS_IN_AXES))
+    return bcs_fail(e, BCS_EINPUT, "%s ellipsoid needs the semi-axis ratios: give --axes A:B:C "
+                    "(e.g. 15:15:6; axes along x, y, z)", FN(BCS_IN_CAVITY));
+  if (!ell && (in->set & BCS_IN_AXES))
+    return bcs_fail(e, BCS_EINPUT, "%s applies only to an ellipsoidal cavity: add --cavity "
+                    "ellipsoid (a sphere has no axis ratios)", FN(BCS_IN_AXES));
+  p->cavity_shape = ell ? BCS_CAVITY_ELLIPSOID : BCS_CAVITY_SPHERE;
+  for (int i = 0; i < 3; i++) {
+    p->axes_ratio[i] = ell ? in->axes[i] : 1.0;
+    g->ratio[i] = p->axes_ratio[i];
+  }
+  /* direction */
+  double clock = p->clock_h;  /* reference, right side */
+  int central = 0;
+  if (in->set & BCS_IN_LOCATION) {
+    snprintf(p->location, sizeof p->location, "%s", in->location);
+    if (strcmp(in->location, "central") == 0) {
+      central = 1;
+      clock = 0;
+    } else {
+      clock = bcs_quadrant_clock(in->location, p->side);
+    }
+  } else if (in->set & BCS_IN_CLOCK) {
+    snprintf(p->location, sizeof p->location, "clock");
+    clock = in->clock_h;
+  } else if (p->side == BCS_SIDE_LEFT) {
+    clock = 12.0 - clock;
+  }
+  p->clock_h = clock;
+  double dir[2] = {0, 0};
+  if (!central) bcs_clock_direction(clock, dir);
+  char loc[96];
+  location_name(p, loc, sizeof loc);
+  double P0[3];
+  if (strcmp(p->location, "reference") == 0) {
+    P0[0] = (p->side == BCS_SIDE_LEFT ? -1 : 1) * BCS_REF_CENTRE_X_MM;
+    P0[1] = BCS_REF_CENTRE_Y_MM;
+  } else {
+    P0[0] = REF_D_MM * dir[0];
+    P0[1] = REF_D_MM * dir[1];
+  }
+  P0[2] = BCS_REF_CENTRE_Z_MM;
+  if (central) P0[0] = P0[1] = 0;
+  int hasd = (in->set & BCS_IN_DISTANCE) != 0, hasp = (in->set & BCS_IN_DEPTH) != 0;
+  if (central && hasd && in->distance_mm > 0)
+    return bcs_fail(e, BCS_EINPUT, "%s %g contradicts %s central (a central cavity lies on the "
+                    "nipple axis, distance 0): drop one of them", FN(BCS_IN_DISTANCE),
+                    in->distance_mm, FN(BCS_IN_LOCATION));
+  double R = g->R;
+  if (hasp && in->depth_mm >= R)
+    return bcs_fail(e, BCS_EINPUT, "%s %g mm: accepted 0 <= depth < %.4g mm (the breast radius "
+                    "for %.4g cm^3): the centre must lie inside the breast", FN(BCS_IN_DEPTH),
+                    in->depth_mm, R, g->Vb / 1000.0);
+  if (hasd && hasp) {
+    double rho = R - in->depth_mm;
+    if (in->distance_mm > rho)
+      return bcs_fail(e, BCS_EINPUT, "%s %g mm with %s %g mm: no point of the breast is %g mm "
+                      "from the nipple axis and %g mm below the skin (needs distance <= radius "
+                      "- depth = %.4g mm)", FN(BCS_IN_DISTANCE), in->distance_mm,
+                      FN(BCS_IN_DEPTH), in->depth_mm, in->distance_mm, in->depth_mm, rho);
+    g->P0[0] = in->distance_mm * dir[0];
+    g->P0[1] = in->distance_mm * dir[1];
+    g->P0[2] = sqrt(rho * rho - in->distance_mm * in->distance_mm);
+    g->fixed = 1;
+    snprintf(where, nwhere, "%s %g mm from the nipple axis and %g mm deep", loc,
+             in->distance_mm, in->depth_mm);
+  } else if (hasd) {
+    g->P0[0] = in->distance_mm * dir[0];
+    g->P0[1] = in->distance_mm * dir[1];
+    g->P0[2] = BCS_REF_CENTRE_Z_MM;
+    g->fixed = 1;
+    snprintf(where, nwhere, "%s %g mm from the nipple axis (height %g mm)", loc,
+             in->distance_mm, BCS_REF_CENTRE_Z_MM);
+  } else if (hasp) {
+    double n = sqrt(P0[0] * P0[0] + P0[1] * P0[1] + P0[2] * P0[2]);
+    for (int i = 0; i < 3; i++) g->P0[i] = (R - in->depth_mm) * P0[i] / n;
+    g->fixed = 1;
+    snprintf(where, nwhere, "%s %g mm deep", loc, in->depth_mm);
+  } else {
+    memcpy(g->P0, P0, sizeof P0);
+    g->P1[0] = g->P1[1] = 0;
+    g->P1[2] = R / 2;
+    g->fixed = 0;
+    snprintf(where, nwhere, "%s", loc);
+  }
+  return BCS_OK;
+}
+
+int bcs_inputs_largest_cbvp(const bcs_patient_input *in, double *cbvp_pct, bcs_err *e) {
+  bcs_patient p;
+  geo g;
+  char where[256];
+  BCS_TRY(setup_geometry(in, &p, &g, where, sizeof where, e));
+  *cbvp_pct = largest_cbvp(&g);
+  return BCS_OK;
+}
+
+int bcs_inputs_resolve(const bcs_patient_input *in, bcs_patient *out, bcs_err *e) {
+  bcs_patient p;
+  geo g;
+  char where[256];
+  BCS_TRY(setup_geometry(in, &p, &g, where, sizeof where, e));
+  /* material */
+  double f = BCS_REF_FIBRO_FRAC;
+  if (in->set & BCS_IN_FIBRO) f = in->fibro_pct / 100.0;
+  else if (in->set & BCS_IN_DENSITY) f = midpoint_of_band(in->density);
+  bcs_patient_set_material(&p, f);
+  /* cavity size: the reference sizes are kept bit-exact when nothing changes them */
+  int same_size = !(in->set & (BCS_IN_CBVP | BCS_IN_BREAST_VOLUME)) &&
+                  p.cavity_shape == BCS_CAVITY_SPHERE;
+  if (!same_size) {
+    if (in->set & BCS_IN_CBVP) p.cbvp_pct = in->cbvp_pct;
+    p.cavity_volume_mm3 = p.cbvp_pct / 100.0 * p.breast_volume_mm3;
+    semi_for_cbvp(&g, p.cbvp_pct, p.semi_axes_mm);
+  }
+  double t = first_fit(&g, p.semi_axes_mm);
+  if (t < 0) {
+    double L = largest_cbvp(&g);
+    double Lshow = floor(L * 100.0) / 100.0; /* rounded down: the stated value fits */
+    char given[4300];
+    if (in->set & BCS_IN_CBVP)
+      snprintf(given, sizeof given, "%s %g", FN(BCS_IN_CBVP), p.cbvp_pct);
+    else
+      snprintf(given, sizeof given, "CBVP %.4g %% (default --cbvp)", p.cbvp_pct);
+    char shape[128];
+    if (p.cavity_shape == BCS_CAVITY_SPHERE)
+      snprintf(shape, sizeof shape, "sphere of radius %.2f mm", p.semi_axes_mm[0]);
+    else
+      snprintf(shape, sizeof shape, "ellipsoid %.2f x %.2f x %.2f mm", p.semi_axes_mm[0],
+               p.semi_axes_mm[1], p.semi_axes_mm[2]);
+    if (L <= 0)
+      return bcs_fail(e, BCS_EINPUT, "%s: the cavity (%s, %.1f cm^3) does not fit at %s in a "
+                      "%.0f cm^3 %s breast: no cavity of any size keeps a %g mm tissue margin to "
+                      "the skin and chest wall there (largest CBVP that fits: 0 %%); choose "
+                      "another --distance/--depth", given, shape, p.cavity_volume_mm3 / 1000.0,
+                      where, p.breast_volume_mm3 / 1000.0, side_name(p.side),
+                      BCS_TISSUE_MARGIN_MM);
+    return bcs_fail(e, BCS_EINPUT, "%s: the cavity (%s, %.1f cm^3) does not fit at %s in a "
+                    "%.0f cm^3 %s breast; the largest CBVP that fits at %s with a %g mm tissue "
+                    "margin to the skin and chest wall is %.2f %%", given, shape,
+                    p.cavity_volume_mm3 / 1000.0, where, p.breast_volume_mm3 / 1000.0,
+                    side_name(p.side), where, BCS_TISSUE_MARGIN_MM, Lshow);
+  }
+  seg_point(&g, t, p.centre_mm); /* t = 0: exactly P0 (the reference literals, mirrored) */
+  const double *c = p.centre_mm;
+  p.distance_mm = hypot(c[0], c[1]);
+  p.height_mm = c[2];
+  p.depth_mm = p.breast_radius_mm - sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+  /* simulation controls */
+  if (in->set & BCS_IN_FIDELITY) snprintf(p.fidelity, sizeof p.fidelity, "%s", in->fidelity);
+  if (in->set & BCS_IN_UNTIL) p.until_h = in->until_h;
+  if (in->set & BCS_IN_MAX_DT) p.max_dt_h = in->max_dt_h;
+  if (in->set & BCS_IN_INTACT) p.intact = in->intact;
+  *out = p;
+  return BCS_OK;
+#undef FN
+}
+
+/* ---- setting one raw value (shared by the command line and the patient file) ---- */
+
+static int lower_eq(const char *a, const char *b) { return strcasecmp(a, b) == 0; }
+
+/* Set field `bit` of in from text; fname names the field as the user wrote it. */
+static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char *fn,
+                 bcs_err *e) {
+  double x = 0;
+  switch (bit) {
+    case BCS_IN_CBVP:
+      if (!parse_number(v, &x))
+        return bcs_fail(e, BCS_EINPUT, "%s '%s' is not a number: give the cavity-to-breast "
+                        "volume percentage, e.g. 8.7", fn, v);
+      if (!(x > 0 && x < 100))
+        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted 0 < CBVP < 100 %% (cavity volume as a "
+                        "percentage of the breast volume; it must also fit in the breast)", fn, x);
+      in->cbvp_pct = x;
+      break;
+    case BCS_IN_LOCATION: {
+      static const char *L[] = {"UOQ", "UIQ", "LOQ", "LIQ", "central"};
+      int k = -1;
+      for (int i = 0; i < 5; i++)
+        if (lower_eq(v, L[i])) k = i;
+      if (k < 0)
+        return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted UOQ, UIQ, LOQ, LIQ (quadrants: "
+                        "upper/lower, outer/inner) or central (retroareolar); or give --clock "
+                        "H:MM instead", fn, v);
+      snprintf(in->location, sizeof in->location, "%s", L[k]);
+      break;
+    }
+    case BCS_IN_CLOCK:
+      if (bcs_parse_clock(v, &in->clock_h))
+        return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted a clock position H:MM with H 1-12 and "
+                        "MM 00-59 (or decimal hours 0-12), as the surgeon facing the patient "
+                        "reads it (12 superior, 3 towards the patient's left)", fn, v);
+      break;
+    case BCS_IN_SIDE:
+      if (lower_eq(v, "left")) in->side = BCS_SIDE_LEFT;
+      else if (lower_eq(v, "right")) in->side = BCS_SIDE_RIGHT;
+      else return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted left or right (which breast)", fn, v);
+      break;
+    case BCS_IN_DISTANCE:
+    case BCS_IN_DEPTH: {
+      const char *what = bit == BCS_IN_DISTANCE ? "distance of the cavity centre from the nipple "
+                                                  "axis" : "depth of the cavity centre below the "
+                                                  "skin";
+      if (!parse_number(v, &x))
+        return bcs_fail(e, BCS_EINPUT, "%s '%s' is not a number: give the %s in mm", fn, v, what);
+      if (!(x >= 0))
+        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted >= 0 mm (%s)", fn, x, what);
+      if (bit == BCS_IN_DISTANCE) in->distance_mm = x;
+      else in->depth_mm = x;
+      break;
+    }
+    case BCS_IN_DENSITY:
+      if (strlen(v) != 1 || toupper((unsigned char)v[0]) < 'A' || toupper((unsigned char)v[0]) > 'D')
+        return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted a BI-RADS density letter A, B, C or D "
+                        "(A < 25 %%, B 25-50 %%, C 51-75 %%, D > 75 %% fibroglandular), or give "
+                        "--fibroglandular PCT", fn, v);
+      in->density = (char)toupper((unsigned char)v[0]);
+      break;
+    case BCS_IN_FIBRO:
+      if (!parse_number(v, &x))
+        return bcs_fail(e, BCS_EINPUT, "%s '%s' is not a number: give the fibroglandular "
+                        "percentage 0-100", fn, v);
+      if (!(x >= 0 && x <= 100))
+        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted 0-100 %% (fibroglandular share of the "
+                        "breast tissue)", fn, x);
+      in->fibro_pct = x;
+      break;
+    case BCS_IN_BREAST_VOLUME:
+      if (!parse_number(v, &x))
+        return bcs_fail(e, BCS_EINPUT, "%s '%s' is not a number: give the breast volume in "
+                        "cm^3, e.g. 1324", fn, v);
+      if (!(x >= BCS_BREAST_VOLUME_MIN_CM3 && x <= BCS_BREAST_VOLUME_MAX_CM3))
+        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted %g-%g cm^3 (the plausible clinical range "
+                        "of breast volumes; outside it the hemisphere model does not apply)", fn,
+                        x, BCS_BREAST_VOLUME_MIN_CM3, BCS_BREAST_VOLUME_MAX_CM3);
+      in->breast_volume_cm3 = x;
+      break;
+    case BCS_IN_CAVITY:
+      if (lower_eq(v, "sphere")) in->cavity_shape = BCS_CAVITY_SPHERE;
+      else if (lower_eq(v, "ellipsoid")) in->cavity_shape = BCS_CAVITY_ELLIPSOID;
+      else return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted sphere or ellipsoid (cavity "
+                           "shape; an ellipsoid also needs --axes A:B:C)", fn, v);
+      break;
+    case BCS_IN_AXES: {
+      double a[3];
+      const char *c = v;
+      int ok = 1;
+      for (int i = 0; i < 3 && ok; i++) {
+        char tmp[64];
+        size_t n = strcspn(c, ":");
+        if (n == 0 || n >= sizeof tmp) ok = 0;
+        else {
+          memcpy(tmp, c, n);
+          tmp[n] = '\0';
+          ok = parse_number(tmp, &a[i]);
+          c += n;
+          if (i < 2) {
+            if (*c != ':') ok = 0;
+            else c++;
+          } else if (*c != '\0') {
+            ok = 0;
+          }
+        }
+      }
+      if (!ok)
+        return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted three positive numbers A:B:C (ratios "
+                        "of the ellipsoid semi-axes along x, y, z), e.g. 15:15:6", fn, v);
+      for (int i = 0; i < 3; i++)
+        if (!(a[i] > 0) || !isfinite(a[i]))
+          return bcs_fail(e, BCS_EINPUT, "%s '%s': every axis ratio must be positive (semi-axes "
+                          "of the ellipsoid along x, y, z)", fn, v);
+      memcpy(in->axes, a, sizeof a);
+      break;
+    }
+    case BCS_IN_FIDELITY:
+      if (!bcs_fidelity_valid(v) || strlen(v) >= sizeof in->fidelity)
+        return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted coarse, standard or fine, optionally "
+                        "with -p2 for quadratic (tet10) elements, e.g. standard-p2", fn, v);
+      snprintf(in->fidelity, sizeof in->fidelity, "%s", v);
+      break;
+    case BCS_IN_UNTIL:
+      if (!parse_number(v, &x))
+        return bcs_fail(e, BCS_EINPUT, "%s '%s' is not a number: give the end time in hours "
+                        "(2688 = 16 weeks)", fn, v);
+      if (!(x > 0 && x <= BCS_UNTIL_MAX_H))
+        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted 0 < until <= %g h (the model is "
+                        "calibrated over 16 weeks = 2688 h; at most twice that)", fn, x,
+                        BCS_UNTIL_MAX_H);
+      in->until_h = x;
+      break;
+    case BCS_IN_MAX_DT:
+      if (!parse_number(v, &x))
+        return bcs_fail(e, BCS_EINPUT, "%s '%s' is not a number: give the largest time step in "
+                        "hours", fn, v);
+      if (!(x > 0))
+        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted > 0 h (cap on the time step; omit it "
+                        "for automatic steps)", fn, x);
+      in->max_dt_h = x;
+      break;
+    case BCS_IN_INTACT:
+      if (lower_eq(v, "true")) in->intact = 1;
+      else if (lower_eq(v, "false")) in->intact = 0;
+      else return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted true or false", fn, v);
+      break;
+    default:
+      return bcs_fail(e, BCS_EINPUT, "internal error: unknown input field %u", bit);
+  }
+  in->set |= bit;
+  return BCS_OK;
+}
+
+/* Both members of an exclusive pair given in one source. */
+static int check_pairs(const bcs_patient_input *in, const char *file, bcs_err *e) {
+  if ((in->set & BCS_IN_LOCATION) && (in->set & BCS_IN_CLOCK))
+    return bcs_fail(e, BCS_EINPUT, "%s and %s are contradictory: give either a quadrant or a "
+                    "clock position", name_of(BCS_IN_LOCATION, file).s,
+                    name_of(BCS_IN_CLOCK, file).s);
+  if ((in->set & BCS_IN_DENSITY) && (in->set & BCS_IN_FIBRO))
+    return bcs_fail(e, BCS_EINPUT, "%s and %s are contradictory: give either the BI-RADS letter "
+                    "or the fibroglandular percentage", name_of(BCS_IN_DENSITY, file).s,
+                    name_of(BCS_IN_FIBRO, file).s);
+  return BCS_OK;
+}
+
+/* ---- patient file ---- */
+
+int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err *e) {
+  bcs_patient_input_init(in);
+  void *vo = NULL;
+  int rc = bcs_json_read_file(path, BCS_EINPUT, &vo, e);
+  if (rc) {
+    if (rc == BCS_EIO) rc = bcs_fail(e, BCS_EINPUT, "patient file: %s", e->msg);
+    return rc;
+  }
+  json_object *o = vo;
+  if (!json_object_is_type(o, json_type_object)) {
+    json_object_put(o);
+    return bcs_fail(e, BCS_EINPUT, "patient file %s: the top level must be a JSON object "
+                    "{\"cbvp\": 8.7, ...}", path);
+  }
+  rc = BCS_OK;
+  json_object_object_foreach(o, key, val) {
+    const fdef *f = NULL;
+    for (int i = 0; i < NFIELDS; i++)
+      if (strcmp(key, FIELDS[i].key) == 0) f = &FIELDS[i];
+    fname fn = name_of(f ? f->bit : 0, path);
+    if (!f) {
+      rc = bcs_fail(e, BCS_EINPUT, "patient file %s: unknown key \"%s\"; accepted keys: cbvp, "
+                    "location, clock, side, distance, depth, density, fibroglandular, "
+                    "breast_volume, cavity, axes, fidelity, until, max_dt, intact", path, key);
+      break;
+    }
+    char text[128];
+    enum json_type t = json_object_get_type(val);
+    int isnum = t == json_type_double || t == json_type_int;
+    const char *v = text;
+    if (f->kind == 0 || (f->kind == 2 && isnum)) {
+      if (!isnum) {
+        rc = bcs_fail(e, BCS_EINPUT, "%s must be a number", fn.s);
+        break;
+      }
+      snprintf(text, sizeof text, "%.17g", json_object_get_double(val));
+    } else if (f->kind == 1 || f->kind == 2) {
+      if (t != json_type_string) {
+        rc = bcs_fail(e, BCS_EINPUT, "%s must be a string%s", fn.s,
+                      f->kind == 2 ? " \"H:MM\" or a number of hours" : "");
+        break;
+      }
+      v = json_object_get_string(val);
+    } else if (f->kind == 3) {
+      if (t == json_type_string) {
+        v = json_object_get_string(val);
+      } else if (t == json_type_array && json_object_array_length(val) == 3) {
+        double a[3];
+        int ok = 1;
+        for (size_t i = 0; i < 3; i++) {
+          json_object *x = json_object_array_get_idx(val, i);
+          if (!json_object_is_type(x, json_type_double) && !json_object_is_type(x, json_type_int))
+            ok = 0;
+          else a[i] = json_object_get_double(x);
+        }
+        if (!ok) {
+          rc = bcs_fail(e, BCS_EINPUT, "%s must be \"A:B:C\" or an array of 3 numbers", fn.s);
+          break;
+        }
+        snprintf(text, sizeof text, "%.17g:%.17g:%.17g", a[0], a[1], a[2]);
+      } else {
+        rc = bcs_fail(e, BCS_EINPUT, "%s must be \"A:B:C\" or an array of 3 numbers", fn.s);
+        break;
+      }
+    } else {
+      if (t != json_type_boolean) {
+        rc = bcs_fail(e, BCS_EINPUT, "%s must be true or false", fn.s);
+        break;
+      }
+      v = json_object_get_boolean(val) ? "true" : "false";
+    }
+    rc = apply(in, f->bit, v, fn.s, e);
+    if (rc) break;
+  }
+  json_object_put(o);
+  if (rc) return rc;
+  in->from_file = in->set;
+  return check_pairs(in, path, e);
+}
+
+/* File values overridden by command-line ones; exclusive pairs override as a pair. */
+static void merge(bcs_patient_input *file, const bcs_patient_input *cli) {
+  unsigned c = cli->set;
+  if (c & (BCS_IN_LOCATION | BCS_IN_CLOCK)) file->set &= ~(BCS_IN_LOCATION | BCS_IN_CLOCK);
+  if (c & (BCS_IN_DENSITY | BCS_IN_FIBRO)) file->set &= ~(BCS_IN_DENSITY | BCS_IN_FIBRO);
+  if ((c & BCS_IN_CAVITY) && cli->cavity_shape == BCS_CAVITY_SPHERE) file->set &= ~BCS_IN_AXES;
+  if (c & BCS_IN_CBVP) file->cbvp_pct = cli->cbvp_pct;
+  if (c & BCS_IN_LOCATION) memcpy(file->location, cli->location, sizeof file->location);
+  if (c & BCS_IN_CLOCK) file->clock_h = cli->clock_h;
+  if (c & BCS_IN_SIDE) file->side = cli->side;
+  if (c & BCS_IN_DISTANCE) file->distance_mm = cli->distance_mm;
+  if (c & BCS_IN_DEPTH) file->depth_mm = cli->depth_mm;
+  if (c & BCS_IN_DENSITY) file->density = cli->density;
+  if (c & BCS_IN_FIBRO) file->fibro_pct = cli->fibro_pct;
+  if (c & BCS_IN_BREAST_VOLUME) file->breast_volume_cm3 = cli->breast_volume_cm3;
+  if (c & BCS_IN_CAVITY) file->cavity_shape = cli->cavity_shape;
+  if (c & BCS_IN_AXES) memcpy(file->axes, cli->axes, sizeof file->axes);
+  if (c & BCS_IN_FIDELITY) memcpy(file->fidelity, cli->fidelity, sizeof file->fidelity);
+  if (c & BCS_IN_UNTIL) file->until_h = cli->until_h;
+  if (c & BCS_IN_MAX_DT) file->max_dt_h = cli->max_dt_h;
+  if (c & BCS_IN_INTACT) file->intact = cli->intact;
+  file->set |= c;
+  file->from_file = file->set & ~c;
+}
+
+/* ---- command line ---- */
+
+const char *bcs_usage(void) {
+  return "usage:\n"
+         "  bcsplan plan [patient-file] [options] --out DIR   inputs -> mesh -> solve -> report\n"
+         "  bcsplan mesh [patient-file] [options] --out DIR   inputs and mesh stages only\n"
+         "  bcsplan solve DIR [--until H] [--max-dt H] [--resume] [--fidelity L]\n"
+         "  bcsplan report DIR\n"
+         "  bcsplan --help | --version\n"
+         "\n"
+         "patient options (patient-file: JSON with the same keys without dashes, e.g.\n"
+         "{\"cbvp\": 12, \"location\": \"UOQ\", \"breast_volume\": 900}; options override it):\n"
+         "  --cbvp PCT              cavity volume / breast volume, percent (default 8.7)\n"
+         "  --location Q            UOQ | UIQ | LOQ | LIQ | central   (or --clock H:MM)\n"
+         "  --clock H:MM            clock position, surgeon facing the patient (12 up, 3 to\n"
+         "                          the patient's left)\n"
+         "  --side left|right       breast side (default right)\n"
+         "  --distance MM           centre distance from the nipple axis\n"
+         "  --depth MM              centre depth below the skin (radially)\n"
+         "  --density A|B|C|D       BI-RADS density (or --fibroglandular PCT, default 30)\n"
+         "  --breast-volume CM3     100-3000 (default 1324)\n"
+         "  --cavity sphere|ellipsoid [--axes A:B:C]   cavity shape (axes along x, y, z)\n"
+         "  --fidelity LEVEL        coarse | standard | fine, optional -p2 (tet10)\n"
+         "  --until H               end time in hours (default 2688 = 16 weeks)\n"
+         "  --max-dt H              cap on the time step (default automatic)\n"
+         "  --intact                no cavity (intact breast)\n"
+         "  -v, --verbose           let the stages print details\n"
+         "With no patient values the reference patient of MODEL.md is used (CBVP 8.7 %, right\n"
+         "breast, 1324 cm^3, UOQ cavity centred at (-17.5, 22.5, 35.5) mm, 30 %\n"
+         "fibroglandular).  Resolved inputs are written to DIR/patient.json.\n";
+}
+
+static int copy_path(char *dst, size_t n, const char *src, const char *what, bcs_err *e) {
+  if (!src[0]) return bcs_fail(e, BCS_EINPUT, "%s: empty path", what);
+  if (strlen(src) >= n) return bcs_fail(e, BCS_EINPUT, "%s: path longer than %zu bytes", what, n - 1);
+  snprintf(dst, n, "%s", src);
+  return BCS_OK;
+}
+
+int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_err *e) {
+  memset(cli, 0, sizeof *cli);
+  if (argc < 2)
+    return bcs_fail(e, BCS_EINPUT, "no command given: use plan, mesh, solve or report (see "
+                    "bcsplan --help)");
+  const char *cmd = argv[1];
+  if (!strcmp(cmd, "--help") || !strcmp(cmd, "-h") || !strcmp(cmd, "help")) {
+    cli->command = BCS_CMD_HELP;
+    return BCS_OK;
+  }
+  if (!strcmp(cmd, "--version") || !strcmp(cmd, "-V")) {
+    cli->command = BCS_CMD_VERSION;
+    return BCS_OK;
+  }
+  if (!strcmp(cmd, "plan")) cli->command = BCS_CMD_PLAN;
+  else if (!strcmp(cmd, "mesh")) cli->command = BCS_CMD_MESH;
+  else if (!strcmp(cmd, "solve")) cli->command = BCS_CMD_SOLVE;
+  else if (!strcmp(cmd, "report")) cli->command = BCS_CMD_REPORT;
+  else
+    return bcs_fail(e, BCS_EINPUT, "unknown command '%s': use plan, mesh, solve or report (see "
+                    "bcsplan --help)", cmd);
+  int patient_cmd = cli->command == BCS_CMD_PLAN || cli->command == BCS_CMD_MESH;
+  bcs_patient_input in;
+  bcs_patient_input_init(&in);
+  int have_out = 0, have_pos = 0;
+  for (int i = 2; i < argc; i++) {
+    const char *a = argv[i];
+    if (!strcmp(a, "--help") || !strcmp(a, "-h")) {
+      cli->command = BCS_CMD_HELP;
+      return BCS_OK;
+    }
+    if (!strcmp(a, "-v") || !strcmp(a, "--verbose")) {
+      cli->verbose = 1;
+      continue;
+    }
+    if (strncmp(a, "--", 2) != 0 || a[2] == '\0') {
+      /* positional: the patient file (plan/mesh) or the run folder (solve/report) */
+      if (have_pos)
+        return bcs_fail(e, BCS_EINPUT, "unexpected extra argument '%s' (`bcsplan %s` takes %s)",
+                        a, cmd, patient_cmd ? "at most one patient file" : "one run folder DIR");
+      have_pos = 1;
+      if (patient_cmd) BCS_TRY(copy_path(cli->patient_file, sizeof cli->patient_file, a,
+                                         "patient file", e));
+      else BCS_TRY(copy_path(cli->dir, sizeof cli->dir, a, "run folder", e));
+      continue;
+    }
+    /* --name or --name=value */
+    char name[64];
+    const char *eq = strchr(a, '=');
+    size_t nl = eq ? (size_t)(eq - a) : strlen(a);
+    if (nl >= sizeof name) nl = sizeof name - 1;
+    memcpy(name, a, nl);
+    name[nl] = '\0';
+    const fdef *f = NULL;
+    for (int k = 0; k < NFIELDS; k++)
+      if (!strcmp(name, FIELDS[k].opt)) f = &FIELDS[k];
+    int is_out = !strcmp(name, "--out"), is_resume = !strcmp(name, "--resume");
+    /* which options each command takes */
+    int allowed;
+    if (patient_cmd) allowed = f != NULL || is_out;
+    else if (cli->command == BCS_CMD_SOLVE)
+      allowed = is_resume || (f && (f->bit == BCS_IN_UNTIL || f->bit == BCS_IN_MAX_DT ||
+                                    f->bit == BCS_IN_FIDELITY));
+    else allowed = 0;
+    if (!allowed)
+      return bcs_fail(e, BCS_EINPUT, "unknown option '%s' for `bcsplan %s` (see bcsplan --help)",
+                      name, cmd);
+    int flag = is_resume || (f && f->kind == 4);
+    const char *val = NULL;
+    if (flag) {
+      if (eq) return bcs_fail(e, BCS_EINPUT, "%s takes no value", name);
+      val = "true";
+    } else if (eq) {
+      val = eq + 1;
+    } else if (i + 1 < argc && strncmp(argv[i + 1], "--", 2) != 0) {
+      val = argv[++i];
+    }
+    if (!val)
+      return bcs_fail(e, BCS_EINPUT, "missing value for %s (see bcsplan --help)", name);
+    if (is_out) {
+      if (have_out) return bcs_fail(e, BCS_EINPUT, "--out given more than once");
+      have_out = 1;
+      BCS_TRY(copy_path(cli->dir, sizeof cli->dir, val, "--out", e));
+      continue;
+    }
+    if (is_resume) {
+      cli->resume = 1;
+      continue;
+    }
+    if (in.set & f->bit)
+      return bcs_fail(e, BCS_EINPUT, "%s given more than once", f->opt);
+    BCS_TRY(apply(&in, f->bit, val, f->opt, e));
+  }
+  if (cli->command == BCS_CMD_SOLVE || cli->command == BCS_CMD_REPORT) {
+    if (!have_pos)
+      return bcs_fail(e, BCS_EINPUT, "missing run folder: `bcsplan %s DIR` (a folder made by "
+                      "`bcsplan plan` or `bcsplan mesh`)", cmd);
+    cli->has_until = (in.set & BCS_IN_UNTIL) != 0;
+    cli->has_max_dt = (in.set & BCS_IN_MAX_DT) != 0;
+    cli->has_fidelity = (in.set & BCS_IN_FIDELITY) != 0;
+    cli->until_h = in.until_h;
+    cli->max_dt_h = in.max_dt_h;
+    snprintf(cli->fidelity, sizeof cli->fidelity, "%s", in.fidelity);
+    return BCS_OK;
+  }
+  if (!have_out)
+    return bcs_fail(e, BCS_EINPUT, "missing --out DIR: the run folder to create for `bcsplan %s`",
+                    cmd);
+  BCS_TRY(check_pairs(&in, NULL, e));
+  bcs_patient_input merged;
+  if (cli->patient_file[0]) {
+    BCS_TRY(bcs_patient_input_read_file(cli->patient_file, &merged, e));
+    merge(&merged, &in);
+  } else {
+    merged = in;
+  }
+  return bcs_inputs_resolve(&merged, p, e);
+}

@@ -1,0 +1,176 @@
+/* main.c - the `bcsplan` driver: parse and validate every input first (bcs_inputs_parse),
+ * then chain the stages on the run folder:
+ *   plan : mkdir DIR -> DIR/patient.json -> mesh -> solve -> report
+ *   mesh : mkdir DIR -> DIR/patient.json -> mesh
+ *   solve DIR / report DIR : one stage on an existing run folder.
+ * This is the only place that ends the process; errors print "bcsplan: error: <msg>" on
+ * stderr and the exit status is the bcs_status code (2 = input error).
+ */
+#include <stdio.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "bcs_fs.h"
+#include "bcs_mesher.h"
+#include "bcs_pipeline.h"
+#include "bcs_report.h"
+#include "bcs_solver.h"
+
+/* Stages whose implementation has not landed yet are compiled out (set to 1 when they link). */
+#ifndef BCS_HAVE_SOLVER_STAGE
+#define BCS_HAVE_SOLVER_STAGE 0
+#endif
+#ifndef BCS_HAVE_REPORT_STAGE
+#define BCS_HAVE_REPORT_STAGE 0
+#endif
+
+/* Run-folder files written by the stages after patient.json; removed when patient.json is
+ * replaced by a different patient so that no stale result survives a failed re-run. */
+static const char *STAGE_FILES[] = {
+    "mesh.msh", "mesh.h5", "mesh.xdmf", "mesh.json", "fields.h5", "fields.xdmf", "curves.csv",
+    "solve.json", "checkpoint.h5", "report.json", "metrics.csv", "report.html"};
+
+static int fail(const bcs_err *e, int rc) {
+  fprintf(stderr, "bcsplan: error: %s\n", e->msg[0] ? e->msg : bcs_status_name(rc));
+  return rc;
+}
+
+/* Write DIR/patient.json; if a different patient was there, drop the old stage outputs. */
+static int write_patient(const bcs_patient *p, const char *dir, bcs_err *e) {
+  char path[4200];
+  bcs_path(path, sizeof path, dir, "patient.json");
+  int changed = 0;
+  if (bcs_exists(path)) {
+    bcs_patient old;
+    bcs_err ignore;
+    bcs_err_clear(&ignore);
+    changed = bcs_patient_read_json(&old, path, &ignore) != BCS_OK ||
+              memcmp(&old, p, sizeof old) != 0;
+  }
+  BCS_TRY(bcs_patient_write_json(p, path, e));
+  if (changed) {
+    int removed = 0;
+    for (size_t i = 0; i < sizeof STAGE_FILES / sizeof STAGE_FILES[0]; i++) {
+      char f[4200];
+      bcs_path(f, sizeof f, dir, STAGE_FILES[i]);
+      if (bcs_exists(f) && remove(f) == 0) removed++;
+    }
+    if (removed)
+      printf("bcsplan: %s held another patient: removed %d stale stage file(s)\n", dir, removed);
+  }
+  return BCS_OK;
+}
+
+static void print_patient(const bcs_patient *p, const char *dir) {
+  printf("bcsplan: patient: %s breast %.0f cm^3 (R %.3f mm), CBVP %.3g %%, cavity %s %.4g x "
+         "%.4g x %.4g mm (%.1f cm^3) at %s (%.2f h), centre (%.3f, %.3f, %.3f) mm, "
+         "fibroglandular %.1f %% (BI-RADS %c), E %.1f kPa, fidelity %s%s -> %s/patient.json\n",
+         p->side == BCS_SIDE_LEFT ? "left" : "right", p->breast_volume_mm3 / 1000.0,
+         p->breast_radius_mm, p->cbvp_pct,
+         p->cavity_shape == BCS_CAVITY_ELLIPSOID ? "ellipsoid" : "sphere", p->semi_axes_mm[0],
+         p->semi_axes_mm[1], p->semi_axes_mm[2], p->cavity_volume_mm3 / 1000.0, p->location,
+         p->clock_h, p->centre_mm[0], p->centre_mm[1], p->centre_mm[2], 100.0 * p->fibro_frac,
+         p->birads, 1000.0 * p->E_MPa, p->fidelity, p->intact ? ", intact (no cavity)" : "",
+         dir);
+}
+
+static int run_mesh(const bcs_patient *p, const bcs_cli *cli, bcs_err *e) {
+  bcs_mesh_info info;
+  memset(&info, 0, sizeof info);
+  int rc = bcs_mesher_run(p, cli->dir, cli->verbose, &info, e);
+  if (rc) return bcs_err_context(e, "mesh stage");
+  char line[1024];
+  printf("bcsplan: mesh: %s\n", bcs_mesh_info_line(&info, line, sizeof line));
+  return BCS_OK;
+}
+
+static int run_solve(const bcs_cli *cli, bcs_err *e) {
+#if !BCS_HAVE_SOLVER_STAGE
+  return bcs_fail(e, BCS_ESTATE, "the solve stage is not built into this bcsplan yet (run "
+                  "folder %s holds the inputs and mesh)", cli->dir);
+#else
+  bcs_solve_opts o;
+  bcs_solve_opts_default(&o);
+  if (cli->has_until) o.until_h = cli->until_h;
+  if (cli->has_max_dt) o.max_dt_h = cli->max_dt_h;
+  if (cli->has_fidelity) o.fidelity = cli->fidelity;
+  o.resume = cli->resume;
+  o.progress = isatty(2);
+  o.verbose = cli->verbose;
+  double t0 = bcs_wtime();
+  int rc = bcs_solver_run(cli->dir, &o, e);
+  if (rc) return bcs_err_context(e, "solve stage");
+  printf("bcsplan: solve: done in %.1f s -> %s/fields.xdmf, curves.csv\n", bcs_wtime() - t0,
+         cli->dir);
+  return BCS_OK;
+#endif
+}
+
+static int run_report(const bcs_cli *cli, bcs_err *e) {
+#if !BCS_HAVE_REPORT_STAGE
+  return bcs_fail(e, BCS_ESTATE, "the report stage is not built into this bcsplan yet (run "
+                  "folder %s)", cli->dir);
+#else
+  bcs_report_summary s;
+  memset(&s, 0, sizeof s);
+  int rc = bcs_report_run_summary(cli->dir, &s, e);
+  if (rc) return bcs_err_context(e, "report stage");
+  printf("bcsplan: report: risk %s%s%s -> %s/report.html\n", s.risk,
+         s.partial ? ", PARTIAL: " : "", s.partial ? s.reasons : "", cli->dir);
+  return BCS_OK;
+#endif
+}
+
+/* solve/report need a run folder made by plan or mesh. */
+static int check_run_folder(const char *dir, bcs_err *e) {
+  char path[4200];
+  bcs_path(path, sizeof path, dir, "patient.json");
+  if (!bcs_exists(dir))
+    return bcs_fail(e, BCS_ESTATE, "run folder '%s' does not exist: create it with `bcsplan "
+                    "plan ... --out %s` or `bcsplan mesh ... --out %s`", dir, dir, dir);
+  bcs_patient p;
+  return bcs_patient_read_json(&p, path, e);
+}
+
+int main(int argc, char **argv) {
+  bcs_cli cli;
+  bcs_patient p;
+  bcs_err e;
+  bcs_err_clear(&e);
+  int rc = bcs_inputs_parse(argc, argv, &cli, &p, &e);
+  if (rc) return fail(&e, rc);
+  switch (cli.command) {
+    case BCS_CMD_HELP:
+      fputs(bcs_usage(), stdout);
+      return 0;
+    case BCS_CMD_VERSION:
+      printf("bcsplan %s\n", BCS_VERSION);
+      return 0;
+    case BCS_CMD_PLAN:
+    case BCS_CMD_MESH:
+      /* every input is valid here: only now is anything written */
+      if ((rc = bcs_mkdirs(cli.dir, &e))) return fail(&e, rc);
+      if ((rc = write_patient(&p, cli.dir, &e))) return fail(&e, rc);
+      print_patient(&p, cli.dir);
+      fflush(stdout);
+      if ((rc = run_mesh(&p, &cli, &e))) return fail(&e, rc);
+      if (cli.command == BCS_CMD_MESH) return 0;
+      cli.has_until = cli.has_max_dt = cli.has_fidelity = 0; /* patient.json holds them */
+      fflush(stdout);
+      if ((rc = run_solve(&cli, &e))) return fail(&e, rc);
+      fflush(stdout);
+      if ((rc = run_report(&cli, &e))) return fail(&e, rc);
+      return 0;
+    case BCS_CMD_SOLVE:
+      if ((rc = check_run_folder(cli.dir, &e))) return fail(&e, rc);
+      if ((rc = run_solve(&cli, &e))) return fail(&e, rc);
+      return 0;
+    case BCS_CMD_REPORT:
+      if ((rc = check_run_folder(cli.dir, &e))) return fail(&e, rc);
+      if ((rc = run_report(&cli, &e))) return fail(&e, rc);
+      return 0;
+    default:
+      bcs_fail(&e, BCS_EINPUT, "no command (see bcsplan --help)");
+      return fail(&e, BCS_EINPUT);
+  }
+}
