@@ -19,14 +19,27 @@
 
 #include "bcs_error.h"
 
+struct bcs_params;
+
 typedef struct bcs_solve_opts {
-  double until_h;      /* stop time, default 2688 (16 weeks) */
-  double max_dt_h;     /* cap on the time step (0 = automatic) */
+  double until_h;      /* stop time; 0 (default) = patient.json's until_h (itself 2688 h =
+                          16 weeks by default) */
+  double max_dt_h;     /* cap on the time step (0 = patient.json's max_dt_h, else automatic) */
   const char *fidelity;/* tolerances preset, NULL = from patient.json */
   int resume;          /* continue from DIR/checkpoint.h5 */
   int progress;        /* 1 = progress line on stderr (driver sets it when isatty) */
   int nthreads;        /* 0 = all cores */
   double save_every_h; /* field output interval (default 168 h) */
+  /* ---- additions (healing engineer); bcs_solve_opts_default sets them ---- */
+  int verbose;         /* 1 = one line per step (and per cut) on stderr */
+  int checkpoint_every;      /* accepted steps between checkpoints (default 25) */
+  double checkpoint_minutes; /* and at least every this many wall minutes (default 5) */
+  double tol_scale;    /* multiplies every time-step tolerance (error and change bounds);
+                          default 1 (for refinement studies) */
+  /* Internal hooks for tests and benchmarks (not on the command line): */
+  const struct bcs_params *params; /* NULL = reference values with the patient's stiffness */
+  int stop_after_steps; /* > 0: after this many accepted steps write the checkpoint and
+                           return BCS_ESTATE as if killed (also env BCS_STOP_AFTER_STEPS) */
 } bcs_solve_opts;
 
 void bcs_solve_opts_default(bcs_solve_opts *o);
