@@ -12,7 +12,8 @@
  *   clamp          = slab boundary faces in the planes z = -20, x = +-90, y = +-90;
  *   slab top       = slab boundary faces in z = 0 that are not breast faces.
  *
- * Size field: Min of two Threshold fields on Distance fields (cavity surface; skin).  Near the
+ * Size field: Min of two thresholds on the distances to the cavity surface and to the skin
+ * (evaluated analytically in a gmsh size callback, see size_ctx).  Near the
  * cavity h_cav = k_level * r_c with r_c the smallest radius of curvature of the cavity (r for a
  * sphere, c^2/a for semi-axes a >= b >= c): the inscribed triangulation of a sphere with edge h
  * loses a volume fraction of about 3 h^2 / (8 r^2) (mean sagitta h^2/(8r) over the surface), so
@@ -54,7 +55,7 @@ typedef struct level {
 static const level LEVELS[] = {
     {"coarse", 0.22, 11.0, 22.0},
     {"standard", 0.115, 6.5, 14.0},
-    {"fine", 0.07, 4.0, 9.0},
+    {"fine", 0.06, 3.4, 7.5},
 };
 #define P2_SIZE_FACTOR 1.3 /* tet10: same accuracy target with fewer, larger elements */
 #define GROWTH 0.3         /* size increase per mm of distance from a refined surface */
@@ -330,29 +331,55 @@ static int build_geometry(const bcs_patient *p, model_ents *me, bcs_err *e) {
   return BCS_OK;
 }
 
-static int add_threshold(const int_list *faces, double hmin, double hmax, double dmin,
-                         int *field, bcs_err *e) {
-  int ierr = 0;
-  int d = gmshModelMeshFieldAdd("Distance", -1, &ierr);
-  if (ierr) return gmsh_fail(e, "adding a Distance field");
-  double *v = malloc(sizeof *v * (size_t)(faces->n + 1));
-  if (!v) return bcs_fail(e, BCS_ENOMEM, "out of memory");
-  for (int i = 0; i < faces->n; i++) v[i] = faces->v[i];
-  gmshModelMeshFieldSetNumbers(d, "SurfacesList", v, (size_t)faces->n, &ierr);
-  free(v);
-  if (ierr) return gmsh_fail(e, "setting the Distance field surfaces");
-  gmshModelMeshFieldSetNumber(d, "NumPointsPerCurve", 100, &ierr);
-  if (ierr) return gmsh_fail(e, "setting the Distance field sampling");
-  int t = gmshModelMeshFieldAdd("Threshold", -1, &ierr);
-  if (ierr) return gmsh_fail(e, "adding a Threshold field");
-  gmshModelMeshFieldSetNumber(t, "InField", d, &ierr);
-  gmshModelMeshFieldSetNumber(t, "SizeMin", hmin, &ierr);
-  gmshModelMeshFieldSetNumber(t, "SizeMax", hmax, &ierr);
-  gmshModelMeshFieldSetNumber(t, "DistMin", dmin, &ierr);
-  gmshModelMeshFieldSetNumber(t, "DistMax", dmin + (hmax - hmin) / GROWTH, &ierr);
-  if (ierr) return gmsh_fail(e, "setting the Threshold field");
-  *field = t;
-  return BCS_OK;
+/* Size field.  gmsh 4.8's Distance field samples OCC surface triangulations (about 10 s per
+ * mesh here, mostly in BRepMesh), so the same Distance -> Threshold grading is evaluated
+ * analytically in a size callback: the geometry is a sphere cap and an ellipsoid. */
+typedef struct size_ctx {
+  double R;          /* breast radius */
+  int cavity;        /* 0: intact */
+  double c[3], s[3]; /* cavity centre, semi-axes */
+  double hc, hs, hf; /* sizes at cavity, skin, far */
+} size_ctx;
+
+/* Threshold: hmin up to distance 0.5 hmin, then linear growth GROWTH per mm up to hmax. */
+static double threshold(double d, double hmin, double hmax) {
+  double dmin = 0.5 * hmin;
+  if (d <= dmin) return hmin;
+  double h = hmin + GROWTH * (d - dmin);
+  return h < hmax ? h : hmax;
+}
+
+/* Distance to the skin (hemisphere cap of radius R above z = 0). */
+static double dist_skin(const size_ctx *z, double x, double y, double w) {
+  if (w >= 0.0) return fabs(z->R - sqrt(x * x + y * y + w * w));
+  double rho = sqrt(x * x + y * y); /* below the base: nearest is the rim circle */
+  return sqrt((rho - z->R) * (rho - z->R) + w * w);
+}
+
+/* First-order distance to the ellipsoid sum(q_i/s_i)^2 = 1: |k - 1| / |grad k| (exact for a
+ * sphere). */
+static double dist_cavity(const size_ctx *z, double x, double y, double w) {
+  double q[3] = {x - z->c[0], y - z->c[1], w - z->c[2]};
+  double k2 = 0.0, g2 = 0.0;
+  for (int i = 0; i < 3; i++) {
+    k2 += q[i] * q[i] / (z->s[i] * z->s[i]);
+    g2 += q[i] * q[i] / (z->s[i] * z->s[i] * z->s[i] * z->s[i]);
+  }
+  double k = sqrt(k2);
+  if (g2 <= 0.0) return fmin(z->s[0], fmin(z->s[1], z->s[2]));
+  return fabs(k - 1.0) * k / sqrt(g2);
+}
+
+static double size_callback(int dim, int tag, double x, double y, double w, void *data) {
+  (void)dim;
+  (void)tag;
+  const size_ctx *z = data;
+  double h = threshold(dist_skin(z, x, y, w), z->hs, z->hf);
+  if (z->cavity) {
+    double hc = threshold(dist_cavity(z, x, y, w), z->hc, z->hf);
+    if (hc < h) h = hc;
+  }
+  return h;
 }
 
 static int set_options(int verbose, double hmin, double hmax, bcs_err *e) {
@@ -595,15 +622,11 @@ int bcs_mesher_mesh(const bcs_patient *p, int verbose, const char *msh_path, bcs
     if (ierr) rc = gmsh_fail(e, "creating the model");
   }
   if (rc == BCS_OK) rc = build_geometry(p, &me, e);
-  int fields[2], nf = 0;
-  if (rc == BCS_OK && !p->intact) rc = add_threshold(&me.cavity, hc, hf, 0.5 * hc, &fields[nf++], e);
-  if (rc == BCS_OK) rc = add_threshold(&me.skin, hs, hf, 0.5 * hs, &fields[nf++], e);
+  size_ctx sz = {p->breast_radius_mm, !p->intact, {p->centre_mm[0], p->centre_mm[1], p->centre_mm[2]},
+                 {p->semi_axes_mm[0], p->semi_axes_mm[1], p->semi_axes_mm[2]}, hc, hs, hf};
   if (rc == BCS_OK) {
-    int mn = gmshModelMeshFieldAdd("Min", -1, &ierr);
-    double fl[2] = {fields[0], nf > 1 ? fields[1] : fields[0]};
-    if (!ierr) gmshModelMeshFieldSetNumbers(mn, "FieldsList", fl, (size_t)nf, &ierr);
-    if (!ierr) gmshModelMeshFieldSetAsBackgroundMesh(mn, &ierr);
-    if (ierr) rc = gmsh_fail(e, "setting the background size field");
+    gmshModelMeshSetSizeCallback(size_callback, &sz, &ierr);
+    if (ierr) rc = gmsh_fail(e, "setting the mesh size callback");
   }
   if (rc == BCS_OK) {
     gmshModelMeshGenerate(3, &ierr);
@@ -630,16 +653,11 @@ int bcs_mesher_mesh(const bcs_patient *p, int verbose, const char *msh_path, bcs
 /* ---------- cache ---------- */
 
 static unsigned long long cache_key(const bcs_patient *p, const char *fidelity) {
-  /* Own hash of exactly the fields that shape the mesh (robust to unrelated patient fields). */
-  uint64_t h = BCS_HASH_SEED;
-  h = bcs_hash64(BCS_MESHER_VERSION, strlen(BCS_MESHER_VERSION), h);
+  /* geometry hash (common/bcs_patient.c) + fidelity level used + mesher version */
+  unsigned long long g = bcs_patient_geometry_hash(p);
+  uint64_t h = bcs_hash64(&g, sizeof g, BCS_HASH_SEED);
   h = bcs_hash64(fidelity, strlen(fidelity), h);
-  h = bcs_hash64(&p->intact, sizeof p->intact, h);
-  h = bcs_hash64(&p->breast_radius_mm, sizeof p->breast_radius_mm, h);
-  if (!p->intact) {
-    h = bcs_hash64(p->semi_axes_mm, sizeof p->semi_axes_mm, h);
-    h = bcs_hash64(p->centre_mm, sizeof p->centre_mm, h);
-  }
+  h = bcs_hash64(BCS_MESHER_VERSION, strlen(BCS_MESHER_VERSION), h);
   return (unsigned long long)h;
 }
 
