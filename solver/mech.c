@@ -533,13 +533,8 @@ static void reduce_matrix(bcs_mech *M, const double *dg, double *y) {
   }
 }
 
-int bcs_mech_solve(bcs_mech *M, const bcs_ipstate *q, const double *rho, const double *c,
-                   double *u, const bcs_newton_opts *o, bcs_newton_stats *st, bcs_err *e) {
-  bcs_newton_opts od;
-  if (!o) {
-    bcs_newton_opts_default(&od);
-    o = &od;
-  }
+static int newton(bcs_mech *M, const bcs_ipstate *q, const double *rho, const double *c,
+                  double *u, const bcs_newton_opts *o, bcs_newton_stats *st, bcs_err *e) {
   bcs_newton_stats S;
   memset(&S, 0, sizeof S);
   S.ndof = M->ndof;
@@ -701,5 +696,74 @@ out:
   free(ut);
   free(dg);
   free(y);
+  return rc;
+}
+
+static void add_stats(bcs_newton_stats *a, const bcs_newton_stats *b) {
+  a->iterations += b->iterations;
+  a->t_assemble += b->t_assemble;
+  a->t_factor += b->t_factor;
+  a->t_solve += b->t_solve;
+  a->factorizations += b->factorizations;
+  a->line_search_cuts += b->line_search_cuts;
+  a->lu_fallback |= b->lu_fallback;
+  a->res = b->res;
+  a->du_max = b->du_max;
+  a->converged = b->converged;
+}
+
+/* Newton with load cutting on the Dirichlet data: if the full change of prescribed values
+ * cannot be reached (inversion or no convergence), restart from the initial guess and apply
+ * the change in 2, 4, 8, 16 equal increments, each solved to convergence. */
+int bcs_mech_solve(bcs_mech *M, const bcs_ipstate *q, const double *rho, const double *c,
+                   double *u, const bcs_newton_opts *o, bcs_newton_stats *st, bcs_err *e) {
+  bcs_newton_opts od;
+  if (!o) {
+    bcs_newton_opts_default(&od);
+    o = &od;
+  }
+  const int n = M->ndof;
+  int pending = 0;
+  for (int i = 0; i < n; i++)
+    if (M->fixed[i] && M->fixval[i] != u[i]) pending = 1;
+  double *u0 = NULL, *target = NULL;
+  if (pending) {
+    u0 = malloc(sizeof(double) * (size_t)n);
+    target = malloc(sizeof(double) * (size_t)n);
+    if (!u0 || !target) {
+      free(u0);
+      free(target);
+      return bcs_fail(e, BCS_ENOMEM, "mech: out of memory (%d DOFs)", n);
+    }
+    memcpy(u0, u, sizeof(double) * (size_t)n);
+    memcpy(target, M->fixval, sizeof(double) * (size_t)n);
+  }
+  bcs_newton_stats S, Si;
+  int rc = newton(M, q, rho, c, u, o, &S, e);
+  if (rc == BCS_ENUM && pending) {
+    bcs_err first = *e;
+    for (int nsub = 2; nsub <= 16 && rc; nsub *= 2) {
+      if (o->verbose)
+        fprintf(stderr, "mech: load cutting: %d increments of the Dirichlet data\n", nsub);
+      memcpy(u, u0, sizeof(double) * (size_t)n);
+      rc = BCS_OK;
+      for (int k = 1; k <= nsub && !rc; k++) {
+        for (int i = 0; i < n; i++)
+          if (M->fixed[i]) M->fixval[i] = u0[i] + (target[i] - u0[i]) * k / nsub;
+        rc = newton(M, q, rho, c, u, o, &Si, e);
+        add_stats(&S, &Si);
+      }
+    }
+    memcpy(M->fixval, target, sizeof(double) * (size_t)n);
+    if (rc) {
+      char msg[BCS_ERR_MSG];
+      snprintf(msg, sizeof msg, "%s", e->msg);
+      bcs_fail(e, rc, "%.900s (also with the Dirichlet change cut into 16 increments; first "
+               "attempt: %.900s)", msg, first.msg);
+    }
+  }
+  free(u0);
+  free(target);
+  if (st) *st = S;
   return rc;
 }
