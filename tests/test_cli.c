@@ -1,0 +1,189 @@
+/* test_cli.c - the real `bcsplan` binary ($BCSPLAN): bad inputs exit with status 2, print
+ * "bcsplan: error: <msg naming the field>" and create no run folder; --help/--version; the
+ * mesh command writes patient.json (the resolved reference patient) and the mesh; a
+ * different patient in the same folder removes the stale stage outputs.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <fcntl.h>
+#include <spawn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "bcs_fs.h"
+#include "bcs_patient.h"
+
+extern char **environ;
+
+static const char *BIN;
+static char TMP[4096];
+static char OUT[8192], ERR[8192]; /* captured stdout / stderr of the last run */
+
+/* Run $BCSPLAN with args (NULL-terminated); returns the exit status (-1 if not exited). */
+static int run(const char *const *args) {
+  char *argv[64];
+  int n = 0;
+  argv[n++] = (char *)BIN;
+  for (; args[n - 1] && n < 63; n++) argv[n] = (char *)args[n - 1];
+  argv[n] = NULL;
+  char fo[4200], fe[4200];
+  snprintf(fo, sizeof fo, "%s/stdout.txt", TMP);
+  snprintf(fe, sizeof fe, "%s/stderr.txt", TMP);
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, 1, fo, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_addopen(&fa, 2, fe, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  pid_t pid;
+  int rc = posix_spawn(&pid, BIN, &fa, NULL, argv, environ);
+  posix_spawn_file_actions_destroy(&fa);
+  if (rc != 0) fail_msg("cannot start %s", BIN);
+  int st;
+  waitpid(pid, &st, 0);
+  OUT[0] = ERR[0] = '\0';
+  FILE *f = fopen(fo, "r");
+  if (f) {
+    OUT[fread(OUT, 1, sizeof OUT - 1, f)] = '\0';
+    fclose(f);
+  }
+  f = fopen(fe, "r");
+  if (f) {
+    ERR[fread(ERR, 1, sizeof ERR - 1, f)] = '\0';
+    fclose(f);
+  }
+  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+static void test_bad_inputs_no_folder(void **state) {
+  (void)state;
+  char dir[4200], bad_json[4200], bad_key[4200];
+  snprintf(dir, sizeof dir, "%s/run_should_not_exist", TMP);
+  snprintf(bad_json, sizeof bad_json, "%s/bad.json", TMP);
+  snprintf(bad_key, sizeof bad_key, "%s/badkey.json", TMP);
+  bcs_err e;
+  assert_int_equal(bcs_write_text(bad_json, "{\n  \"cbvp\": 12,,\n}\n", &e), BCS_OK);
+  assert_int_equal(bcs_write_text(bad_key, "{\"cbvp\": 12, \"colour\": 1}", &e), BCS_OK);
+  struct {
+    const char *args[12];
+    const char *want;
+  } B[] = {
+      {{"plan", "--cbvp", "45", "--out", dir}, "--cbvp"},
+      {{"plan", "--cbvp", "abc", "--out", dir}, "--cbvp"},
+      {{"plan", "--cbvp", "--out", dir}, "--cbvp"},
+      {{"mesh", "--fibroglandular", "120", "--out", dir}, "--fibroglandular"},
+      {{"plan", "--density", "A", "--fibroglandular", "20", "--out", dir}, "--density"},
+      {{"plan", "--location", "UOQ", "--clock", "10:30", "--out", dir}, "--clock"},
+      {{"plan", "--breast-volume", "5000", "--out", dir}, "--breast-volume"},
+      {{"plan", "--axes", "1:2:3", "--out", dir}, "--axes"},
+      {{"plan", "--until", "0", "--out", dir}, "--until"},
+      {{"plan", "--wibble", "--out", dir}, "--wibble"},
+      {{"mesh", bad_json, "--out", dir}, "bad.json:2:"},
+      {{"mesh", bad_key, "--out", dir}, "colour"},
+      {{"plan", "--cbvp", "5"}, "--out"},
+      {{"solve", dir}, dir},
+      {{"report", dir}, dir},
+      {{"solve"}, "run folder"},
+      {{"frobnicate"}, "frobnicate"},
+      {{NULL}, "no command"},
+  };
+  for (size_t i = 0; i < sizeof B / sizeof B[0]; i++) {
+    int st = run(B[i].args);
+    const char *a0 = B[i].args[0] ? B[i].args[0] : "";
+    if (st == 0 || st == -1) fail_msg("case %zu (%s): exit status %d", i, a0, st);
+    /* input errors are status 2; solve/report on a missing folder are run-folder errors */
+    int want_status = (!strcmp(a0, "solve") || !strcmp(a0, "report")) && B[i].args[1]
+                          ? BCS_ESTATE : BCS_EINPUT;
+    if (st != want_status) fail_msg("case %zu (%s): status %d, expected %d; stderr: %s", i, a0,
+                                    st, want_status, ERR);
+    if (strncmp(ERR, "bcsplan: error: ", 16) != 0)
+      fail_msg("case %zu: stderr does not start with 'bcsplan: error: ': %s", i, ERR);
+    if (!strstr(ERR, B[i].want)) fail_msg("case %zu: stderr '%s' does not name '%s'", i, ERR,
+                                          B[i].want);
+    if (bcs_exists(dir)) fail_msg("case %zu (%s): run folder %s was created", i, a0, dir);
+  }
+}
+
+static void test_help_version(void **state) {
+  (void)state;
+  const char *h[] = {"--help", NULL};
+  assert_int_equal(run(h), 0);
+  assert_non_null(strstr(OUT, "usage:"));
+  assert_non_null(strstr(OUT, "bcsplan plan"));
+  const char *h2[] = {"plan", "--help", NULL};
+  assert_int_equal(run(h2), 0);
+  assert_non_null(strstr(OUT, "usage:"));
+  const char *v[] = {"--version", NULL};
+  assert_int_equal(run(v), 0);
+  assert_non_null(strstr(OUT, "bcsplan " BCS_VERSION));
+}
+
+/* `bcsplan mesh` on the reference patient at coarse fidelity (a few seconds). */
+static void test_mesh_command(void **state) {
+  (void)state;
+  char dir[4200], cache[4200], pj[4300], msh[4300], stale[4300];
+  snprintf(dir, sizeof dir, "%s/run_mesh", TMP);
+  snprintf(cache, sizeof cache, "%s/cache", TMP);
+  setenv("BCS_CACHE_DIR", cache, 1);
+  snprintf(pj, sizeof pj, "%s/patient.json", dir);
+  snprintf(msh, sizeof msh, "%s/mesh.msh", dir);
+  snprintf(stale, sizeof stale, "%s/report.html", dir);
+  remove(pj);
+  const char *a[] = {"mesh", "--fidelity", "coarse", "--out", dir, NULL};
+  int st = run(a);
+  if (st != 0) fail_msg("bcsplan mesh failed (%d): %s", st, ERR);
+  bcs_patient p, ref;
+  bcs_err e;
+  if (bcs_patient_read_json(&p, pj, &e)) fail_msg("%s", e.msg);
+  bcs_patient_reference(&ref);
+  assert_true(p.centre_mm[0] == ref.centre_mm[0] && p.centre_mm[1] == ref.centre_mm[1] &&
+              p.centre_mm[2] == ref.centre_mm[2]);
+  assert_true(p.semi_axes_mm[0] == ref.semi_axes_mm[0] && p.cbvp_pct == ref.cbvp_pct);
+  assert_string_equal(p.fidelity, "coarse");
+  assert_true(bcs_exists(msh));
+  assert_non_null(strstr(OUT, "bcsplan: patient:"));
+  assert_non_null(strstr(OUT, "bcsplan: mesh:"));
+  /* same patient again: stage outputs are kept */
+  assert_int_equal(bcs_write_text(stale, "old", &e), BCS_OK);
+  assert_int_equal(run(a), 0);
+  assert_true(bcs_exists(stale));
+  /* a different patient: the old report is stale and removed, the mesh is rebuilt */
+  const char *b[] = {"mesh", "--fidelity", "coarse", "--cbvp", "5", "--out", dir, NULL};
+  st = run(b);
+  if (st != 0) fail_msg("bcsplan mesh --cbvp 5 failed (%d): %s", st, ERR);
+  assert_false(bcs_exists(stale));
+  assert_true(bcs_exists(msh));
+  if (bcs_patient_read_json(&p, pj, &e)) fail_msg("%s", e.msg);
+  assert_true(p.cbvp_pct == 5);
+  /* an input error on an existing folder leaves it untouched */
+  const char *c[] = {"mesh", "--cbvp", "77", "--out", dir, NULL};
+  assert_int_equal(run(c), BCS_EINPUT);
+  if (bcs_patient_read_json(&p, pj, &e)) fail_msg("%s", e.msg);
+  assert_true(p.cbvp_pct == 5);
+}
+
+int main(void) {
+  BIN = getenv("BCSPLAN");
+  if (!BIN) {
+    fprintf(stderr, "BCSPLAN (path of the bcsplan binary) is not set\n");
+    return 1;
+  }
+  const char *bin = getenv("BCS_BINARY_DIR");
+  snprintf(TMP, sizeof TMP, "%s/test_cli_tmp", bin ? bin : ".");
+  bcs_err e;
+  if (bcs_mkdirs(TMP, &e)) {
+    fprintf(stderr, "%s\n", e.msg);
+    return 1;
+  }
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_bad_inputs_no_folder),
+      cmocka_unit_test(test_help_version),
+      cmocka_unit_test(test_mesh_command),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}
