@@ -8,3 +8,13 @@ endif()
 add_library(bcs_report STATIC ${BCS_REPORT_SRC})
 target_include_directories(bcs_report PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE ${CAIRO_INC})
 target_link_libraries(bcs_report PUBLIC bcs_common bcs_mesher PRIVATE ${CAIRO_LIB} m)
+# RMS / Hausdorff skin distances need the mesher's CGAL shim; enable them once it defines
+# bcs_surface_distance (re-run cmake after it lands).
+file(GLOB BCS_REPORT_MESHER_CPP ${CMAKE_SOURCE_DIR}/mesher/*.cpp)
+foreach(f ${BCS_REPORT_MESHER_CPP})
+  file(STRINGS ${f} BCS_REPORT_SD REGEX "bcs_surface_distance")
+  if(BCS_REPORT_SD)
+    target_compile_definitions(bcs_report PRIVATE BCS_REPORT_HAVE_SURFACE_DISTANCE=1)
+  endif()
+endforeach()
+target_include_directories(bcs_report PRIVATE ${JSONC_INC} ${HDF5_C_INCLUDE_DIRS})

@@ -1,0 +1,1175 @@
+/* report.c - the report stage: read the run folder, compute the clinical metrics, judge the
+ * cosmetic risk, draw the pictures and write report.json, metrics.csv, report.html and
+ * figures/ (see bcs_report.h). */
+#include <json-c/json.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bcs_fs.h"
+#include "report_internal.h"
+
+#define WEEK_H 168.0
+static const int report_weeks[5] = {1, 2, 4, 8, 16};
+
+/* ---------------------------------------------------------------- data folder */
+typedef struct rp_ref {
+  /* cavity_contraction_human.csv */
+  int ntarget;
+  double target_t[16], target_vf[16];
+  /* porcine_histology.csv */
+  int nhist;
+  double hist_t[8], rho_m[8], rho_sd[8], phi_m[8], phi_sd[8];
+  double healthy_rho, healthy_phi;
+  /* cbvp_limits.csv */
+  int nlim;
+  char lim_loc[16][16];
+  double lim_lo[16], lim_hi[16];
+  /* clinical_reference.csv */
+  int nclin;
+  char clin_key[16][64], clin_unit[16][16], clin_src[16][256];
+  double clin_val[16];
+} rp_ref;
+
+static double csv_num(const char *s) {
+  char *end;
+  double v = strtod(s, &end);
+  return end == s ? NAN : v;
+}
+
+static void load_refs(rp_ref *R, rp_msgs *warn) {
+  memset(R, 0, sizeof *R);
+  R->healthy_rho = R->healthy_phi = NAN;
+  const char *dd = rp_data_dir();
+  char path[4096];
+  rp_csv c;
+  bcs_err e;
+  bcs_err_clear(&e);
+  bcs_path(path, sizeof path, dd, "cavity_contraction_human.csv");
+  if (rp_csv_read(path, &c, &e) == BCS_OK) {
+    int ct = rp_csv_col(&c, "time_h"), cv = rp_csv_col(&c, "volume_fraction");
+    for (int i = 0; i < c.nrow && ct >= 0 && cv >= 0 && R->ntarget < 16; i++) {
+      R->target_t[R->ntarget] = csv_num(c.cell[i][ct]);
+      R->target_vf[R->ntarget++] = csv_num(c.cell[i][cv]);
+    }
+    rp_csv_free(&c);
+  } else rp_msg(warn, "data: %s", e.msg);
+  bcs_path(path, sizeof path, dd, "porcine_histology.csv");
+  if (rp_csv_read(path, &c, &e) == BCS_OK) {
+    int cs = rp_csv_col(&c, "sample"), ct = rp_csv_col(&c, "time_h");
+    int c1 = rp_csv_col(&c, "rho_mean_cells_per_mm3"), c2 = rp_csv_col(&c, "rho_sd");
+    int c3 = rp_csv_col(&c, "phi_mean"), c4 = rp_csv_col(&c, "phi_sd");
+    if (cs >= 0 && ct >= 0 && c1 >= 0 && c2 >= 0 && c3 >= 0 && c4 >= 0)
+      for (int i = 0; i < c.nrow && R->nhist < 8; i++) {
+        if (strcmp(c.cell[i][cs], "healthy") == 0) {
+          R->healthy_rho = csv_num(c.cell[i][c1]);
+          R->healthy_phi = csv_num(c.cell[i][c3]);
+          continue;
+        }
+        int k = R->nhist++;
+        R->hist_t[k] = csv_num(c.cell[i][ct]);
+        R->rho_m[k] = csv_num(c.cell[i][c1]), R->rho_sd[k] = csv_num(c.cell[i][c2]);
+        R->phi_m[k] = csv_num(c.cell[i][c3]), R->phi_sd[k] = csv_num(c.cell[i][c4]);
+      }
+    rp_csv_free(&c);
+  } else rp_msg(warn, "data: %s", e.msg);
+  bcs_path(path, sizeof path, dd, "cbvp_limits.csv");
+  if (rp_csv_read(path, &c, &e) == BCS_OK) {
+    int cl = rp_csv_col(&c, "location"), c1 = rp_csv_col(&c, "cbvp_limit_low_pct"),
+        c2 = rp_csv_col(&c, "cbvp_limit_high_pct");
+    for (int i = 0; i < c.nrow && cl >= 0 && c1 >= 0 && c2 >= 0 && R->nlim < 16; i++) {
+      snprintf(R->lim_loc[R->nlim], 16, "%s", c.cell[i][cl]);
+      R->lim_lo[R->nlim] = csv_num(c.cell[i][c1]);
+      R->lim_hi[R->nlim++] = csv_num(c.cell[i][c2]);
+    }
+    rp_csv_free(&c);
+  } else rp_msg(warn, "data: %s", e.msg);
+  bcs_path(path, sizeof path, dd, "clinical_reference.csv");
+  if (rp_csv_read(path, &c, &e) == BCS_OK) {
+    int ck = rp_csv_col(&c, "quantity"), cv = rp_csv_col(&c, "value"), cu = rp_csv_col(&c, "unit"),
+        cs = rp_csv_col(&c, "source");
+    for (int i = 0; i < c.nrow && ck >= 0 && cv >= 0 && R->nclin < 16; i++) {
+      int k = R->nclin++;
+      snprintf(R->clin_key[k], 64, "%s", c.cell[i][ck]);
+      R->clin_val[k] = csv_num(c.cell[i][cv]);
+      snprintf(R->clin_unit[k], 16, "%s", cu >= 0 ? c.cell[i][cu] : "");
+      snprintf(R->clin_src[k], 256, "%s", cs >= 0 ? c.cell[i][cs] : "");
+    }
+    rp_csv_free(&c);
+  } else rp_msg(warn, "data: %s", e.msg);
+}
+
+static int clin_find(const rp_ref *R, const char *key) {
+  for (int k = 0; k < R->nclin; k++)
+    if (strcmp(R->clin_key[k], key) == 0) return k;
+  return -1;
+}
+
+static int lim_find(const rp_ref *R, const char *loc) {
+  for (int k = 0; k < R->nlim; k++)
+    if (strcmp(R->lim_loc[k], loc) == 0) return k;
+  return -1;
+}
+
+/* ---------------------------------------------------------------- context */
+#define NFIG 7
+typedef struct rp_ctx {
+  const char *dir;
+  rp_patient pat;
+  json_object *solve, *meshinfo;
+  rp_curves cv;
+  int have_curves;
+  bcs_mesh m;
+  int have_mesh;
+  rp_fields F;
+  int have_fields;
+  bcs_skin skin;
+  int have_skin;
+  double *ui; /* intact displacement [3N] (zeros if absent) */
+  int have_intact;
+  /* surface metrics: [0] at 4 weeks, [1] at the last saved time */
+  bcs_surface_metrics sm[2];
+  int have_sm[2], sm_step[2];
+  double *u_last, *jp_last;
+  rp_msgs warn, partial;
+  rp_ref ref;
+  int is_reference;
+  /* cavity */
+  double vf_min, vf_min_t;
+  double wk_vf[5], wk_rho[5], wk_c[5], wk_phi[5], wk_t[5];
+  int wk_have[5];
+  double t_last;
+  /* risk */
+  char risk[16];
+  int nreason;
+  char reason[8][512];
+  char crit_name[3][32], crit_level[3][16];
+  int ncrit;
+  int nthr;
+  char thr[12][512];
+  rp_png fig[NFIG];
+  int nfig;
+} rp_ctx;
+
+static void ctx_free(rp_ctx *c) {
+  if (c->solve) json_object_put(c->solve);
+  if (c->meshinfo) json_object_put(c->meshinfo);
+  rp_curves_free(&c->cv);
+  bcs_mesh_free(&c->m);
+  rp_fields_close(&c->F);
+  bcs_skin_free(&c->skin);
+  free(c->ui);
+  free(c->u_last);
+  free(c->jp_last);
+  for (int i = 0; i < c->nfig; i++) free(c->fig[i].data);
+}
+
+static json_object *read_json_file(const char *path, rp_msgs *warn, const char *what) {
+  if (!bcs_exists(path)) return NULL;
+  char *text = NULL;
+  size_t len = 0;
+  bcs_err e;
+  if (bcs_read_text(path, &text, &len, &e) != BCS_OK) {
+    rp_msg(warn, "%s: %s", what, e.msg);
+    return NULL;
+  }
+  json_object *o = json_tokener_parse(text);
+  free(text);
+  if (!o || !json_object_is_type(o, json_type_object)) {
+    if (o) json_object_put(o);
+    rp_msg(warn, "%s is not a valid JSON object (truncated?)", what);
+    return NULL;
+  }
+  return o;
+}
+
+static double jget_num(json_object *o, const char *k) {
+  json_object *v;
+  if (o && json_object_object_get_ex(o, k, &v) &&
+      (json_object_is_type(v, json_type_double) || json_object_is_type(v, json_type_int)))
+    return json_object_get_double(v);
+  return NAN;
+}
+static const char *jget_str(json_object *o, const char *k) {
+  json_object *v;
+  if (o && json_object_object_get_ex(o, k, &v) && json_object_is_type(v, json_type_string))
+    return json_object_get_string(v);
+  return NULL;
+}
+
+/* ---------------------------------------------------------------- reading */
+static int read_inputs(rp_ctx *c, bcs_err *e) {
+  char path[4096];
+  BCS_TRY(rp_patient_read(bcs_path(path, sizeof path, c->dir, "patient.json"), &c->pat, &c->warn, e));
+  const bcs_patient *p = &c->pat.p;
+  c->is_reference = strcmp(p->location, "reference") == 0 ||
+                    (fabs(p->cbvp_pct - 8.7) < 0.05 && fabs(p->fibro_frac - 0.30) < 0.005 &&
+                     p->side == BCS_SIDE_RIGHT && fabs(p->centre_mm[0] + 17.5) < 0.5 &&
+                     fabs(p->centre_mm[1] - 22.5) < 0.5 && fabs(p->centre_mm[2] - 35.5) < 0.5);
+  /* solve.json */
+  bcs_path(path, sizeof path, c->dir, "solve.json");
+  c->solve = read_json_file(path, &c->warn, "solve.json");
+  if (!c->solve) rp_msg(&c->partial, "solve.json is missing or unreadable: the run state is unknown");
+  else {
+    const char *st = jget_str(c->solve, "status");
+    if (!st || strcmp(st, "complete") != 0)
+      rp_msg(&c->partial, "the solver reports status \"%s\" (reached t = %g h of %g h)", st ? st : "?",
+             jget_num(c->solve, "t_reached_h"), jget_num(c->solve, "until_h"));
+  }
+  bcs_path(path, sizeof path, c->dir, "mesh.json");
+  c->meshinfo = read_json_file(path, &c->warn, "mesh.json");
+  /* curves.csv */
+  bcs_path(path, sizeof path, c->dir, "curves.csv");
+  bcs_err e2;
+  bcs_err_clear(&e2);
+  if (!bcs_exists(path)) rp_msg(&c->partial, "curves.csv is missing: no cavity-volume history");
+  else if (rp_curves_read(path, &c->cv, &c->warn, &e2) != BCS_OK) rp_msg(&c->partial, "%s", e2.msg);
+  else {
+    c->have_curves = c->cv.n > 0;
+    if (!c->have_curves) rp_msg(&c->partial, "curves.csv has no complete data row");
+    if (c->cv.truncated) rp_msg(&c->partial, "curves.csv ends with an incomplete line (interrupted run)");
+  }
+  /* mesh + fields */
+  bcs_path(path, sizeof path, c->dir, "mesh.h5");
+  if (!bcs_exists(path)) rp_msg(&c->partial, "mesh.h5 is missing: no surface metrics or pictures");
+  else if (bcs_mesh_read_h5(&c->m, path, &e2) != BCS_OK) rp_msg(&c->partial, "%s", e2.msg);
+  else c->have_mesh = 1;
+  bcs_path(path, sizeof path, c->dir, "fields.h5");
+  if (!bcs_exists(path)) rp_msg(&c->partial, "fields.h5 is missing: no surface metrics or pictures");
+  else if (rp_fields_open(path, &c->F, &e2) != BCS_OK) rp_msg(&c->partial, "%s", e2.msg);
+  else if (c->F.nsteps == 0) rp_msg(&c->partial, "fields.h5 holds no saved time step");
+  else c->have_fields = 1;
+  if (!c->have_curves && !(c->have_mesh && c->have_fields))
+    return bcs_fail(e, BCS_ESTATE, "nothing to report in '%s': no readable curves.csv and no mesh.h5 + "
+                    "fields.h5 (%s); run `bcsplan solve %s` first", c->dir,
+                    c->partial.n ? c->partial.m[0] : "", c->dir);
+  return BCS_OK;
+}
+
+/* ---------------------------------------------------------------- cavity metrics */
+static void cavity_metrics(rp_ctx *c) {
+  c->vf_min = c->vf_min_t = NAN;
+  c->t_last = NAN;
+  for (int k = 0; k < 5; k++) c->wk_vf[k] = c->wk_rho[k] = c->wk_c[k] = c->wk_phi[k] = NAN;
+  if (!c->have_curves) return;
+  const rp_curves *cv = &c->cv;
+  int n = cv->n;
+  c->t_last = cv->v[RC_T][n - 1];
+  for (int i = 0; i < n; i++) {
+    double v = cv->v[RC_VF][i];
+    if (isfinite(v) && !(v >= c->vf_min)) c->vf_min = v, c->vf_min_t = cv->v[RC_T][i];
+  }
+  /* V/V0 with the initial state V/V0(0) = 1 prepended when the first row is after t = 0 */
+  double *t = malloc(sizeof(double) * (size_t)(n + 1)), *v = malloc(sizeof(double) * (size_t)(n + 1));
+  if (!t || !v) {
+    free(t), free(v);
+    return;
+  }
+  int off = cv->v[RC_T][0] > 0 ? 1 : 0;
+  if (off) t[0] = 0, v[0] = 1.0;
+  for (int i = 0; i < n; i++) t[i + off] = cv->v[RC_T][i], v[i + off] = cv->v[RC_VF][i];
+  for (int k = 0; k < 5; k++) {
+    double tq = report_weeks[k] * WEEK_H;
+    c->wk_t[k] = tq;
+    if (tq > c->t_last + 1e-6) continue;
+    c->wk_have[k] = 1;
+    bcs_err e;
+    if (bcs_interp_linear(t, v, n + off, tq, &c->wk_vf[k], &e)) c->wk_vf[k] = NAN;
+    if (tq >= cv->v[RC_T][0]) {
+      if (bcs_interp_linear(cv->v[RC_T], cv->v[RC_RHO], n, tq, &c->wk_rho[k], &e)) c->wk_rho[k] = NAN;
+      if (bcs_interp_linear(cv->v[RC_T], cv->v[RC_C], n, tq, &c->wk_c[k], &e)) c->wk_c[k] = NAN;
+      if (bcs_interp_linear(cv->v[RC_T], cv->v[RC_PHI], n, tq, &c->wk_phi[k], &e)) c->wk_phi[k] = NAN;
+    }
+  }
+  free(t), free(v);
+}
+
+/* ---------------------------------------------------------------- surface metrics */
+static int surface_metrics(rp_ctx *c, bcs_err *e) {
+  if (!(c->have_mesh && c->have_fields)) return BCS_OK;
+  const bcs_mesh *m = &c->m;
+  bcs_err e2;
+  bcs_err_clear(&e2);
+  if (bcs_skin_extract(m, BCS_FACE_SKIN, &c->skin, &e2) != BCS_OK) {
+    rp_msg(&c->partial, "%s", e2.msg);
+    return BCS_OK;
+  }
+  c->have_skin = 1;
+  size_t n3 = 3 * (size_t)m->nnodes;
+  c->ui = calloc(n3 + 1, sizeof(double));
+  double *u = malloc(sizeof(double) * (n3 + 1));
+  if (!c->ui || !u) {
+    free(u);
+    return bcs_fail(e, BCS_ENOMEM, "report: out of memory for %lld nodes", (long long)m->nnodes);
+  }
+  if (c->F.have_intact && rp_fields_read(&c->F, -1, "u", c->ui, (int64_t)n3, &e2) == BCS_OK) c->have_intact = 1;
+  else {
+    memset(c->ui, 0, sizeof(double) * n3);
+    rp_msg(&c->partial, "fields.h5 has no usable /intact/u%s%s: surface metrics are measured against the "
+           "reference configuration and include the t = 0+ pre-stress contraction",
+           c->F.have_intact ? " (" : "", c->F.have_intact ? e2.msg : "");
+  }
+  int nsave = c->F.nsteps;
+  int last = nsave - 1, k4 = -1;
+  double t4 = 4 * WEEK_H;
+  if (c->F.time[last] >= t4 - 1e-6) {
+    k4 = 0;
+    for (int k = 1; k < nsave; k++)
+      if (fabs(c->F.time[k] - t4) < fabs(c->F.time[k4] - t4)) k4 = k;
+    if (fabs(c->F.time[k4] - t4) > 0.5 * WEEK_H) {
+      rp_msg(&c->warn, "fields.h5 has no saved step near 4 weeks (nearest %g h)", c->F.time[k4]);
+      k4 = -1;
+    }
+  }
+  double R = c->pat.have_radius ? c->pat.p.breast_radius_mm : -1;
+  int which[2] = {k4, last};
+  for (int s = 0; s < 2; s++) {
+    int k = which[s];
+    if (k < 0) continue;
+    /* a step that cannot be read (interrupted write): fall back to the previous one */
+    while (k >= 0 && rp_fields_read(&c->F, k, "u", u, (int64_t)n3, &e2) != BCS_OK) {
+      rp_msg(&c->partial, "%s", e2.msg);
+      k = s == 1 ? k - 1 : -1;
+    }
+    if (k < 0) continue;
+    int st = bcs_surface_metrics_compute(m, &c->skin, c->ui, u, R, c->pat.p.side, 0.1, &c->sm[s], &e2);
+    if (st == BCS_ENOMEM) {
+      free(u);
+      return bcs_fail(e, st, "%s", e2.msg);
+    }
+    if (st) {
+      rp_msg(&c->partial, "surface metrics at t = %g h: %s", c->F.time[k], e2.msg);
+      continue;
+    }
+    c->sm[s].time_h = c->F.time[k];
+    c->have_sm[s] = 1;
+    c->sm_step[s] = k;
+    if (s == 1) {
+      c->u_last = u;
+      u = NULL;
+      c->jp_last = malloc(sizeof(double) * (size_t)(m->nelem + 1));
+      if (c->jp_last && rp_fields_read(&c->F, k, "Jp", c->jp_last, m->nelem, &e2) != BCS_OK) {
+        rp_msg(&c->warn, "%s (no cross-section picture)", e2.msg);
+        free(c->jp_last);
+        c->jp_last = NULL;
+      }
+    }
+  }
+  free(u);
+  return BCS_OK;
+}
+
+static void clock_text(double h, char *b, size_t n);
+
+/* ---------------------------------------------------------------- risk */
+static int level_of(const char *s) { return strcmp(s, "high") == 0 ? 2 : strcmp(s, "moderate") == 0 ? 1 : 0; }
+
+static void add_reason(rp_ctx *c, const char *crit, const char *level, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
+static void add_reason(rp_ctx *c, const char *crit, const char *level, const char *fmt, ...) {
+  if (c->nreason < 8) {
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(c->reason[c->nreason++], 512, fmt, ap);
+    va_end(ap);
+  }
+  if (c->ncrit < 3) {
+    snprintf(c->crit_name[c->ncrit], 32, "%s", crit);
+    snprintf(c->crit_level[c->ncrit++], 16, "%s", level);
+  }
+}
+
+static void add_thr(rp_ctx *c, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void add_thr(rp_ctx *c, const char *fmt, ...) {
+  if (c->nthr >= 12) return;
+  char tmp[512];
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(tmp, sizeof tmp, fmt, ap);
+  va_end(ap);
+  memcpy(c->thr[c->nthr++], tmp, sizeof tmp);
+}
+
+static void risk_summary(rp_ctx *c) {
+  const bcs_patient *p = &c->pat.p;
+  const rp_ref *R = &c->ref;
+  int worst = -1;
+  /* 1. CBVP against the location's limit */
+  const char *quad = NULL;
+  int central = strcmp(p->location, "central") == 0;
+  if (!central && c->pat.have_centre) {
+    if (hypot(p->centre_mm[0], p->centre_mm[1]) < 1.0) central = 1;
+    else quad = bcs_quadrant_of(p->centre_mm[0], p->centre_mm[1], p->side);
+  } else if (!central && lim_find(R, p->location) >= 0)
+    quad = p->location;
+  int kq = quad ? lim_find(R, quad) : -1, kg = lim_find(R, "any_good"), kp = lim_find(R, "any_poor");
+  if (p->intact) {
+    add_reason(c, "cbvp", "low", "intact breast (no cavity): CBVP not applicable");
+  } else if (!isfinite(p->cbvp_pct)) {
+    add_reason(c, "cbvp", "unknown", "CBVP unknown (patient.json): not assessed");
+  } else if (kq >= 0) {
+    const char *lv = p->cbvp_pct > R->lim_hi[kq] ? "high" : p->cbvp_pct >= R->lim_lo[kq] ? "moderate" : "low";
+    char clk[16];
+    clock_text(c->pat.have_centre ? bcs_clock_hours(p->centre_mm[0], p->centre_mm[1]) : NAN, clk, sizeof clk);
+    add_reason(c, "cbvp", lv, "CBVP %.1f %% in the %s (cavity centre at %s o'clock) against that quadrant's "
+               "limit %g-%g %%: %s", p->cbvp_pct, quad, clk, R->lim_lo[kq], R->lim_hi[kq],
+               strcmp(lv, "low") == 0 ? "below the limit" : strcmp(lv, "moderate") == 0 ? "within the limit band"
+                                                                                    : "above the limit");
+    worst = level_of(lv) > worst ? level_of(lv) : worst;
+  } else if (kg >= 0 && kp >= 0) {
+    const char *lv = p->cbvp_pct > R->lim_lo[kp] ? "high" : p->cbvp_pct >= R->lim_hi[kg] ? "moderate" : "low";
+    add_reason(c, "cbvp", lv, "CBVP %.1f %% (%s location: global bands, < %g %% good, > %g %% poor): %s",
+               p->cbvp_pct, central ? "central" : "unknown", R->lim_hi[kg], R->lim_lo[kp],
+               strcmp(lv, "low") == 0 ? "good band" : strcmp(lv, "moderate") == 0 ? "intermediate band" : "poor band");
+    worst = level_of(lv) > worst ? level_of(lv) : worst;
+  }
+  add_thr(c, "CBVP per quadrant (low below, moderate within, high above the band): "
+           "UOQ 18-19 %%, LOQ 14-15 %%, UIQ 8-9 %%, LIQ 9-10 %% (Pukancsik et al., Eur J Surg Oncol 2017); "
+           "central or unknown location: < 10 %% low, 10-20 %% moderate, > 20 %% high (Cochrane et al., "
+           "Br J Surg 2003). From %s/cbvp_limits.csv.", rp_data_dir());
+  /* 2. dent depth and 3. nipple displacement, worst of 4 weeks and the last time */
+  int s_use = c->have_sm[1] ? 1 : c->have_sm[0] ? 0 : -1;
+  int kdm = clin_find(R, "dent_depth_moderate_mm"), kdh = clin_find(R, "dent_depth_high_mm");
+  int knu = clin_find(R, "nipple_displacement_untreated_mean_mm"),
+      knus = clin_find(R, "nipple_displacement_untreated_sd_mm"),
+      knb = clin_find(R, "nipple_displacement_bct_mean_mm"), knbs = clin_find(R, "nipple_displacement_bct_sd_mm");
+  if (s_use >= 0 && kdm >= 0 && kdh >= 0) {
+    double d = -INFINITY, td = NAN;
+    for (int s = 0; s < 2; s++)
+      if (c->have_sm[s] && c->sm[s].max_inward_mm > d) d = c->sm[s].max_inward_mm, td = c->sm[s].time_h;
+    const char *lv = d >= R->clin_val[kdh] ? "high" : d >= R->clin_val[kdm] ? "moderate" : "low";
+    add_reason(c, "dent_depth", lv, "predicted dent depth %.2f mm (t = %g h) against %g mm (moderate) and "
+               "%g mm (high)", d, td, R->clin_val[kdm], R->clin_val[kdh]);
+    worst = level_of(lv) > worst ? level_of(lv) : worst;
+    add_thr(c, "dent depth: moderate from %g mm, high from %g mm (%s)", R->clin_val[kdm],
+             R->clin_val[kdh], R->clin_src[kdm]);
+  }
+  if (s_use >= 0 && knu >= 0 && knb >= 0) {
+    double d = -INFINITY, td = NAN;
+    for (int s = 0; s < 2; s++)
+      if (c->have_sm[s] && c->sm[s].nipple_frontal_mag_mm > d) d = c->sm[s].nipple_frontal_mag_mm, td = c->sm[s].time_h;
+    const char *lv = d >= R->clin_val[knb] ? "high" : d >= R->clin_val[knu] ? "moderate" : "low";
+    add_reason(c, "nipple_displacement", lv, "predicted frontal-plane nipple displacement %.2f mm (t = %g h) against "
+               "the breast retraction assessment of untreated breasts %g +/- %g mm and after breast-conserving "
+               "therapy %g +/- %g mm", d, td, R->clin_val[knu], knus >= 0 ? R->clin_val[knus] : NAN,
+               R->clin_val[knb], knbs >= 0 ? R->clin_val[knbs] : NAN);
+    worst = level_of(lv) > worst ? level_of(lv) : worst;
+    add_thr(c, "nipple displacement (frontal plane, surgery-induced): low below the untreated "
+             "mean %g mm, high from the post-BCT mean %g mm (%s)", R->clin_val[knu], R->clin_val[knb], R->clin_src[knu]);
+  }
+  if (s_use < 0) add_reason(c, "surface", "unknown", "no surface metrics (see the partial-report reasons): dent depth and "
+                            "nipple displacement not assessed");
+  snprintf(c->risk, sizeof c->risk, "%s", worst < 0 ? "unknown" : worst == 2 ? "high" : worst == 1 ? "moderate" : "low");
+}
+
+/* ---------------------------------------------------------------- figures */
+static rp_png *new_fig(rp_ctx *c, const char *name, const char *alt, const char *caption) {
+  if (c->nfig >= NFIG) return NULL;
+  rp_png *f = &c->fig[c->nfig];
+  memset(f, 0, sizeof *f);
+  snprintf(f->name, sizeof f->name, "%s", name);
+  snprintf(f->alt, sizeof f->alt, "%s", alt);
+  snprintf(f->caption, sizeof f->caption, "%s", caption);
+  return f;
+}
+
+static int figures(rp_ctx *c, bcs_err *e) {
+  const rp_ref *R = &c->ref;
+  if (c->have_curves) {
+    int n = c->cv.n, off = c->cv.v[RC_T][0] > 0;
+    double *tw = malloc(sizeof(double) * (size_t)(n + 1)), *vf = malloc(sizeof(double) * (size_t)(n + 1));
+    if (!tw || !vf) {
+      free(tw), free(vf);
+      return bcs_fail(e, BCS_ENOMEM, "report figures: out of memory");
+    }
+    if (off) tw[0] = 0, vf[0] = 1;
+    for (int i = 0; i < n; i++) tw[i + off] = c->cv.v[RC_T][i] / WEEK_H, vf[i + off] = c->cv.v[RC_VF][i];
+    double ttw[16];
+    for (int i = 0; i < R->ntarget; i++) ttw[i] = R->target_t[i] / WEEK_H;
+    rp_series s[2] = {{tw, vf, NULL, NULL, n + off, {0.12, 0.35, 0.7}, 0, "this patient (model)"},
+                      {ttw, R->target_vf, NULL, NULL, R->ntarget, {0.85, 0.3, 0.1}, 1,
+                       "calibration targets, reference patient (CBVP 8.7 %, UOQ, 30 % fibroglandular)"}};
+    char cap[1024];
+    snprintf(cap, sizeof cap, "Cavity volume V/V0 over time. Points: the calibration targets of the reference "
+             "patient (published calibrated model tracking the mean of 34 patients, Prendergast et al. 2009)%s.",
+             c->is_reference ? "; this run is the reference patient" : "; this patient is not the reference patient, "
+             "the targets are shown for scale only");
+    rp_png *f = new_fig(c, "contraction.png", "cavity volume fraction over time", cap);
+    int st = rp_plot_xy(f, 820, 420, "Cavity contraction", "time (weeks)", "cavity volume V/V0 (-)", s,
+                        R->ntarget > 0 ? 2 : 1, 0, 1.05, e);
+    if (st) {
+      free(tw), free(vf);
+      return st;
+    }
+    c->nfig++;
+    /* rho and phi at the cavity centre with the porcine histology */
+    double *rho = malloc(sizeof(double) * (size_t)(n + 1)), *phi = malloc(sizeof(double) * (size_t)(n + 1));
+    if (!rho || !phi) {
+      free(tw), free(vf), free(rho), free(phi);
+      return bcs_fail(e, BCS_ENOMEM, "report figures: out of memory");
+    }
+    for (int i = 0; i < n; i++) {
+      tw[i] = c->cv.v[RC_T][i] / WEEK_H;
+      rho[i] = c->cv.v[RC_RHO][i];
+      phi[i] = c->cv.v[RC_PHI][i];
+    }
+    double ht[8], rlo[8], rhi[8], plo[8], phh[8], hx[2] = {0, tw[n - 1] > 16 ? tw[n - 1] : 16}, hr[2], hp[2];
+    for (int i = 0; i < R->nhist; i++) {
+      ht[i] = R->hist_t[i] / WEEK_H;
+      rlo[i] = R->rho_m[i] - R->rho_sd[i], rhi[i] = R->rho_m[i] + R->rho_sd[i];
+      plo[i] = R->phi_m[i] - R->phi_sd[i], phh[i] = R->phi_m[i] + R->phi_sd[i];
+    }
+    hr[0] = hr[1] = R->healthy_rho;
+    hp[0] = hp[1] = R->healthy_phi;
+    rp_series sr[3] = {{tw, rho, NULL, NULL, n, {0.12, 0.35, 0.7}, 0, "cavity centre (model)"},
+                       {ht, R->rho_m, rlo, rhi, R->nhist, {0.85, 0.3, 0.1}, 1, "porcine histology, mean +/- SD (Puls et al. 2021)"},
+                       {hx, hr, NULL, NULL, 2, {0.4, 0.4, 0.4}, 2, "healthy tissue"}};
+    f = new_fig(c, "cavity_rho.png", "fibroblast density at the cavity centre",
+                "Fibroblast density at the cavity centre (model) with the porcine histology (mean +/- SD) for "
+                "scale: the pig data are a different species and cavity, not a target for this patient.");
+    st = rp_plot_xy(f, 820, 420, "Cavity-centre fibroblast density", "time (weeks)", "rho (cells/mm^3)", sr,
+                    R->nhist > 0 ? 3 : 1, 0, NAN, e);
+    if (!st) {
+      c->nfig++;
+      rp_series sp[3] = {{tw, phi, NULL, NULL, n, {0.12, 0.35, 0.7}, 0, "cavity centre (model)"},
+                         {ht, R->phi_m, plo, phh, R->nhist, {0.85, 0.3, 0.1}, 1, "porcine histology, mean +/- SD (Puls et al. 2021)"},
+                         {hx, hp, NULL, NULL, 2, {0.4, 0.4, 0.4}, 2, "healthy tissue"}};
+      f = new_fig(c, "cavity_phi.png", "collagen at the cavity centre",
+                  "Normalised collagen content phi at the cavity centre (model; healthy tissue = 1) with the porcine "
+                  "histology (mean +/- SD) for scale.");
+      st = rp_plot_xy(f, 820, 420, "Cavity-centre collagen", "time (weeks)", "phi (-)", sp, R->nhist > 0 ? 3 : 1, 0,
+                      NAN, e);
+      if (!st) c->nfig++;
+    }
+    free(tw), free(vf), free(rho), free(phi);
+    if (st) return st;
+  }
+  if (c->have_sm[1] && c->u_last) {
+    double *xi, *xd, *w;
+    BCS_TRY(rp_skin_state(&c->m, &c->skin, c->ui, c->u_last, &xi, &xd, &w, e));
+    char cap[1024], title[128];
+    for (int view = 0; view < 2; view++) {
+      snprintf(title, sizeof title, "%s view at t = %.4g h (%.3g weeks)", view == 0 ? "Frontal" : "Lateral",
+               c->sm[1].time_h, c->sm[1].time_h / WEEK_H);
+      snprintf(cap, sizeof cap, "%s view of the breast surface at t = %g h, coloured by the inward displacement "
+               "relative to the intact breast (red = inward, i.e. a dent; blue = outward); dashed: outline of the "
+               "intact breast%s.", view == 0 ? "Frontal (seen from the front, the patient's left on the right)"
+                                              : "Lateral (seen from the outer side of this breast)",
+               c->sm[1].time_h, c->have_intact ? "" : " (reference configuration: no intact solution stored)");
+      rp_png *f = new_fig(c, view == 0 ? "skin_frontal.png" : "skin_lateral.png",
+                          view == 0 ? "frontal view of the skin coloured by inward displacement"
+                                    : "lateral view of the skin coloured by inward displacement", cap);
+      int st = rp_plot_surface(f, 640, 560, title, xi, xd, w, c->skin.nn, c->skin.tri, c->skin.nt, view,
+                               c->pat.p.side, "inward displacement (mm)", e);
+      if (st) {
+        free(xi), free(xd), free(w);
+        return st;
+      }
+      c->nfig++;
+    }
+    free(xi), free(xd), free(w);
+  }
+  if (c->have_sm[1] && c->u_last && c->jp_last && c->pat.have_centre) {
+    char cap[1024], title[128];
+    snprintf(title, sizeof title, "Section through the cavity centre, t = %.4g h", c->sm[1].time_h);
+    snprintf(cap, sizeof cap, "Cross-section through the cavity centre (%.1f, %.1f, %.1f) mm in the plane containing "
+             "the nipple axis, deformed configuration at t = %g h, elements coloured by the permanent volume change "
+             "Jp (1 = none, < 1 = permanent contraction); dashed: intact skin.",
+             c->pat.p.centre_mm[0], c->pat.p.centre_mm[1], c->pat.p.centre_mm[2], c->sm[1].time_h);
+    rp_png *f = new_fig(c, "section_jp.png", "cross-section through the cavity coloured by Jp", cap);
+    bcs_err e2;
+    if (rp_plot_section(f, 760, 520, title, &c->m, c->u_last, c->ui, c->jp_last, c->pat.p.centre_mm,
+                        "Jp (-)", &e2) == BCS_OK)
+      c->nfig++;
+    else rp_msg(&c->warn, "%s", e2.msg);
+  }
+  return BCS_OK;
+}
+
+/* ---------------------------------------------------------------- JSON */
+static json_object *jd(double v) {
+  if (!isfinite(v)) return NULL;
+  char b[40];
+  snprintf(b, sizeof b, "%.10g", v);
+  return json_object_new_double_s(v, b);
+}
+static void jset(json_object *o, const char *k, json_object *v) { json_object_object_add(o, k, v); }
+static json_object *jarr(const double *v, int n) {
+  json_object *a = json_object_new_array();
+  for (int i = 0; i < n; i++) json_object_array_add(a, jd(v[i]));
+  return a;
+}
+static json_object *jvec(const double *v) { return jarr(v, 3); }
+
+static void clock_text(double h, char *b, size_t n) {
+  if (!isfinite(h)) {
+    snprintf(b, n, "-");
+    return;
+  }
+  int hh = (int)floor(h), mm = (int)floor((h - hh) * 60 + 0.5);
+  if (mm == 60) hh++, mm = 0;
+  hh %= 12;
+  snprintf(b, n, "%d:%02d", hh == 0 ? 12 : hh, mm);
+}
+
+static const char *birads_band(char b) {
+  switch (b) {
+    case 'A': return "A: almost entirely fatty (< 25 % fibroglandular)";
+    case 'B': return "B: scattered fibroglandular (25-50 %)";
+    case 'C': return "C: heterogeneously dense (51-75 %)";
+    case 'D': return "D: extremely dense (> 75 %)";
+    default: return "unknown";
+  }
+}
+
+static json_object *surface_json(const bcs_surface_metrics *s) {
+  json_object *o = json_object_new_object();
+  char clk[16];
+  jset(o, "time_h", jd(s->time_h));
+  jset(o, "max_inward_displacement_mm", jd(s->max_inward_mm));
+  json_object *loc = json_object_new_object();
+  jset(loc, "clock_h", jd(s->max_inward_clock_h));
+  clock_text(s->max_inward_clock_h, clk, sizeof clk);
+  jset(loc, "clock", json_object_new_string(clk));
+  jset(loc, "quadrant", json_object_new_string(s->max_inward_quadrant));
+  jset(loc, "distance_from_nipple_mm", jd(s->max_inward_dist_nipple_mm));
+  jset(loc, "distance_from_nipple_axis_mm", jd(s->max_inward_dist_axis_mm));
+  jset(loc, "intact_position_mm", jvec(s->max_inward_x_mm));
+  jset(loc, "node", json_object_new_int64(s->max_inward_node));
+  jset(o, "max_inward_location", loc);
+  jset(o, "skin_area_inward_gt_1mm_cm2", jd(s->area_inward_gt_1mm_cm2));
+  jset(o, "skin_area_inward_gt_2mm_cm2", jd(s->area_inward_gt_2mm_cm2));
+  jset(o, "dent_volume_cm3", jd(s->dent_volume_cm3));
+  jset(o, "net_inward_volume_cm3", jd(s->net_inward_volume_cm3));
+  jset(o, "nipple_node", json_object_new_int64(s->nipple_node));
+  jset(o, "nipple_displacement_mm", jvec(s->nipple_disp_mm));
+  jset(o, "nipple_displacement_magnitude_mm", jd(s->nipple_disp_mag_mm));
+  jset(o, "breast_volume_intact_cm3", jd(s->breast_volume_intact_cm3));
+  jset(o, "breast_volume_cm3", jd(s->breast_volume_cm3));
+  jset(o, "breast_volume_change_pct", jd(s->breast_volume_change_pct));
+  jset(o, "surface_rms_distance_mm", s->have_distance ? jd(s->surface_rms_mm) : NULL);
+  jset(o, "surface_hausdorff_distance_mm", s->have_distance ? jd(s->surface_hausdorff_mm) : NULL);
+  json_object *f = json_object_new_object();
+  jset(f, "nipple_shift_horizontal_mm", jd(s->frontal_nipple_dx_mm));
+  jset(f, "nipple_shift_vertical_mm", jd(s->frontal_nipple_dy_mm));
+  jset(f, "nipple_shift_lateral_mm", jd(s->frontal_nipple_lateral_mm));
+  jset(f, "nipple_shift_magnitude_mm", jd(s->nipple_frontal_mag_mm));
+  jset(f, "lower_contour_level_intact_mm", jd(s->lower_contour_intact_y_mm));
+  jset(f, "lower_contour_level_mm", jd(s->lower_contour_y_mm));
+  jset(f, "lower_contour_level_shift_mm", jd(s->lower_contour_shift_mm));
+  jset(f, "projected_area_intact_cm2", jd(s->projected_area_intact_cm2));
+  jset(f, "projected_area_cm2", jd(s->projected_area_cm2));
+  jset(f, "projected_area_difference_cm2", jd(s->projected_area_diff_cm2));
+  jset(o, "frontal", f);
+  return o;
+}
+
+static const char *DISCLAIMER =
+    "This is a model estimate from a computational healing simulation (Harbin et al. 2023 model, as "
+    "implemented by bcsplan), not a clinical measurement or prediction for an individual; it has not been "
+    "validated for clinical decisions.";
+
+static const char *METHODS =
+    "Surface metrics are measured against the equilibrated intact breast (fields.h5 /intact/u). Inward "
+    "displacement = -(x - x_intact) . n_intact at each skin node (n_intact: area-weighted outward normal of the "
+    "intact skin); areas above 1 and 2 mm and the dent volume (integral of the positive part) are exact integrals "
+    "of its piecewise-linear interpolant over the intact skin triangles (tri6 split into 4). Nipple: the skin node "
+    "nearest (0, 0, R) in the reference configuration. Clock positions as the surgeon facing the patient reads "
+    "them (12 superior, 3 towards the patient's left); distance from the nipple is the straight-line distance in "
+    "the intact configuration. Frontal view: projection on the x-y plane; lower-contour level = lowest y of the "
+    "projected skin (the lowest point of the silhouette, the inframammary end of the breast base), shift = "
+    "deformed minus intact (+ = raised); projected area = area of the union of the projected skin triangles "
+    "(rasterised at 0.1 mm). Breast volume: breast and cavity elements (tet10 as 8 straight sub-tetrahedra). "
+    "Weekly cavity values are linearly interpolated in curves.csv (V/V0 = 1 at t = 0).";
+
+static json_object *build_json(rp_ctx *c) {
+  const bcs_patient *p = &c->pat.p;
+  json_object *root = json_object_new_object();
+  jset(root, "bcsplan_report_format", json_object_new_int(1));
+  jset(root, "partial", json_object_new_boolean(c->partial.n > 0));
+  json_object *a = json_object_new_array();
+  for (int i = 0; i < c->partial.n; i++) json_object_array_add(a, json_object_new_string(c->partial.m[i]));
+  jset(root, "partial_reasons", a);
+  a = json_object_new_array();
+  for (int i = 0; i < c->warn.n; i++) json_object_array_add(a, json_object_new_string(c->warn.m[i]));
+  jset(root, "warnings", a);
+  /* patient */
+  json_object *po = json_object_new_object();
+  char clk[16];
+  jset(po, "cbvp_pct", jd(p->cbvp_pct));
+  jset(po, "side", json_object_new_string(p->side == BCS_SIDE_LEFT ? "left" : "right"));
+  jset(po, "location", json_object_new_string(p->location));
+  jset(po, "clock_h", jd(p->clock_h));
+  clock_text(p->clock_h, clk, sizeof clk);
+  jset(po, "clock", json_object_new_string(clk));
+  jset(po, "quadrant", c->pat.have_centre ? json_object_new_string(hypot(p->centre_mm[0], p->centre_mm[1]) < 1
+                                                                       ? "central"
+                                                                       : bcs_quadrant_of(p->centre_mm[0], p->centre_mm[1], p->side))
+                                          : NULL);
+  jset(po, "distance_mm", jd(p->distance_mm));
+  jset(po, "height_mm", jd(p->height_mm));
+  jset(po, "depth_mm", jd(p->depth_mm));
+  char br[2] = {p->birads, 0};
+  jset(po, "birads", json_object_new_string(br));
+  jset(po, "birads_band", json_object_new_string(birads_band(p->birads)));
+  jset(po, "fibro_frac", jd(p->fibro_frac));
+  jset(po, "breast_volume_cm3", jd(p->breast_volume_mm3 / 1000));
+  jset(po, "cavity_volume_cm3", jd(p->cavity_volume_mm3 / 1000));
+  jset(po, "cavity_shape", json_object_new_string(p->cavity_shape == BCS_CAVITY_ELLIPSOID ? "ellipsoid" : "sphere"));
+  jset(po, "semi_axes_mm", jvec(p->semi_axes_mm));
+  jset(po, "centre_mm", jvec(p->centre_mm));
+  jset(po, "breast_radius_mm", jd(p->breast_radius_mm));
+  jset(po, "E_kPa", jd(p->E_MPa * 1000));
+  jset(po, "nu", jd(p->nu));
+  jset(po, "intact", json_object_new_boolean(p->intact));
+  jset(po, "is_reference_patient", json_object_new_boolean(c->is_reference));
+  jset(root, "patient", po);
+  /* run facts */
+  json_object *ro = json_object_new_object();
+  jset(ro, "bcsplan_version", json_object_new_string(c->pat.version));
+  jset(ro, "input_hash", json_object_new_string(c->pat.input_hash));
+  jset(ro, "fidelity", json_object_new_string(p->fidelity));
+  if (c->solve) {
+    json_object *so;
+    json_object_deep_copy(c->solve, &so, NULL);
+    jset(ro, "solve", so);
+  } else jset(ro, "solve", NULL);
+  if (c->meshinfo) {
+    json_object *mo;
+    json_object_deep_copy(c->meshinfo, &mo, NULL);
+    jset(ro, "mesh", mo);
+  } else jset(ro, "mesh", NULL);
+  if (c->have_mesh) {
+    jset(ro, "mesh_nodes", json_object_new_int64(c->m.nnodes));
+    jset(ro, "mesh_elements", json_object_new_int64(c->m.nelem));
+    jset(ro, "mesh_order", json_object_new_int(c->m.order));
+  }
+  jset(ro, "saved_steps", json_object_new_int(c->have_fields ? c->F.nsteps : 0));
+  jset(ro, "curve_rows", json_object_new_int(c->have_curves ? c->cv.n : 0));
+  jset(ro, "intact_reference_available", json_object_new_boolean(c->have_intact));
+  jset(root, "run", ro);
+  /* cavity */
+  json_object *co = json_object_new_object();
+  int n = c->have_curves ? c->cv.n : 0;
+  jset(co, "time_h", n ? jarr(c->cv.v[RC_T], n) : json_object_new_array());
+  jset(co, "volume_fraction", n ? jarr(c->cv.v[RC_VF], n) : json_object_new_array());
+  jset(co, "rho_centre_cells_per_mm3", n ? jarr(c->cv.v[RC_RHO], n) : json_object_new_array());
+  jset(co, "c_centre_g_per_mm3", n ? jarr(c->cv.v[RC_C], n) : json_object_new_array());
+  jset(co, "phi_centre", n ? jarr(c->cv.v[RC_PHI], n) : json_object_new_array());
+  jset(co, "volume_fraction_min", jd(c->vf_min));
+  jset(co, "volume_fraction_min_time_h", jd(c->vf_min_t));
+  jset(co, "last_time_h", jd(c->t_last));
+  jset(co, "volume_fraction_last", n ? jd(c->cv.v[RC_VF][n - 1]) : NULL);
+  json_object *wk = json_object_new_array();
+  for (int k = 0; k < 5; k++) {
+    if (!c->wk_have[k]) continue;
+    json_object *w = json_object_new_object();
+    jset(w, "week", json_object_new_int(report_weeks[k]));
+    jset(w, "time_h", jd(c->wk_t[k]));
+    jset(w, "volume_fraction", jd(c->wk_vf[k]));
+    jset(w, "rho_centre_cells_per_mm3", jd(c->wk_rho[k]));
+    jset(w, "c_centre_g_per_mm3", jd(c->wk_c[k]));
+    jset(w, "phi_centre", jd(c->wk_phi[k]));
+    json_object_array_add(wk, w);
+  }
+  jset(co, "at_weeks", wk);
+  jset(root, "cavity", co);
+  /* surface */
+  json_object *so = json_object_new_object();
+  jset(so, "week4", c->have_sm[0] ? surface_json(&c->sm[0]) : NULL);
+  jset(so, "last", c->have_sm[1] ? surface_json(&c->sm[1]) : NULL);
+  jset(so, "reference_state", json_object_new_string(c->have_intact ? "intact breast (fields.h5 /intact/u)"
+                                                                    : "reference configuration (no intact solution)"));
+  jset(so, "methods", json_object_new_string(METHODS));
+  jset(root, "surface", so);
+  /* risk */
+  json_object *rk = json_object_new_object();
+  jset(rk, "category", json_object_new_string(c->risk));
+  a = json_object_new_array();
+  for (int i = 0; i < c->nreason; i++) json_object_array_add(a, json_object_new_string(c->reason[i]));
+  jset(rk, "reasons", a);
+  json_object *cr = json_object_new_object();
+  for (int i = 0; i < c->ncrit; i++) jset(cr, c->crit_name[i], json_object_new_string(c->crit_level[i]));
+  jset(rk, "criteria", cr);
+  a = json_object_new_array();
+  for (int i = 0; i < c->nthr; i++) json_object_array_add(a, json_object_new_string(c->thr[i]));
+  jset(rk, "thresholds", a);
+  jset(rk, "disclaimer", json_object_new_string(DISCLAIMER));
+  jset(root, "risk", rk);
+  return root;
+}
+
+/* ---------------------------------------------------------------- metrics.csv */
+static void csv_row(rp_buf *b, const char *k, double v, const char *unit) {
+  if (isfinite(v)) rp_buf_printf(b, "%s,%.10g,%s\n", k, v, unit);
+  else rp_buf_printf(b, "%s,,%s\n", k, unit);
+}
+
+static void build_csv(rp_ctx *c, rp_buf *b) {
+  rp_buf_puts(b, "metric,value,unit\n");
+  csv_row(b, "partial", c->partial.n > 0, "bool");
+  csv_row(b, "cbvp", c->pat.p.cbvp_pct, "%");
+  csv_row(b, "cavity_volume_fraction_min", c->vf_min, "1");
+  csv_row(b, "cavity_volume_fraction_min_time", c->vf_min_t, "h");
+  for (int k = 0; k < 5; k++) {
+    char key[64];
+    snprintf(key, sizeof key, "cavity_volume_fraction_week%d", report_weeks[k]);
+    csv_row(b, key, c->wk_have[k] ? c->wk_vf[k] : NAN, "1");
+    snprintf(key, sizeof key, "rho_centre_week%d", report_weeks[k]);
+    csv_row(b, key, c->wk_have[k] ? c->wk_rho[k] : NAN, "cells/mm^3");
+    snprintf(key, sizeof key, "phi_centre_week%d", report_weeks[k]);
+    csv_row(b, key, c->wk_have[k] ? c->wk_phi[k] : NAN, "1");
+  }
+  const char *tag[2] = {"week4", "last"};
+  for (int s = 0; s < 2; s++) {
+    const bcs_surface_metrics *m = &c->sm[s];
+    int h = c->have_sm[s];
+    char key[96];
+#define ROW(name, val, unit)                                   \
+  do {                                                         \
+    snprintf(key, sizeof key, "%s_%s", name, tag[s]);          \
+    csv_row(b, key, h ? (val) : NAN, unit);                    \
+  } while (0)
+    ROW("time", m->time_h, "h");
+    ROW("max_inward_displacement", m->max_inward_mm, "mm");
+    ROW("max_inward_clock", m->max_inward_clock_h, "h");
+    ROW("max_inward_distance_from_nipple", m->max_inward_dist_nipple_mm, "mm");
+    ROW("skin_area_inward_gt_1mm", m->area_inward_gt_1mm_cm2, "cm^2");
+    ROW("skin_area_inward_gt_2mm", m->area_inward_gt_2mm_cm2, "cm^2");
+    ROW("dent_volume", m->dent_volume_cm3, "cm^3");
+    ROW("nipple_displacement_x", m->nipple_disp_mm[0], "mm");
+    ROW("nipple_displacement_y", m->nipple_disp_mm[1], "mm");
+    ROW("nipple_displacement_z", m->nipple_disp_mm[2], "mm");
+    ROW("nipple_displacement_magnitude", m->nipple_disp_mag_mm, "mm");
+    ROW("breast_volume_change", m->breast_volume_change_pct, "%");
+    ROW("surface_rms_distance", m->have_distance ? m->surface_rms_mm : NAN, "mm");
+    ROW("surface_hausdorff_distance", m->have_distance ? m->surface_hausdorff_mm : NAN, "mm");
+    ROW("frontal_nipple_shift_horizontal", m->frontal_nipple_dx_mm, "mm");
+    ROW("frontal_nipple_shift_vertical", m->frontal_nipple_dy_mm, "mm");
+    ROW("frontal_lower_contour_level_shift", m->lower_contour_shift_mm, "mm");
+    ROW("frontal_projected_area_difference", m->projected_area_diff_cm2, "cm^2");
+#undef ROW
+  }
+  rp_buf_printf(b, "risk_category,%s,\n", c->risk);
+}
+
+/* ---------------------------------------------------------------- HTML */
+static void html_row(rp_buf *b, const char *k, const char *v) {
+  rp_buf_puts(b, "<tr><th>");
+  rp_buf_html(b, k);
+  rp_buf_puts(b, "</th><td>");
+  rp_buf_html(b, v);
+  rp_buf_puts(b, "</td></tr>\n");
+}
+static void html_num(rp_buf *b, const char *k, double v, const char *fmt, const char *unit) {
+  char s[128];
+  if (isfinite(v)) {
+    char t[64];
+    snprintf(t, sizeof t, fmt, v);
+    snprintf(s, sizeof s, "%s%s%s", t, unit[0] ? " " : "", unit);
+  } else snprintf(s, sizeof s, "n/a");
+  html_row(b, k, s);
+}
+
+static const char *CSS =
+    "body{font-family:'DejaVu Sans',Arial,sans-serif;margin:24px auto;max-width:1100px;color:#222;line-height:1.4}"
+    "h1{font-size:1.6em;margin-bottom:0.2em}h2{border-bottom:2px solid #ccc;padding-bottom:3px;margin-top:1.6em}"
+    "table{border-collapse:collapse;margin:8px 0}th,td{border:1px solid #ccc;padding:3px 8px;text-align:left;"
+    "vertical-align:top}th{background:#f3f3f3;font-weight:normal}td.n{text-align:right}"
+    ".partial{background:#fff3cd;border:2px solid #e0a800;padding:10px;margin:12px 0}"
+    ".risk{padding:10px;margin:12px 0;border:2px solid}.low{background:#e6f4ea;border-color:#2e7d32}"
+    ".moderate{background:#fff8e1;border-color:#f9a825}.high{background:#fdecea;border-color:#c62828}"
+    ".unknown{background:#eee;border-color:#888}figure{margin:16px 0}figcaption{font-size:0.9em;color:#444;"
+    "max-width:820px}img{max-width:100%;height:auto;border:1px solid #ddd}.small{font-size:0.85em;color:#555}"
+    ".two{display:flex;flex-wrap:wrap;gap:12px}";
+
+static void html_fig(rp_buf *b, const rp_png *f) {
+  char *b64 = bcs_base64(f->data, f->n);
+  if (!b64) {
+    b->oom = 1;
+    return;
+  }
+  rp_buf_puts(b, "<figure><img alt=\"");
+  rp_buf_html(b, f->alt);
+  rp_buf_puts(b, "\" src=\"data:image/png;base64,");
+  rp_buf_puts(b, b64);
+  rp_buf_puts(b, "\"><figcaption>");
+  rp_buf_html(b, f->caption);
+  rp_buf_printf(b, " <span class=\"small\">(figures/%s)</span></figcaption></figure>\n", f->name);
+  free(b64);
+}
+
+static const rp_png *fig_named(const rp_ctx *c, const char *name) {
+  for (int i = 0; i < c->nfig; i++)
+    if (strcmp(c->fig[i].name, name) == 0) return &c->fig[i];
+  return NULL;
+}
+
+static void html_surface_table(rp_buf *b, const rp_ctx *c) {
+  rp_buf_puts(b, "<table><tr><th>metric</th>");
+  const char *lab[2] = {"at 4 weeks", "at the last time"};
+  for (int s = 0; s < 2; s++) {
+    if (c->have_sm[s]) rp_buf_printf(b, "<th>%s (t = %g h)</th>", lab[s], c->sm[s].time_h);
+    else rp_buf_printf(b, "<th>%s (not available)</th>", lab[s]);
+  }
+  rp_buf_puts(b, "</tr>\n");
+#define SROW(label, expr, fmt)                                                  \
+  do {                                                                          \
+    rp_buf_puts(b, "<tr><th>" label "</th>");                                 \
+    for (int s = 0; s < 2; s++) {                                               \
+      const bcs_surface_metrics *m = &c->sm[s];                                 \
+      double v = c->have_sm[s] ? (expr) : NAN;                                  \
+      if (isfinite(v)) rp_buf_printf(b, "<td class=\"n\">" fmt "</td>", v);   \
+      else rp_buf_puts(b, "<td class=\"n\">n/a</td>");                        \
+    }                                                                           \
+    rp_buf_puts(b, "</tr>\n");                                                 \
+  } while (0)
+  SROW("max inward skin displacement (dent depth), mm", m->max_inward_mm, "%.2f");
+  rp_buf_puts(b, "<tr><th>where: clock, quadrant, distance from the nipple</th>");
+  for (int s = 0; s < 2; s++) {
+    if (!c->have_sm[s]) {
+      rp_buf_puts(b, "<td>n/a</td>");
+      continue;
+    }
+    char clk[16];
+    clock_text(c->sm[s].max_inward_clock_h, clk, sizeof clk);
+    rp_buf_printf(b, "<td>%s o'clock, %s, %.1f mm (%.1f mm from the axis)</td>", clk,
+                  c->sm[s].max_inward_quadrant[0] ? c->sm[s].max_inward_quadrant : "at the nipple",
+                  c->sm[s].max_inward_dist_nipple_mm, c->sm[s].max_inward_dist_axis_mm);
+  }
+  rp_buf_puts(b, "</tr>\n");
+  SROW("skin area with inward displacement &gt; 1 mm, cm<sup>2</sup>", m->area_inward_gt_1mm_cm2, "%.2f");
+  SROW("skin area with inward displacement &gt; 2 mm, cm<sup>2</sup>", m->area_inward_gt_2mm_cm2, "%.2f");
+  SROW("dent volume, cm<sup>3</sup>", m->dent_volume_cm3, "%.3f");
+  SROW("nipple displacement x (+ patient's left), mm", m->nipple_disp_mm[0], "%.2f");
+  SROW("nipple displacement y (+ superior), mm", m->nipple_disp_mm[1], "%.2f");
+  SROW("nipple displacement z (+ anterior), mm", m->nipple_disp_mm[2], "%.2f");
+  SROW("nipple displacement magnitude, mm", m->nipple_disp_mag_mm, "%.2f");
+  SROW("breast volume change vs intact, %", m->breast_volume_change_pct, "%.2f");
+  SROW("RMS distance intact-deformed skin, mm", m->have_distance ? m->surface_rms_mm : NAN, "%.3f");
+  SROW("Hausdorff distance intact-deformed skin, mm", m->have_distance ? m->surface_hausdorff_mm : NAN, "%.3f");
+  SROW("frontal: nipple shift horizontal (+ patient's left), mm", m->frontal_nipple_dx_mm, "%.2f");
+  SROW("frontal: nipple shift vertical (+ up), mm", m->frontal_nipple_dy_mm, "%.2f");
+  SROW("frontal: lower-contour level shift (+ up), mm", m->lower_contour_shift_mm, "%.2f");
+  SROW("frontal: projected-area difference, cm<sup>2</sup>", m->projected_area_diff_cm2, "%.2f");
+#undef SROW
+  rp_buf_puts(b, "</table>\n");
+}
+
+static void build_html(rp_ctx *c, rp_buf *b) {
+  const bcs_patient *p = &c->pat.p;
+  char s[512], clk[16];
+  rp_buf_puts(b, "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n"
+                 "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; img-src data:; "
+                 "style-src 'unsafe-inline'\">\n<title>bcsplan report</title>\n<style>");
+  rp_buf_puts(b, CSS);
+  rp_buf_puts(b, "</style></head><body>\n<h1>Breast-conserving surgery: predicted healing and shape</h1>\n");
+  rp_buf_printf(b, "<p class=\"small\">bcsplan %s, run folder report. ", c->pat.version);
+  rp_buf_html(b, DISCLAIMER);
+  rp_buf_puts(b, "</p>\n");
+  if (c->partial.n) {
+    rp_buf_puts(b, "<div class=\"partial\" id=\"partial\"><b>Partial report.</b><ul>");
+    for (int i = 0; i < c->partial.n; i++) {
+      rp_buf_puts(b, "<li>");
+      rp_buf_html(b, c->partial.m[i]);
+      rp_buf_puts(b, "</li>");
+    }
+    rp_buf_puts(b, "</ul></div>\n");
+  }
+  /* risk first: it is what the reader looks for */
+  rp_buf_printf(b, "<h2>Cosmetic-risk summary</h2>\n<div class=\"risk %s\"><b>Estimated cosmetic risk: %s</b><ul>",
+                c->risk, c->risk);
+  for (int i = 0; i < c->nreason; i++) {
+    rp_buf_printf(b, "<li>[%s] ", i < c->ncrit ? c->crit_level[i] : "");
+    rp_buf_html(b, c->reason[i]);
+    rp_buf_puts(b, "</li>");
+  }
+  rp_buf_puts(b, "</ul><p class=\"small\">The category is the worst of the criteria. Thresholds used:</p><ul class=\"small\">");
+  for (int i = 0; i < c->nthr; i++) {
+    rp_buf_puts(b, "<li>");
+    rp_buf_html(b, c->thr[i]);
+    rp_buf_puts(b, "</li>");
+  }
+  rp_buf_puts(b, "</ul><p class=\"small\">");
+  rp_buf_html(b, DISCLAIMER);
+  rp_buf_puts(b, "</p></div>\n");
+  /* inputs */
+  rp_buf_puts(b, "<h2>Patient inputs and resolved values</h2>\n<table>\n");
+  html_num(b, "cavity-to-breast volume (CBVP)", p->cbvp_pct, "%.2f", "%");
+  html_row(b, "side", p->side == BCS_SIDE_LEFT ? "left" : "right");
+  html_row(b, "location (as given)", p->location);
+  clock_text(p->clock_h, clk, sizeof clk);
+  snprintf(s, sizeof s, "%s o'clock (%s)", clk,
+           c->pat.have_centre ? (hypot(p->centre_mm[0], p->centre_mm[1]) < 1 ? "central"
+                                                                            : bcs_quadrant_of(p->centre_mm[0], p->centre_mm[1], p->side))
+                              : "?");
+  html_row(b, "cavity position (resolved)", s);
+  html_num(b, "distance from the nipple axis", p->distance_mm, "%.1f", "mm");
+  html_num(b, "height above the chest wall", p->height_mm, "%.1f", "mm");
+  html_num(b, "depth below the skin", p->depth_mm, "%.1f", "mm");
+  snprintf(s, sizeof s, "(%.1f, %.1f, %.1f) mm", p->centre_mm[0], p->centre_mm[1], p->centre_mm[2]);
+  html_row(b, "cavity centre", s);
+  html_row(b, "breast density (BI-RADS)", birads_band(p->birads));
+  html_num(b, "fibroglandular fraction", 100 * p->fibro_frac, "%.1f", "%");
+  html_num(b, "Young's modulus (rule of mixtures)", 1000 * p->E_MPa, "%.2f", "kPa");
+  html_num(b, "breast volume", p->breast_volume_mm3 / 1000, "%.1f", "cm^3");
+  html_num(b, "breast radius (hemisphere)", p->breast_radius_mm, "%.2f", "mm");
+  html_num(b, "cavity volume", p->cavity_volume_mm3 / 1000, "%.1f", "cm^3");
+  snprintf(s, sizeof s, "%s, semi-axes %.1f x %.1f x %.1f mm", p->cavity_shape == BCS_CAVITY_ELLIPSOID ? "ellipsoid" : "sphere",
+           p->semi_axes_mm[0], p->semi_axes_mm[1], p->semi_axes_mm[2]);
+  html_row(b, "cavity shape", s);
+  html_num(b, "simulated until", p->until_h, "%g", "h");
+  html_row(b, "reference patient (calibration case)", c->is_reference ? "yes" : "no");
+  rp_buf_puts(b, "</table>\n");
+  /* cavity */
+  rp_buf_puts(b, "<h2>Cavity healing</h2>\n");
+  if (c->have_curves) {
+    rp_buf_puts(b, "<table><tr><th>time</th><th>V/V0</th><th>rho centre, cells/mm<sup>3</sup></th>"
+                   "<th>c centre, g/mm<sup>3</sup></th><th>phi centre</th></tr>\n");
+    for (int k = 0; k < 5; k++) {
+      if (!c->wk_have[k]) {
+        rp_buf_printf(b, "<tr><th>week %d</th><td colspan=\"4\">not reached (last time %.4g h)</td></tr>\n",
+                      report_weeks[k], c->t_last);
+        continue;
+      }
+      rp_buf_printf(b, "<tr><th>week %d (%g h)</th><td class=\"n\">%.4f</td><td class=\"n\">%.5g</td>"
+                       "<td class=\"n\">%.4g</td><td class=\"n\">%.4f</td></tr>\n",
+                    report_weeks[k], c->wk_t[k], c->wk_vf[k], c->wk_rho[k], c->wk_c[k], c->wk_phi[k]);
+    }
+    rp_buf_puts(b, "</table>\n");
+    rp_buf_printf(b, "<p>Minimum cavity volume V/V0 = %.4f at t = %g h (%.2f weeks); last time %g h, V/V0 = %.4f.</p>\n",
+                  c->vf_min, c->vf_min_t, c->vf_min_t / WEEK_H, c->t_last, c->cv.v[RC_VF][c->cv.n - 1]);
+  } else rp_buf_puts(b, "<p>No cavity history (curves.csv missing or empty).</p>\n");
+  const char *cf[3] = {"contraction.png", "cavity_rho.png", "cavity_phi.png"};
+  for (int i = 0; i < 3; i++)
+    if (fig_named(c, cf[i])) html_fig(b, fig_named(c, cf[i]));
+  /* surface */
+  rp_buf_puts(b, "<h2>Breast surface</h2>\n");
+  if (c->have_sm[0] || c->have_sm[1]) {
+    html_surface_table(b, c);
+    rp_buf_puts(b, "<p class=\"small\">");
+    rp_buf_html(b, METHODS);
+    rp_buf_puts(b, "</p>\n");
+  } else rp_buf_puts(b, "<p>No surface metrics (mesh.h5 or fields.h5 missing or unreadable).</p>\n");
+  rp_buf_puts(b, "<div class=\"two\">");
+  if (fig_named(c, "skin_frontal.png")) html_fig(b, fig_named(c, "skin_frontal.png"));
+  if (fig_named(c, "skin_lateral.png")) html_fig(b, fig_named(c, "skin_lateral.png"));
+  rp_buf_puts(b, "</div>\n");
+  if (fig_named(c, "section_jp.png")) html_fig(b, fig_named(c, "section_jp.png"));
+  /* run facts */
+  rp_buf_puts(b, "<h2>Run facts</h2>\n<table>\n");
+  if (c->have_mesh) {
+    snprintf(s, sizeof s, "%lld nodes, %lld %s elements", (long long)c->m.nnodes, (long long)c->m.nelem,
+             c->m.order == 2 ? "tet10" : "tet4");
+    html_row(b, "mesh", s);
+  } else html_row(b, "mesh", "not available");
+  if (c->meshinfo) {
+    html_num(b, "element quality (min SICN)", jget_num(c->meshinfo, "quality_min"), "%.3f", "");
+    html_num(b, "mesh time", jget_num(c->meshinfo, "t_mesh_s"), "%.2f", "s");
+  }
+  html_row(b, "fidelity", p->fidelity);
+  if (c->solve) {
+    const char *st = jget_str(c->solve, "status");
+    html_row(b, "solver status", st ? st : "?");
+    html_num(b, "time reached", jget_num(c->solve, "t_reached_h"), "%g", "h");
+    html_num(b, "end time requested", jget_num(c->solve, "until_h"), "%g", "h");
+    html_num(b, "accepted steps", jget_num(c->solve, "steps"), "%.0f", "");
+    html_num(b, "rejected steps", jget_num(c->solve, "rejected_steps"), "%.0f", "");
+    html_num(b, "Newton iterations", jget_num(c->solve, "newton_iterations"), "%.0f", "");
+    html_num(b, "solver wall time", jget_num(c->solve, "wall_s"), "%.1f", "s");
+  } else html_row(b, "solver", "solve.json missing");
+  html_row(b, "bcsplan version", c->pat.version);
+  html_row(b, "input hash", c->pat.input_hash);
+  html_row(b, "surface reference", c->have_intact ? "equilibrated intact breast" : "reference configuration");
+  rp_buf_puts(b, "</table>\n");
+  if (c->warn.n) {
+    rp_buf_puts(b, "<h2>Warnings</h2><ul class=\"small\">");
+    for (int i = 0; i < c->warn.n; i++) {
+      rp_buf_puts(b, "<li>");
+      rp_buf_html(b, c->warn.m[i]);
+      rp_buf_puts(b, "</li>");
+    }
+    rp_buf_puts(b, "</ul>\n");
+  }
+  rp_buf_puts(b, "<p class=\"small\">Data for spreadsheets: curves.csv and metrics.csv in the run folder; all values in "
+                 "report.json.</p>\n</body></html>\n");
+}
+
+/* ---------------------------------------------------------------- outputs */
+static int write_bytes(const char *path, const unsigned char *d, size_t n, bcs_err *e) {
+  bcs_atomic a;
+  BCS_TRY(bcs_atomic_open(&a, path, e));
+  if (fwrite(d, 1, n, a.f) != n) {
+    bcs_atomic_abort(&a);
+    return bcs_fail(e, BCS_EIO, "cannot write '%s' (disk full?)", path);
+  }
+  return bcs_atomic_commit(&a, e);
+}
+
+int bcs_report_run_summary(const char *dir, bcs_report_summary *sum, bcs_err *e) {
+  if (sum) memset(sum, 0, sizeof *sum);
+  rp_ctx *c = calloc(1, sizeof *c);
+  if (!c) return bcs_fail(e, BCS_ENOMEM, "report: out of memory");
+  c->dir = dir;
+  int st = read_inputs(c, e);
+  if (!st) {
+    load_refs(&c->ref, &c->warn);
+    cavity_metrics(c);
+    st = surface_metrics(c, e);
+  }
+  if (!st) {
+    risk_summary(c);
+    st = figures(c, e);
+  }
+  char path[4096];
+  if (!st) {
+    bcs_path(path, sizeof path, dir, "figures");
+    st = bcs_mkdirs(path, e);
+    for (int i = 0; i < c->nfig && !st; i++) {
+      char fp[4200];
+      snprintf(fp, sizeof fp, "%s/%s", path, c->fig[i].name);
+      st = write_bytes(fp, c->fig[i].data, c->fig[i].n, e);
+    }
+  }
+  if (!st) {
+    json_object *j = build_json(c);
+    const char *txt = json_object_to_json_string_ext(j, JSON_C_TO_STRING_PRETTY | JSON_C_TO_STRING_NOSLASHESCAPE);
+    rp_buf b = {0};
+    rp_buf_puts(&b, txt);
+    rp_buf_puts(&b, "\n");
+    json_object_put(j);
+    st = b.oom ? bcs_fail(e, BCS_ENOMEM, "report.json: out of memory")
+               : bcs_write_text(bcs_path(path, sizeof path, dir, "report.json"), b.s, e);
+    rp_buf_free(&b);
+  }
+  if (!st) {
+    rp_buf b = {0};
+    build_csv(c, &b);
+    st = b.oom ? bcs_fail(e, BCS_ENOMEM, "metrics.csv: out of memory")
+               : bcs_write_text(bcs_path(path, sizeof path, dir, "metrics.csv"), b.s, e);
+    rp_buf_free(&b);
+  }
+  if (!st) {
+    rp_buf b = {0};
+    build_html(c, &b);
+    st = b.oom ? bcs_fail(e, BCS_ENOMEM, "report.html: out of memory")
+               : bcs_write_text(bcs_path(path, sizeof path, dir, "report.html"), b.s, e);
+    rp_buf_free(&b);
+  }
+  if (!st && sum) {
+    sum->partial = c->partial.n > 0;
+    snprintf(sum->risk, sizeof sum->risk, "%s", c->risk);
+    for (int i = 0; i < c->partial.n; i++) {
+      size_t l = strlen(sum->reasons);
+      snprintf(sum->reasons + l, sizeof sum->reasons - l, "%s%s", i ? "; " : "", c->partial.m[i]);
+    }
+  }
+  if (st) bcs_err_context(e, "report of '%s'", dir);
+  ctx_free(c);
+  free(c);
+  return st;
+}
+
+int bcs_report_run(const char *dir, bcs_err *e) { return bcs_report_run_summary(dir, NULL, e); }

@@ -1,0 +1,128 @@
+/* report_internal.h - internal to report/: run-folder readers, figures, HTML. */
+#ifndef BCS_REPORT_INTERNAL_H
+#define BCS_REPORT_INTERNAL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "bcs_error.h"
+#include "bcs_mesh.h"
+#include "bcs_patient.h"
+#include "bcs_report.h"
+
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+
+/* growable string */
+typedef struct rp_buf {
+  char *s;
+  size_t n, cap;
+  int oom;
+} rp_buf;
+void rp_buf_printf(rp_buf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+void rp_buf_puts(rp_buf *b, const char *s);
+void rp_buf_html(rp_buf *b, const char *s); /* HTML-escaped */
+void rp_buf_free(rp_buf *b);
+
+/* list of messages (warnings, partial reasons) */
+#define RP_MAXMSG 64
+typedef struct rp_msgs {
+  int n;
+  char m[RP_MAXMSG][512];
+} rp_msgs;
+void rp_msg(rp_msgs *l, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+
+/* generic CSV (comment lines starting with '#' and blank lines skipped; first other line is
+ * the header).  A last line with a wrong field count is reported as truncated (not stored);
+ * a complete last row without a final newline is stored and flagged. */
+typedef struct rp_csv {
+  int ncol, nrow;
+  char **head;   /* [ncol] */
+  char ***cell;  /* [nrow][ncol] */
+  int truncated; /* 1 if the last line was incomplete */
+  int short_rows;/* rows (not last) with a wrong field count, skipped */
+  int last_no_newline; /* the last stored row had no final newline */
+} rp_csv;
+int rp_csv_read(const char *path, rp_csv *c, bcs_err *e);
+int rp_csv_col(const rp_csv *c, const char *name); /* -1 if absent */
+void rp_csv_free(rp_csv *c);
+
+/* curves.csv */
+enum { RC_T, RC_DT, RC_VF, RC_BVF, RC_RHO, RC_C, RC_PHI, RC_JP, RC_NEWTON, RC_STAGGER, RC_NCOL };
+extern const char *const rp_curve_cols[RC_NCOL];
+typedef struct rp_curves {
+  int n;
+  double *v[RC_NCOL]; /* [n] each, NaN where the column is absent */
+  int have[RC_NCOL];
+  int truncated, skipped;
+} rp_curves;
+int rp_curves_read(const char *path, rp_curves *cv, rp_msgs *warn, bcs_err *e);
+void rp_curves_free(rp_curves *cv);
+
+/* patient.json read tolerantly (missing keys -> defaults with a warning) */
+typedef struct rp_patient {
+  bcs_patient p;
+  char version[64], input_hash[64];
+  int have_centre, have_radius;
+} rp_patient;
+int rp_patient_read(const char *path, rp_patient *rp, rp_msgs *warn, bcs_err *e);
+
+/* fields.h5 */
+typedef struct rp_fields {
+  int64_t hid;     /* hid_t of the open file */
+  int nsteps;
+  char (*name)[32];
+  double *time;    /* sorted increasing */
+  int have_intact;
+} rp_fields;
+int rp_fields_open(const char *path, rp_fields *F, bcs_err *e);
+/* Read dataset `ds` of step k (k = -1: the /intact group) with n doubles expected. */
+int rp_fields_read(const rp_fields *F, int k, const char *ds, double *buf, int64_t n, bcs_err *e);
+void rp_fields_close(rp_fields *F);
+
+/* figures: PNG in memory */
+typedef struct rp_png {
+  unsigned char *data;
+  size_t n;
+  char name[64];    /* file name under figures/ */
+  char alt[256];
+  char caption[1024];
+} rp_png;
+
+typedef struct rp_series {
+  const double *x, *y, *ylo, *yhi; /* ylo/yhi: error bars (may be NULL) */
+  int n;
+  double rgb[3];
+  int style;   /* 0 line, 1 markers (circles) with error bars, 2 dashed line */
+  const char *label;
+} rp_series;
+
+/* Line plot with axes, ticks, labels, legend.  NaN values are skipped. */
+int rp_plot_xy(rp_png *out, int w, int h, const char *title, const char *xlabel,
+               const char *ylabel, const rp_series *s, int ns, double ymin_hint,
+               double ymax_hint, bcs_err *e);
+
+/* Surface picture of the skin (linear triangles over skin-node positions xd), coloured by
+ * value w (diverging map symmetric about 0), with the outline of xi (intact) drawn dashed.
+ * view 0: frontal (from +z: +x right, +y up); view 1: lateral for `side` (from the outer
+ * side; +z pointing right on a right breast). */
+int rp_plot_surface(rp_png *out, int w, int h, const char *title, const double *xi,
+                    const double *xd, const double *wv, int64_t nn, const int64_t *tri,
+                    int64_t nt, int view, int side, const char *cbar_label, bcs_err *e);
+
+/* Cross-section of the mesh at positions X + u through point c, in the plane containing the
+ * z axis and c (x = 0 plane if c is on the axis), elements coloured by val[E] (sequential
+ * map), with the intact skin (X + ui) trace dashed. */
+int rp_plot_section(rp_png *out, int w, int h, const char *title, const bcs_mesh *m,
+                    const double *u, const double *ui, const double *val, const double c[3],
+                    const char *cbar_label, bcs_err *e);
+
+const char *rp_data_dir(void);
+
+/* Skin positions (intact xi, deformed xd, [3*nn]) and inward displacement w[nn] (see
+ * bcs_report.h); arrays malloc'd, caller frees. */
+int rp_skin_state(const bcs_mesh *m, const bcs_skin *skin, const double *u_intact, const double *u,
+                  double **xi, double **xd, double **w, bcs_err *e);
+
+#endif
