@@ -168,6 +168,15 @@ static int check_patient(const bcs_patient *p, const char *where, bcs_err *e) {
   return BCS_OK;
 }
 
+unsigned long long bcs_patient_input_hash(const bcs_patient *p) {
+  sbuf b = {0};
+  patient_body(p, &b);
+  /* On allocation failure hash what we have (still deterministic for the same inputs). */
+  unsigned long long h = b.s ? bcs_hash64(b.s, b.n, BCS_HASH_SEED) : 0ULL;
+  free(b.s);
+  return h;
+}
+
 int bcs_patient_write_json(const bcs_patient *p, const char *path, bcs_err *e) {
   BCS_TRY(check_patient(p, path, e));
   sbuf b = {0};
@@ -339,16 +348,8 @@ static int parse_patient(json_object *o, const char *path, bcs_patient *p, bcs_e
   if (json_object_object_get_ex(o, "input_hash", &v)) {
     if (!json_object_is_type(v, json_type_string))
       return bcs_fail(e, BCS_ESTATE, "%s: \"input_hash\" must be a string", path);
-    sbuf b = {0};
-    patient_body(p, &b);
-    if (b.oom) {
-      free(b.s);
-      return bcs_fail(e, BCS_ENOMEM, "out of memory checking '%s'", path);
-    }
     char hex[32];
-    snprintf(hex, sizeof hex, "%016llx",
-             (unsigned long long)bcs_hash64(b.s, b.n, BCS_HASH_SEED));
-    free(b.s);
+    snprintf(hex, sizeof hex, "%016llx", bcs_patient_input_hash(p));
     if (strcmp(hex, json_object_get_string(v)) != 0)
       return bcs_fail(e, BCS_ESTATE, "%s: input_hash %s does not match the contents (%s): the "
                       "file was edited or is corrupt; regenerate it with `bcsplan mesh`, or "

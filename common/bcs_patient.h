@@ -51,7 +51,10 @@ int bcs_patient_read_json(bcs_patient *p, const char *path, bcs_err *e);
 unsigned long long bcs_patient_geometry_hash(const bcs_patient *p);
 
 /* Added by the inputs stage (implemented in bcs_patient.c):
- * 1 if s is a fidelity level: coarse | standard | fine, optionally with suffix "-p2". */
+ * 64-bit hash of every field (the "input_hash" of patient.json; equal iff the canonical
+ * %.17g text of all fields is equal). */
+unsigned long long bcs_patient_input_hash(const bcs_patient *p);
+/* 1 if s is a fidelity level: coarse | standard | fine, optionally with suffix "-p2". */
 int bcs_fidelity_valid(const char *s);
 /* BI-RADS band letter of a fibroglandular fraction f (A < 0.25 <= B <= 0.50 < C <= 0.75 < D). */
 char bcs_birads_band(double f);

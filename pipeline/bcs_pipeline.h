@@ -14,7 +14,7 @@
  *
  * Resolution rules (MODEL.md sections 2 and 5):
  * - Defaults are the reference patient of MODEL.md section 2: breast radius 85.824 mm
- *   (breast volume 2/3 pi R^3 = 1323.98 cm^3), cavity sphere r = 30.21096 mm (115.5 cm^3,
+ *   (breast volume 2/3 pi R^3 = 1323.99 cm^3), cavity sphere r = 30.21096 mm (115.5 cm^3,
  *   so the default CBVP is 2 r^3/R^3 = 8.7236 %, quoted as 8.7 %), right side, centre
  *   (-17.5, 22.5, 35.5) mm, f = 0.30.  So no patient values reproduce the reference patient
  *   exactly, and e.g. `--side left` alone gives its mirror image (x -> -x).

@@ -45,7 +45,7 @@ static int write_patient(const bcs_patient *p, const char *dir, bcs_err *e) {
     bcs_err ignore;
     bcs_err_clear(&ignore);
     changed = bcs_patient_read_json(&old, path, &ignore) != BCS_OK ||
-              memcmp(&old, p, sizeof old) != 0;
+              bcs_patient_input_hash(&old) != bcs_patient_input_hash(p);
   }
   BCS_TRY(bcs_patient_write_json(p, path, e));
   if (changed) {
@@ -62,14 +62,17 @@ static int write_patient(const bcs_patient *p, const char *dir, bcs_err *e) {
 }
 
 static void print_patient(const bcs_patient *p, const char *dir) {
+  int hh = (int)p->clock_h, mm = (int)(60.0 * (p->clock_h - hh) + 0.5);
+  if (mm == 60) hh++, mm = 0;
+  if (hh == 0) hh = 12;
   printf("bcsplan: patient: %s breast %.0f cm^3 (R %.3f mm), CBVP %.3g %%, cavity %s %.4g x "
-         "%.4g x %.4g mm (%.1f cm^3) at %s (%.2f h), centre (%.3f, %.3f, %.3f) mm, "
+         "%.4g x %.4g mm (%.1f cm^3) at %s (%d:%02d), centre (%.3f, %.3f, %.3f) mm, "
          "fibroglandular %.1f %% (BI-RADS %c), E %.1f kPa, fidelity %s%s -> %s/patient.json\n",
          p->side == BCS_SIDE_LEFT ? "left" : "right", p->breast_volume_mm3 / 1000.0,
          p->breast_radius_mm, p->cbvp_pct,
          p->cavity_shape == BCS_CAVITY_ELLIPSOID ? "ellipsoid" : "sphere", p->semi_axes_mm[0],
          p->semi_axes_mm[1], p->semi_axes_mm[2], p->cavity_volume_mm3 / 1000.0, p->location,
-         p->clock_h, p->centre_mm[0], p->centre_mm[1], p->centre_mm[2], 100.0 * p->fibro_frac,
+         hh, mm, p->centre_mm[0], p->centre_mm[1], p->centre_mm[2], 100.0 * p->fibro_frac,
          p->birads, 1000.0 * p->E_MPa, p->fidelity, p->intact ? ", intact (no cavity)" : "",
          dir);
 }

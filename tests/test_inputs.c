@@ -111,7 +111,7 @@ static void test_reference_default(void **state) {
   assert_string_equal(p.location, "reference");
   assert_int_equal(p.side, BCS_SIDE_RIGHT);
   assert_true(fabs(p.breast_radius_mm - 85.824) < 1e-12);
-  assert_true(fabs(p.breast_volume_mm3 / 1000.0 - 1324.0) < 0.05); /* 1323.98 cm^3 */
+  assert_true(fabs(p.breast_volume_mm3 / 1000.0 - 1324.0) < 0.05); /* 1323.99 cm^3 */
   assert_true(fabs(p.semi_axes_mm[0] - 30.21096) < 1e-12);
   assert_true(fabs(p.cavity_volume_mm3 / 1000.0 - 115.5) < 0.001);
   assert_true(fabs(p.cbvp_pct - 8.7) < 0.05); /* 8.7236 %: quoted as 8.7 */
