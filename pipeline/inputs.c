@@ -642,9 +642,15 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
       if (strcmp(key, FIELDS[i].key) == 0) f = &FIELDS[i];
     fname fn = name_of(f ? f->bit : 0, path);
     if (!f) {
+      json_object *tmp;
+      int resolved = json_object_object_get_ex(o, "input_hash", &tmp) ||
+                     json_object_object_get_ex(o, "cbvp_pct", &tmp);
       rc = bcs_fail(e, BCS_EINPUT, "patient file %s: unknown key \"%s\"; accepted keys: cbvp, "
                     "location, clock, side, distance, depth, density, fibroglandular, "
-                    "breast_volume, cavity, axes, fidelity, until, max_dt, intact", path, key);
+                    "breast_volume, cavity, axes, fidelity, until, max_dt, intact%s", path, key,
+                    resolved ? " (this looks like a run folder's resolved patient.json: re-run "
+                    "its stages with `bcsplan solve DIR` / `bcsplan report DIR`, or write a "
+                    "patient file with the keys above)" : "");
       break;
     }
     char text[128];
