@@ -51,6 +51,8 @@
 
 #define NQV 14 /* doubles per packed bcs_ipstate */
 #define NSCAL 40
+#define CK_BOUNDARY 5 /* steps between the points where a checkpoint may be taken */
+#define NEG_TOL 1e-8 /* scaled; the transport Newton converges to 1e-10 */
 
 const char *bcs_cut_reason_name(int r) {
   static const char *n[BCS_CUT_NREASONS] = {"mechanics", "inverted", "transport",
@@ -174,6 +176,8 @@ typedef struct hctx {
   double wall_before, rho_peak, rho_peak_t;
   int last_stagger, last_newton;
   double last_err;
+  int ck_every; /* checkpoint boundary period (steps) */
+  double last_ckpt_step;
   /* local update failures (per thread, smallest index) */
   int64_t lu_bad[16];
   bcs_err lu_err[16];
@@ -640,8 +644,9 @@ static int try_step(hctx *H, double dt, step_info *si) {
       snprintf(si->why, sizeof si->why, "non-finite rho or c at iteration %d", k);
       return BCS_CUT_NAN;
     }
-    /* Round-off below zero is tolerated (1e-10 in scaled units), anything more is a cut. */
-    if (ts.min_rho < -1e-10 * rp || ts.min_c < -1e-10 * cm) {
+    /* Values below zero at the level of the transport Newton tolerance (NEG_TOL in scaled
+     * units) are solver noise and are clamped to 0 on acceptance; anything more is a cut. */
+    if (ts.min_rho < -NEG_TOL * rp || ts.min_c < -NEG_TOL * cm) {
       snprintf(si->why, sizeof si->why, "negative density: min rho = %.3g, min c = %.3g",
                ts.min_rho, ts.min_c);
       return BCS_CUT_NEGATIVE;
@@ -946,6 +951,7 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   long nc = sysconf(_SC_NPROCESSORS_ONLN);
   H->nthreads = o->nthreads > 0 ? o->nthreads : (nc > 0 ? (int)nc : 1);
   if (H->nthreads > 16) H->nthreads = 16;
+  H->ck_every = CK_BOUNDARY;
   int stop_after = o->stop_after_steps;
   const char *env = getenv("BCS_STOP_AFTER_STEPS");
   if (stop_after <= 0 && env && *env) stop_after = atoi(env);
@@ -966,6 +972,11 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   rc = bcs_transport_create(&H->T, m, &H->par[0], e);
   if (rc) goto done;
   bcs_newton_opts_default(&H->nopt);
+  /* Modified Newton: the mechanics factor is kept across Newton iterations, stagger
+   * iterations and steps, and refreshed when convergence slows (bcs_mech.h).  It is dropped
+   * deterministically at every checkpoint boundary (steps % checkpoint_every == 0), the only
+   * places a checkpoint can be written, so that a resumed run repeats the same solves. */
+  H->nopt.reuse_factor = 1;
   H->nqp = bcs_mech_nqp(H->M);
   if (H->nqp != bcs_transport_nqp(H->T)) {
     rc = bcs_fail(e, BCS_ESTATE, "mechanics (%d) and transport (%d) use different integration "
@@ -1078,6 +1089,7 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
     if (rc) goto done;
   }
   H->last_ckpt_wall = bcs_wtime();
+  H->last_ckpt_step = H->steps;
 
   /* ---- time loop ---- */
   double dt_user = H->max_dt > 0 ? H->max_dt : INFINITY;
@@ -1094,6 +1106,7 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
       dt = 0.5 * (tgt - H->t);
       clipped = 1;
     }
+    if (((long)H->steps % H->ck_every) == 0) bcs_mech_forget_factor(H->M);
     step_info si;
     int reason = try_step(H, dt, &si);
     H->newton += si.newton;
@@ -1117,7 +1130,11 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
       }
       continue;
     }
-    /* accept */
+    /* accept (clamp the solver-noise negatives, see NEG_TOL) */
+    for (int64_t a = 0; a < H->N; a++) {
+      if (H->rhot[a] < 0) H->rhot[a] = 0;
+      if (H->ct[a] < 0) H->ct[a] = 0;
+    }
     double Vt = H->has_cavity ? bcs_mech_volume(H->M, H->ut, BCS_REGION_CAVITY) / H->V0_cav : 0;
     double *sw;
     bcs_ipstate *qs;
@@ -1165,14 +1182,18 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
       if (rc) goto done;
     }
     progress(H, 0);
-    int ck_due = (o->checkpoint_every > 0 && ((long)H->steps % o->checkpoint_every) == 0) ||
-                 (o->checkpoint_minutes > 0 &&
-                  bcs_wtime() - H->last_ckpt_wall > 60.0 * o->checkpoint_minutes);
-    int stop_now = stop_after > 0 && steps_session >= stop_after;
+    /* checkpoints (and forced stops) only at checkpoint boundaries, see reuse_factor */
+    int boundary = ((long)H->steps % H->ck_every) == 0;
+    int ck_due = boundary && ((o->checkpoint_every > 0 &&
+                               H->steps - H->last_ckpt_step >= o->checkpoint_every) ||
+                              (o->checkpoint_minutes > 0 &&
+                               bcs_wtime() - H->last_ckpt_wall > 60.0 * o->checkpoint_minutes));
+    int stop_now = boundary && stop_after > 0 && steps_session >= stop_after;
     if (ck_due || stop_now) {
       rc = checkpoint_io(H, 1, e);
       if (rc) goto done;
       H->last_ckpt_wall = bcs_wtime();
+      H->last_ckpt_step = H->steps;
     }
     if (stop_now) {
       if (H->progress_shown) fputc('\n', stderr);

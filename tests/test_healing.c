@@ -1,0 +1,318 @@
+/* test_healing.c - the coupled healing simulation on small box meshes (issue 4):
+ *   - results writer and checkpoint round trip (layout of bcs_solver.h);
+ *   - intact tissue stays healthy for 16 weeks;
+ *   - save times are hit exactly and outputs are complete;
+ *   - checkpoint/resume repeats an uninterrupted run; two runs are identical.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include <cmocka.h>
+
+#include "bcs_kernels.h"
+#include "bcs_results.h"
+#include "test_healing_util.h"
+
+static int file_equal(const char *a, const char *b) {
+  char *ta = NULL, *tb = NULL;
+  size_t na = 0, nb = 0;
+  bcs_err e;
+  if (bcs_read_text(a, &ta, &na, &e) || bcs_read_text(b, &tb, &nb, &e)) {
+    free(ta);
+    free(tb);
+    return 0;
+  }
+  int eq = na == nb && memcmp(ta, tb, na) == 0;
+  free(ta);
+  free(tb);
+  return eq;
+}
+
+static double json_number(const char *dir, const char *key) {
+  char path[4200], *t = NULL;
+  bcs_err e;
+  snprintf(path, sizeof path, "%s/solve.json", dir);
+  if (bcs_read_text(path, &t, NULL, &e)) return NAN;
+  char pat[128];
+  snprintf(pat, sizeof pat, "\"%s\": ", key);
+  char *s = strstr(t, pat);
+  double v = s ? atof(s + strlen(pat)) : NAN;
+  free(t);
+  return v;
+}
+
+static int json_has(const char *dir, const char *text) {
+  char path[4200], *t = NULL;
+  bcs_err e;
+  snprintf(path, sizeof path, "%s/solve.json", dir);
+  if (bcs_read_text(path, &t, NULL, &e)) return 0;
+  int r = strstr(t, text) != NULL;
+  free(t);
+  return r;
+}
+
+/* ---------------------------------------------------------------- writer round trip */
+
+static void test_results_checkpoint_roundtrip(void **state) {
+  (void)state;
+  char dir[4200];
+  test_tmpdir(dir, sizeof dir, "healing_roundtrip");
+  box_case b;
+  box_case_default(&b);
+  b.n[0] = b.n[1] = b.n[2] = 2;
+  assert_true(box_run_folder(dir, &b) >= 0);
+  bcs_mesh m;
+  bcs_err e;
+  char path[4200];
+  assert_int_equal(bcs_mesh_read_h5(&m, bcs_path(path, sizeof path, dir, "mesh.h5"), &e), 0);
+  int64_t N = m.nnodes, E = m.nelem;
+  double *u = calloc(3 * N, sizeof(double)), *r = calloc(N, sizeof(double)),
+         *c = calloc(N, sizeof(double)), *ph = calloc(E, sizeof(double)),
+         *a0 = calloc(3 * E, sizeof(double));
+  for (int64_t i = 0; i < 3 * N; i++) u[i] = 0.001 * (double)i;
+  for (int64_t i = 0; i < N; i++) r[i] = (double)i;
+  for (int64_t i = 0; i < E; i++) ph[i] = 1.0 / (1.0 + (double)i);
+  for (int64_t i = 0; i < E; i++) a0[3 * i] = 1.0;
+  bcs_results *R;
+  assert_int_equal(bcs_results_create(&R, dir, &m, &e), 0);
+  assert_int_equal(bcs_results_write_intact(R, u, &e), 0);
+  bcs_result_fields f = {u, r, c, ph, ph, ph, ph, a0};
+  assert_int_equal(bcs_results_write_step(R, 0.0, &f, &e), 0);
+  assert_int_equal(bcs_results_write_step(R, 168.0, &f, &e), 0);
+  double sc[3] = {1.5, 2.5, 3.5};
+  bcs_ckpt_var v[] = {{"scalars", sc, 3}, {"u", u, 3 * N}};
+  assert_int_equal(bcs_checkpoint_write(dir, v, 2, "time_h\n0\n", R, &e), 0);
+  bcs_results_destroy(R); /* as if killed: fields.h5.tmp stays, no fields.h5 */
+  assert_false(bcs_exists(bcs_path(path, sizeof path, dir, "fields.h5")));
+  /* resume: a fresh writer gets the saved steps back from the checkpoint */
+  double sc2[3] = {0, 0, 0};
+  double *u2 = calloc(3 * N, sizeof(double));
+  bcs_ckpt_var v2[] = {{"scalars", sc2, 3}, {"u", u2, 3 * N}};
+  char *curves = NULL;
+  assert_int_equal(bcs_results_create(&R, dir, &m, &e), 0);
+  assert_int_equal(bcs_checkpoint_read(dir, v2, 2, &curves, R, &e), 0);
+  assert_string_equal(curves, "time_h\n0\n");
+  assert_memory_equal(sc, sc2, sizeof sc);
+  assert_memory_equal(u, u2, 3 * N * sizeof(double));
+  assert_int_equal(bcs_results_nsaved(R), 2);
+  /* a size mismatch is a clear error */
+  bcs_ckpt_var v3[] = {{"scalars", sc2, 4}};
+  assert_int_equal(bcs_checkpoint_read(dir, v3, 1, &curves, NULL, &e), BCS_ESTATE);
+  assert_non_null(strstr(e.msg, "scalars"));
+  assert_int_equal(bcs_results_write_step(R, 336.0, &f, &e), 0);
+  assert_int_equal(bcs_results_commit(R, &e), 0);
+  bcs_results_destroy(R);
+  /* layout of bcs_solver.h */
+  char h5[4200];
+  bcs_path(h5, sizeof h5, dir, "fields.h5");
+  double *t = NULL, *x = NULL;
+  assert_int_equal(read_h5_doubles(h5, "/times", &t), 3);
+  assert_true(t[0] == 0.0 && t[1] == 168.0 && t[2] == 336.0);
+  assert_int_equal(read_h5_doubles(h5, "/step_000001/rho", &x), N);
+  assert_memory_equal(x, r, N * sizeof(double));
+  free(x);
+  assert_int_equal(read_h5_doubles(h5, "/intact/u", &x), 3 * N);
+  free(x);
+  assert_int_equal(read_h5_doubles(h5, "/step_000002/a0", &x), 3 * E);
+  free(x);
+  assert_int_equal(read_h5_doubles(h5, "/mesh/nodes", &x), 3 * N);
+  free(x);
+  char *xd = NULL;
+  assert_int_equal(bcs_read_text(bcs_path(path, sizeof path, dir, "fields.xdmf"), &xd, NULL, &e), 0);
+  assert_non_null(strstr(xd, "CollectionType=\"Temporal\""));
+  assert_non_null(strstr(xd, "<Time Value=\"336\"/>"));
+  assert_non_null(strstr(xd, "fields.h5:/step_000002/phi"));
+  free(xd);
+  free(t);
+  free(curves);
+  free(u);
+  free(u2);
+  free(r);
+  free(c);
+  free(ph);
+  free(a0);
+  bcs_mesh_free(&m);
+}
+
+/* ---------------------------------------------------------------- runs */
+
+static int run(const char *dir, double until, double max_dt, int stop_after, int resume) {
+  bcs_solve_opts o;
+  bcs_solve_opts_default(&o);
+  o.until_h = until;
+  o.max_dt_h = max_dt;
+  o.stop_after_steps = stop_after;
+  o.resume = resume;
+  o.checkpoint_every = 5;
+  bcs_err e;
+  bcs_err_clear(&e);
+  int rc = bcs_solver_run(dir, &o, &e);
+  if (rc && !(stop_after && rc == BCS_ESTATE)) fprintf(stderr, "run %s: %s\n", dir, e.msg);
+  return rc;
+}
+
+/* Intact tissue (no cavity): after the t = 0+ equilibration nothing may drift.  rho, c and
+ * phi are at a steady state of the kinetics (K_phi_rho is chosen so that phi = 1 is steady
+ * at rho = rho_phys; s_rho(rho_phys, 0) = p_rho (1 - 0.1) rho_phys - 0.9 p_rho rho_phys = 0
+ * only up to the H(Je) term, H(1) ~ 7e-3, which feeds a slow drift of order
+ * p_rho_e H t ~ 1e-2 over 16 weeks), so the tolerances are 2 % for rho (the mechanosensing
+ * drift plus margin), 1e-12 c_max for c (nothing produces c: p_c_e H rho / K_c_c ~ 3e-15 g/mm^3
+ * per hour, far below c_max) scaled to that production over 16 weeks, and 1 % for phi. */
+static void test_intact_16_weeks(void **state) {
+  (void)state;
+  char dir[4200], h5[4200];
+  test_tmpdir(dir, sizeof dir, "healing_intact");
+  box_case b;
+  box_case_default(&b);
+  b.semi[0] = b.semi[1] = b.semi[2] = 0;
+  b.n[0] = b.n[1] = 4;
+  b.n[2] = 3;
+  assert_true(box_run_folder(dir, &b) >= 0);
+  assert_int_equal(run(dir, 2688, 0, 0, 0), 0);
+  assert_true(json_has(dir, "\"status\": \"complete\""));
+  bcs_path(h5, sizeof h5, dir, "fields.h5");
+  double *t = NULL;
+  int64_t K = read_h5_doubles(h5, "/times", &t);
+  assert_true(K >= 17);
+  assert_true(fabs(t[K - 1] - 2688.0) < 1e-9);
+  char name[64];
+  snprintf(name, sizeof name, "/step_%06d/rho", (int)(K - 1));
+  double *rho = NULL, *c = NULL, *phi = NULL;
+  int64_t N = read_h5_doubles(h5, name, &rho);
+  snprintf(name, sizeof name, "/step_%06d/c", (int)(K - 1));
+  assert_int_equal(read_h5_doubles(h5, name, &c), N);
+  snprintf(name, sizeof name, "/step_%06d/phi", (int)(K - 1));
+  int64_t E = read_h5_doubles(h5, name, &phi);
+  assert_true(N > 0 && E > 0);
+  bcs_params p;
+  bcs_params_reference(&p);
+  double drho = 0, dc = 0, dphi = 0;
+  for (int64_t i = 0; i < N; i++) {
+    drho = fmax(drho, fabs(rho[i] / p.rho_phys - 1.0));
+    dc = fmax(dc, fabs(c[i]) / p.c_max);
+  }
+  for (int64_t k = 0; k < E; k++) dphi = fmax(dphi, fabs(phi[k] - 1.0));
+  fprintf(stderr, "intact 16 weeks: max |rho/rho_phys - 1| = %.3e, max c/c_max = %.3e, "
+          "max |phi - 1| = %.3e\n", drho, dc, dphi);
+  assert_true(drho < 0.02);
+  assert_true(dc < 1e-6);
+  assert_true(dphi < 0.01);
+  /* the healthy breast's volume after equilibration stays put (no remodelling drive) */
+  double(*rows)[10] = NULL;
+  int n = read_curves(dir, &rows);
+  assert_true(n > 2);
+  fprintf(stderr, "intact: breast V/V0 at 0+ %.6f, at 16 weeks %.6f, %d rows\n", rows[0][3],
+          rows[n - 1][3], n);
+  assert_true(fabs(rows[n - 1][3] - rows[0][3]) < 0.01);
+  assert_true(isnan(rows[0][2])); /* no cavity */
+  free(rows);
+  free(t);
+  free(rho);
+  free(c);
+  free(phi);
+}
+
+/* Save times: every 168 h and 384 h are hit exactly, the curve has one row per accepted
+ * step, solve.json is consistent. */
+static void test_save_times_and_outputs(void **state) {
+  (void)state;
+  char dir[4200], h5[4200];
+  test_tmpdir(dir, sizeof dir, "healing_save");
+  box_case b;
+  box_case_default(&b);
+  assert_true(box_run_folder(dir, &b) > 0);
+  assert_int_equal(run(dir, 400, 0, 0, 0), 0);
+  bcs_path(h5, sizeof h5, dir, "fields.h5");
+  double *t = NULL;
+  int64_t K = read_h5_doubles(h5, "/times", &t);
+  assert_int_equal(K, 5); /* 0, 168, 336, 384, 400 */
+  assert_true(t[0] == 0.0 && t[1] == 168.0 && t[2] == 336.0 && t[3] == 384.0 && t[4] == 400.0);
+  double(*rows)[10] = NULL;
+  int n = read_curves(dir, &rows);
+  assert_int_equal(n, (int)json_number(dir, "steps") + 1);
+  int hit168 = 0, hit384 = 0;
+  for (int i = 0; i < n; i++) {
+    if (rows[i][0] == 168.0) hit168 = 1;
+    if (rows[i][0] == 384.0) hit384 = 1;
+    if (i) assert_true(rows[i][0] > rows[i - 1][0]);
+    if (i) assert_true(fabs(rows[i][0] - rows[i - 1][0] - rows[i][1]) < 1e-9);
+    assert_true(rows[i][2] > 0 && rows[i][3] > 0);
+    assert_true(rows[i][4] >= 0 && rows[i][5] >= 0 && rows[i][6] >= 0);
+  }
+  assert_true(hit168 && hit384);
+  assert_true(json_has(dir, "\"status\": \"complete\""));
+  assert_true(fabs(json_number(dir, "t_reached_h") - 400) < 1e-9);
+  /* no temporary files left */
+  char path[4200];
+  assert_false(bcs_exists(bcs_path(path, sizeof path, dir, "fields.h5.tmp")));
+  assert_false(bcs_exists(bcs_path(path, sizeof path, dir, "curves.csv.tmp")));
+  free(rows);
+  free(t);
+}
+
+/* Checkpoint/resume: a run stopped after 10 steps and resumed ends with the same curves.csv
+ * (byte for byte) and the same final fields (bitwise) as an uninterrupted one; and two
+ * uninterrupted runs are identical (determinism). */
+static void test_resume_and_determinism(void **state) {
+  (void)state;
+  char d1[4200], d2[4200], d3[4200], a[4300], bb[4300];
+  test_tmpdir(d1, sizeof d1, "healing_full");
+  test_tmpdir(d2, sizeof d2, "healing_resumed");
+  test_tmpdir(d3, sizeof d3, "healing_full2");
+  box_case b;
+  box_case_default(&b);
+  const double until = 200;
+  assert_true(box_run_folder(d1, &b) > 0);
+  assert_true(box_run_folder(d2, &b) > 0);
+  assert_true(box_run_folder(d3, &b) > 0);
+  assert_int_equal(run(d1, until, 0, 0, 0), 0);
+  assert_int_equal(run(d3, until, 0, 0, 0), 0);
+  snprintf(a, sizeof a, "%s/curves.csv", d1);
+  snprintf(bb, sizeof bb, "%s/curves.csv", d3);
+  assert_true(file_equal(a, bb));
+  int steps = (int)json_number(d1, "steps");
+  assert_true(steps >= 12);
+  /* stop after 10 steps (a checkpoint boundary), leaving no final files */
+  assert_int_equal(run(d2, until, 0, 10, 0), BCS_ESTATE);
+  char path[4200];
+  assert_true(bcs_exists(bcs_path(path, sizeof path, d2, "checkpoint.h5")));
+  assert_false(bcs_exists(bcs_path(path, sizeof path, d2, "fields.h5")));
+  assert_false(bcs_exists(bcs_path(path, sizeof path, d2, "curves.csv")));
+  assert_int_equal(run(d2, until, 0, 0, 1), 0);
+  snprintf(bb, sizeof bb, "%s/curves.csv", d2);
+  assert_true(file_equal(a, bb));
+  assert_int_equal(json_number(d2, "steps"), steps);
+  char h1[4200], h2[4200];
+  bcs_path(h1, sizeof h1, d1, "fields.h5");
+  bcs_path(h2, sizeof h2, d2, "fields.h5");
+  double *t1 = NULL, *t2 = NULL;
+  int64_t K = read_h5_doubles(h1, "/times", &t1);
+  assert_int_equal(read_h5_doubles(h2, "/times", &t2), K);
+  static const char *names[] = {"u", "rho", "c", "phi", "kappa", "Jp", "Je", "a0"};
+  for (int64_t k = 0; k < K; k++)
+    for (int i = 0; i < 8; i++) {
+      char nm[64];
+      double *x1, *x2;
+      snprintf(nm, sizeof nm, "/step_%06d/%s", (int)k, names[i]);
+      int64_t n1 = read_h5_doubles(h1, nm, &x1);
+      assert_true(n1 > 0);
+      assert_int_equal(read_h5_doubles(h2, nm, &x2), n1);
+      assert_memory_equal(x1, x2, (size_t)n1 * sizeof(double));
+      free(x1);
+      free(x2);
+    }
+  free(t1);
+  free(t2);
+}
+
+int main(void) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_results_checkpoint_roundtrip),
+      cmocka_unit_test(test_save_times_and_outputs),
+      cmocka_unit_test(test_resume_and_determinism),
+      cmocka_unit_test(test_intact_16_weeks),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}
