@@ -20,6 +20,14 @@
  *          w = g^2/(g^2 + eps^2), g = (lmax - lmed)/lmax, eps = BCS_ROT_EPS = 1e-3.  w -> 0 where
  *          e_max is undefined, so the update is deterministic and continuous there (and exactly
  *          no rotation at g = 0); for gaps above ~1e-2 the reference rate is kept within 1 %.
+ *   Fibre perpendicular to e_max (second choice): the reference law is discontinuous at
+ *          theta = 90 deg (the sign of e_max picks the sense of rotation).  When Fp is
+ *          anisotropic e_max depends on the frame itself, and the backward-Euler equations then
+ *          have NO solution near theta_n = 90 deg (the fibre would be sent to the other side
+ *          and back).  The rate therefore also carries f(cos theta_n) = cos theta_n
+ *          sqrt(1 + ec^2)/sqrt(cos^2 theta_n + ec^2), ec = BCS_ROT_ECOS = 0.1: f = 1 at
+ *          alignment, f >= 0.985 for theta_n <= 60 deg, f -> 0 at 90 deg.  The map is then
+ *          continuous, maps the hemisphere around a0_n into itself, and has a fixed point.
  * Solution: given the frame, the (phi, lp) subsystem couples only through the scalar Jp: for
  *   given r each lp_i is the root of a strictly increasing piecewise function, computed in closed
  *   form per branch (the branch is fixed by le at lp_n, so the dead-zone kinks need no Newton);
@@ -43,6 +51,7 @@
 #include "bcs_kernels.h"
 
 #define BCS_ROT_EPS 1e-3
+#define BCS_ROT_ECOS 0.1
 #define BCS_PI 3.14159265358979323846
 
 /* ------------------------------------------------------------------ scalar kinetics */
@@ -233,11 +242,34 @@ static const double *frame_vec_old(const bcs_ipstate *q, int i) {
   return i == 0 ? q->a0 : (i == 1 ? q->s0 : q->n0);
 }
 
+/* last eigen-decomposition (the Jacobian columns all share the same value of Ce) */
+typedef struct eig_cache {
+  int valid;
+  double A[9], lam[3], V[9];
+} eig_cache;
+
 typedef struct ctx {
   const bcs_params *p;
   double dt, rho, c;
   const bcs_ipstate *qn;
+  eig_cache *ec;
 } ctx;
+
+static int eig_cached(eig_cache *ec, const double A[9], double lam[3], double V[9]) {
+  if (ec && ec->valid && memcmp(ec->A, A, sizeof ec->A) == 0) {
+    memcpy(lam, ec->lam, 3 * sizeof(double));
+    memcpy(V, ec->V, 9 * sizeof(double));
+    return BCS_OK;
+  }
+  int st = bcs_eig_sym3(A, lam, V);
+  if (ec && st == BCS_OK) {
+    ec->valid = 1;
+    memcpy(ec->A, A, sizeof ec->A);
+    memcpy(ec->lam, lam, sizeof ec->lam);
+    memcpy(ec->V, V, sizeof ec->V);
+  }
+  return st;
+}
 
 static dl dead_zone(dl le) {
   if (le.v > 1.05) return sub(le, K(1.05));
@@ -287,7 +319,7 @@ static int frame_map(const ctx *X, dl e[3][3], const dl lp[3], dl r, const dl C[
     Cv[i] = Ce[i].v;
     dC[i] = 0.5 * (Ce[i].d + Ce[(i % 3) * 3 + i / 3].d);
   }
-  if (bcs_eig_sym3(Cv, lamv, V)) return BCS_ENUM;
+  if (eig_cached(X->ec, Cv, lamv, V)) return BCS_ENUM;
   /* sign of e_max: towards the old fibre */
   const double *an = qn->a0;
   if (V[0] * an[0] + V[1] * an[1] + V[2] * an[2] < 0.0)
@@ -319,11 +351,15 @@ static int frame_map(const ctx *X, dl e[3][3], const dl lp[3], dl r, const dl C[
   }
   dl g2 = mul(g, g);
   dl w = dvd(g2, add(g2, K(BCS_ROT_EPS * BCS_ROT_EPS)));
-  dl beta = scl(mul(mul(r, lam[0]), w), X->dt * 2.0 * BCS_PI / p->tau_omega);
   dl a_n[3] = {K(an[0]), K(an[1]), K(an[2])};
   dl m3[3];
   cross3(a_n, emax, m3);
   dl ct = dot3(a_n, emax);
+  /* sign-free switch f(cos theta_n): 1 at alignment, 0 at theta_n = 90 deg (see top) */
+  dl ct2 = mul(ct, ct);
+  dl fsw = scl(dvd(ct, dsq(add(ct2, K(BCS_ROT_ECOS * BCS_ROT_ECOS)))),
+               sqrt(1.0 + BCS_ROT_ECOS * BCS_ROT_ECOS));
+  dl beta = scl(mul(mul(mul(r, lam[0]), w), fsw), X->dt * 2.0 * BCS_PI / p->tau_omega);
   dl mm = dot3(m3, m3);
   dl rho1, rho2;
   if (mm.v > 1e-14) {
@@ -550,9 +586,148 @@ static int solve_small(int n, int m, double *A, double *B) {
   return BCS_OK;
 }
 
+/* v rotated by the rotation vector lam*w (Rodrigues), renormalised */
+static void rotate_vec(const double v[3], const double w[3], double lam, double o[3]) {
+  double th = lam * sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+  if (th == 0.0) {
+    memcpy(o, v, 3 * sizeof(double));
+    return;
+  }
+  double u[3] = {lam * w[0] / th, lam * w[1] / th, lam * w[2] / th};
+  double c = cos(th), s = sin(th), ud = u[0] * v[0] + u[1] * v[1] + u[2] * v[2];
+  double uv[3] = {u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]};
+  double n = 0.0;
+  for (int i = 0; i < 3; i++) {
+    o[i] = v[i] * c + uv[i] * s + u[i] * ud * (1.0 - c);
+    n += o[i] * o[i];
+  }
+  n = sqrt(n);
+  for (int i = 0; i < 3; i++) o[i] /= n;
+}
+
+/* At fibre direction a: frame fr, exact (phi, r, lp) = out, kappa, the frame residual norm
+ * m = |R_omega| and the fixed-point image anew of a. */
+static int eval_at_a(const ctx *X, const double C[9], const double a[3], double fr[3][3],
+                     double out[5], double *kap, double *m, double anew[3]) {
+  frame_from_a(X->qn, a, fr);
+  inner_solve(X, (const double(*)[3])fr, C, out);
+  dl ed[3][3], enew[3][3], ratio, lpd[3], Cd[9];
+  for (int i = 0; i < 9; i++) Cd[i] = K(C[i]);
+  for (int k = 0; k < 3; k++)
+    for (int i = 0; i < 3; i++) ed[k][i] = K(fr[k][i]);
+  for (int i = 0; i < 3; i++) lpd[i] = K(out[2 + i]);
+  if (frame_map(X, ed, lpd, K(out[1]), Cd, enew, &ratio)) return BCS_ENUM;
+  double rk = X->dt * out[1] / X->p->tau_kappa;
+  *kap = (X->qn->kappa + rk * pow(ratio.v, X->p->gamma_kappa) / 3.0) / (1.0 + rk);
+  double om[3] = {0, 0, 0};
+  for (int k = 0; k < 3; k++) {
+    double d[3], *f = fr[k];
+    for (int i = 0; i < 3; i++) d[i] = enew[k][i].v - f[i];
+    om[0] += 0.5 * (f[1] * d[2] - f[2] * d[1]);
+    om[1] += 0.5 * (f[2] * d[0] - f[0] * d[2]);
+    om[2] += 0.5 * (f[0] * d[1] - f[1] * d[0]);
+  }
+  *m = sqrt(om[0] * om[0] + om[1] * om[1] + om[2] * om[2]);
+  for (int i = 0; i < 3; i++) anew[i] = enew[0][i].v;
+  return BCS_OK;
+}
+
+/* Newton on the fibre direction a (frame = minimal rotation of the old frame to a), with
+ * the (phi, lp, kappa) subsystem solved exactly at every iterate; the step comes from the
+ * exact 8x8 Jacobian (Schur complement of the inner block), with backtracking on |R_omega|;
+ * a plain fixed-point step is the fallback when the Newton direction does not descend.
+ * a: in = start, out = solution.  Returns 1 when converged. */
+static int solve_frame(const ctx *X, const double C[9], double a[3], double fr[3][3],
+                       double out[5], double *kap, double *mres, int *iters) {
+  double m, anew[3];
+  dl Cd[9], R[8];
+  for (int i = 0; i < 9; i++) Cd[i] = K(C[i]);
+  int conv = 0, it;
+  if (eval_at_a(X, C, a, fr, out, kap, &m, anew)) return 0;
+  /* fast path: fixed-point iteration with Anderson(1) acceleration on a, while it contracts
+   * well (isotropic Fp: exact at once); Newton below otherwise */
+  double fprev[3] = {0, 0, 0}, aprev[3] = {0, 0, 0};
+  for (int pk = 0; pk < 12; pk++) {
+    double f[3] = {anew[0] - a[0], anew[1] - a[1], anew[2] - a[2]};
+    double da = fabs(f[0]) + fabs(f[1]) + fabs(f[2]);
+    if (m <= 1e-14 || da <= 1e-14) {
+      *mres = m;
+      *iters += pk;
+      return 1;
+    }
+    double at[3], frt[3][3], outt[5], kapt, mt, anewt[3];
+    memcpy(at, anew, sizeof at);
+    if (pk > 0) {
+      double df[3] = {f[0] - fprev[0], f[1] - fprev[1], f[2] - fprev[2]};
+      double dd = df[0] * df[0] + df[1] * df[1] + df[2] * df[2];
+      if (dd > 0.0) {
+        double g = (df[0] * f[0] + df[1] * f[1] + df[2] * f[2]) / dd, n = 0.0;
+        for (int i = 0; i < 3; i++) {
+          at[i] = a[i] + f[i] - g * ((a[i] - aprev[i]) + df[i]);
+          n += at[i] * at[i];
+        }
+        n = sqrt(n);
+        for (int i = 0; i < 3; i++) at[i] /= n;
+      }
+    }
+    if (eval_at_a(X, C, at, frt, outt, &kapt, &mt, anewt)) break;
+    if (!(mt < 0.3 * m)) break; /* slow or diverging: Newton from the better point */
+    memcpy(aprev, a, sizeof aprev);
+    memcpy(fprev, f, sizeof fprev);
+    memcpy(a, at, 3 * sizeof(double));
+    memcpy(fr, frt, 9 * sizeof(double));
+    memcpy(out, outt, 5 * sizeof(double));
+    memcpy(anew, anewt, sizeof anew);
+    *kap = kapt;
+    m = mt;
+  }
+  for (it = 0; it < 40; it++) {
+    double da = fabs(anew[0] - a[0]) + fabs(anew[1] - a[1]) + fabs(anew[2] - a[2]);
+    if (m <= 1e-14 || da <= 1e-14) {
+      conv = 1;
+      break;
+    }
+    dl y[8] = {K(out[0]), K(*kap), K(out[2]), K(out[3]), K(out[4]), K(0), K(0), K(0)};
+    double Ry[64], rhs[8];
+    for (int j = 0; j < 8; j++) {
+      dl yy[8];
+      for (int i = 0; i < 8; i++) yy[i] = (dl){y[i].v, i == j ? 1.0 : 0.0};
+      if (residual(X, (const double(*)[3])fr, yy, Cd, R)) return 0;
+      for (int i = 0; i < 8; i++) Ry[i * 8 + j] = R[i].d;
+      rhs[j] = -R[j].v;
+    }
+    int have_newton = solve_small(8, 1, Ry, rhs) == BCS_OK;
+    double lam = 1.0, at[3], frt[3][3], outt[5], kapt, mt, anewt[3];
+    int accepted = 0;
+    while (have_newton && lam >= 1.0 / 64) {
+      rotate_vec(a, rhs + 5, lam, at);
+      if (eval_at_a(X, C, at, frt, outt, &kapt, &mt, anewt) == BCS_OK &&
+          mt < (1.0 - 1e-4 * lam) * m) {
+        accepted = 1;
+        break;
+      }
+      lam *= 0.5;
+    }
+    if (!accepted) { /* fixed-point step */
+      memcpy(at, anew, sizeof at);
+      if (eval_at_a(X, C, at, frt, outt, &kapt, &mt, anewt) || !(mt < m)) break;
+    }
+    memcpy(a, at, 3 * sizeof(double));
+    memcpy(fr, frt, 9 * sizeof(double));
+    memcpy(out, outt, 5 * sizeof(double));
+    memcpy(anew, anewt, sizeof anew);
+    *kap = kapt;
+    m = mt;
+  }
+  *mres = m;
+  *iters += it;
+  return conv;
+}
+
 int bcs_local_update(const bcs_params *p, double dt, double rho, double c, const double C[9],
                      const bcs_ipstate *qold, bcs_ipstate *qnew, double *dq_dC, bcs_err *e) {
-  ctx X = {p, dt, rho > 0.0 ? rho : 0.0, c > 0.0 ? c : 0.0, qold};
+  eig_cache ec = {0};
+  ctx X = {p, dt, rho > 0.0 ? rho : 0.0, c > 0.0 ? c : 0.0, qold, &ec};
   double detC = C[0] * (C[4] * C[8] - C[5] * C[7]) - C[1] * (C[3] * C[8] - C[5] * C[6]) +
                 C[2] * (C[3] * C[7] - C[4] * C[6]);
   if (!(detC > 0.0) || !isfinite(detC))
@@ -560,75 +735,42 @@ int bcs_local_update(const bcs_params *p, double dt, double rho, double c, const
                     "local update: det C = %g <= 0 (inverted element); cut the time step", detC);
   if (!(dt >= 0.0))
     return bcs_fail(e, BCS_ENUM, "local update: negative time step %g", dt);
-  /* fixed point on a0 with relaxation */
-  double a[3] = {qold->a0[0], qold->a0[1], qold->a0[2]};
-  double fr[3][3], out[5] = {0}, alpha = 1.0, last = INFINITY;
-  int conv = 0, it;
-  dl lpd[3], Cd[9], enew[3][3], ratio = {0, 0};
+  /* Solve; if Newton fails, continue in the step size (homotopy s dt, s = 1/K .. 1, each
+   * solved from the previous solution: the final equations are those of the full dt, this
+   * is not sub-cycling in time). */
+  double a[3], fr[3][3], out[5] = {0}, kap = qold->kappa, m = INFINITY;
+  int conv = 0, iters = 0, K_used = 0;
+  dl Cd[9], R[8];
   for (int i = 0; i < 9; i++) Cd[i] = K(C[i]);
-  for (it = 0; it < 300; it++) {
-    frame_from_a(qold, a, fr);
-    inner_solve(&X, (const double(*)[3])fr, C, out);
-    dl ed[3][3];
-    for (int m = 0; m < 3; m++)
-      for (int i = 0; i < 3; i++) ed[m][i] = K(fr[m][i]);
-    for (int i = 0; i < 3; i++) lpd[i] = K(out[2 + i]);
-    if (frame_map(&X, ed, lpd, K(out[1]), Cd, enew, &ratio))
-      return bcs_fail(e, BCS_ENUM, "local update: eigen-decomposition of Ce failed (non-finite)");
-    double an[3] = {enew[0][0].v, enew[0][1].v, enew[0][2].v};
-    double diff = fabs(an[0] - a[0]) + fabs(an[1] - a[1]) + fabs(an[2] - a[2]);
-    if (diff <= 1e-15) {
-      conv = 1;
-      break;
+  for (int Kh = 1; Kh <= 64 && !conv; Kh *= 4) {
+    K_used = Kh;
+    memcpy(a, qold->a0, sizeof a);
+    conv = 1;
+    for (int k = 1; k <= Kh && conv; k++) {
+      ctx Xs = X;
+      Xs.dt = dt * (double)k / (double)Kh;
+      conv = solve_frame(&Xs, C, a, fr, out, &kap, &m, &iters);
     }
-    if (diff > 0.7 * last && alpha > 1.0 / 64) alpha *= 0.5;
-    last = diff;
-    double nn = 0.0;
-    for (int i = 0; i < 3; i++) {
-      a[i] += alpha * (an[i] - a[i]);
-      nn += a[i] * a[i];
-    }
-    nn = sqrt(nn);
-    for (int i = 0; i < 3; i++) a[i] /= nn;
   }
   if (!conv)
     return bcs_fail(e, BCS_ENUM,
-                    "local update: fibre-frame fixed point did not converge in %d iterations "
-                    "(dt = %g h, phi_dot_plus = %g /h, last change %g); cut the time step",
-                    it, dt, out[1], last);
-  /* final state on the converged frame (enew from the last map: equals fr to 1e-15) */
-  double ff[3][3];
-  for (int m = 0; m < 3; m++) {
-    double n = 0.0;
-    for (int i = 0; i < 3; i++) n += enew[m][i].v * enew[m][i].v;
-    n = sqrt(n);
-    for (int i = 0; i < 3; i++) ff[m][i] = enew[m][i].v / n;
-  }
-  inner_solve(&X, (const double(*)[3])ff, C, out);
+                    "local update: fibre-frame equation did not converge (%d Newton iterations, "
+                    "homotopy up to %d stages; dt = %g h, phi_dot_plus = %g /h, residual %g); "
+                    "cut the time step",
+                    iters, K_used, dt, out[1], m);
   bcs_ipstate q = *qold;
   q.phi = out[0];
   q.lp[0] = out[2];
   q.lp[1] = out[3];
   q.lp[2] = out[4];
-  {
-    double rk = dt * out[1] / p->tau_kappa;
-    double target = pow(ratio.v, p->gamma_kappa) / 3.0;
-    /* ratio from the frame before the last inner solve: refresh it on ff */
-    dl ed[3][3], en2[3][3], rt;
-    for (int m = 0; m < 3; m++)
-      for (int i = 0; i < 3; i++) ed[m][i] = K(ff[m][i]);
-    for (int i = 0; i < 3; i++) lpd[i] = K(out[2 + i]);
-    if (frame_map(&X, ed, lpd, K(out[1]), Cd, en2, &rt))
-      return bcs_fail(e, BCS_ENUM, "local update: eigen-decomposition of Ce failed (non-finite)");
-    target = pow(rt.v, p->gamma_kappa) / 3.0;
-    q.kappa = (qold->kappa + rk * target) / (1.0 + rk);
-  }
+  q.kappa = kap;
+  double ff[3][3];
+  memcpy(ff, fr, sizeof ff);
   memcpy(q.a0, ff[0], sizeof q.a0);
   memcpy(q.s0, ff[1], sizeof q.s0);
   memcpy(q.n0, ff[2], sizeof q.n0);
-  /* residual check of every equation */
   dl y[8] = {K(q.phi), K(q.kappa), K(q.lp[0]), K(q.lp[1]), K(q.lp[2]), K(0), K(0), K(0)};
-  dl R[8];
+  /* residual check of every equation */
   if (residual(&X, (const double(*)[3])ff, y, Cd, R))
     return bcs_fail(e, BCS_ENUM, "local update: residual evaluation failed");
   double scale[8] = {fmax(q.phi, 1e-3), 1.0, q.lp[0], q.lp[1], q.lp[2], 1, 1, 1};

@@ -1,0 +1,369 @@
+/* test_biology.c - kinetics and the implicit local update (solver/biology.c).
+ * Run the executable directly to see the measured figures. */
+#include <math.h>
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <cmocka.h>
+
+#include "bcs_kernels.h"
+
+static uint64_t rng_s = 0x243F6A8885A308D3ull;
+static double urand(void) {
+  uint64_t z = (rng_s += 0x9E3779B97F4A7C15ull);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  z ^= z >> 31;
+  return (double)(z >> 11) * (1.0 / 9007199254740992.0);
+}
+static double uni(double a, double b) { return a + (b - a) * urand(); }
+static void matmul(const double A[9], const double B[9], double C[9]) {
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++) {
+      double s = 0;
+      for (int k = 0; k < 3; k++) s += A[i * 3 + k] * B[k * 3 + j];
+      C[i * 3 + j] = s;
+    }
+}
+static void rand_rot(double R[9]) {
+  double q[4], n = 0;
+  do {
+    n = 0;
+    for (int i = 0; i < 4; i++) {
+      q[i] = uni(-1, 1);
+      n += q[i] * q[i];
+    }
+  } while (n > 1.0 || n < 1e-4);
+  n = sqrt(n);
+  double w = q[0] / n, x = q[1] / n, y = q[2] / n, z = q[3] / n;
+  double M[9] = {1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)};
+  memcpy(R, M, sizeof M);
+}
+/* C = R diag(l^2) R^T, stretches l in [1/smax, smax] */
+static void rand_C(double C[9], double smax) {
+  double R[9], D[9] = {0}, T[9], Rt[9];
+  rand_rot(R);
+  for (int i = 0; i < 3; i++) D[i * 4] = exp(2 * uni(-log(smax), log(smax)));
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++) Rt[j * 3 + i] = R[i * 3 + j];
+  matmul(R, D, T);
+  matmul(T, Rt, C);
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < i; j++) C[i * 3 + j] = C[j * 3 + i];
+}
+static void rand_q(bcs_ipstate *q) {
+  double R[9];
+  rand_rot(R);
+  for (int i = 0; i < 3; i++) {
+    q->a0[i] = R[i * 3 + 0];
+    q->s0[i] = R[i * 3 + 1];
+    q->n0[i] = R[i * 3 + 2];
+  }
+  for (int i = 0; i < 3; i++) q->lp[i] = uni(0.7, 1.2);
+  q->kappa = uni(0.005, 1.0 / 3.0 - 0.005);
+  q->phi = exp(uni(log(0.01), log(2.0)));
+}
+__attribute__((unused)) static double orth_err(const bcs_ipstate *q) {
+  const double *e[3] = {q->a0, q->s0, q->n0};
+  double w = 0;
+  for (int a = 0; a < 3; a++)
+    for (int b = 0; b < 3; b++) {
+      double d = e[a][0] * e[b][0] + e[a][1] * e[b][1] + e[a][2] * e[b][2];
+      w = fmax(w, fabs(d - (a == b)));
+    }
+  /* right-handed */
+  double cr[3] = {e[0][1] * e[1][2] - e[0][2] * e[1][1], e[0][2] * e[1][0] - e[0][0] * e[1][2],
+                  e[0][0] * e[1][1] - e[0][1] * e[1][0]};
+  for (int i = 0; i < 3; i++) w = fmax(w, fabs(cr[i] - e[2][i]));
+  return w;
+}
+
+/* ------------------------------------------------------------------ kinetics */
+
+/* D_rho peaks at phi = 0.186 with 0.0212 mm^2/h (MODEL.md; the polynomial gives 0.021244,
+ * so 1e-4 absolute); switched off above phi = 1; dD/dphi vs central FD; no overflow. */
+static void test_D_rho(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  double best = 0, arg = 0;
+  for (int i = 0; i <= 100000; i++) {
+    double phi = i * 1e-5, D = bcs_D_rho(&p, phi, NULL);
+    if (D > best) { best = D; arg = phi; }
+  }
+  printf("D_rho peak %.6f mm^2/h at phi = %.5f\n", best, arg);
+  assert_true(fabs(arg - 0.186) < 1e-3);
+  assert_true(fabs(best - 0.0212) < 1e-4);
+  assert_true(fabs(bcs_D_rho(&p, 0.0, NULL) - p.d_rho_0) < 1e-18);
+  assert_true(fabs(bcs_D_rho(&p, 1.2, NULL) - p.d_rho_0) < 1e-12);
+  double d;
+  assert_true(isfinite(bcs_D_rho(&p, 50.0, &d)) && isfinite(d));
+  assert_true(isfinite(bcs_D_rho(&p, -50.0, &d)) && isfinite(d));
+  double worst = 0;
+  for (int i = 0; i < 200; i++) {
+    double phi = uni(0.0, 1.1), h = 1e-6;
+    double dd, D0 = bcs_D_rho(&p, phi, &dd);
+    (void)D0;
+    double fd = (bcs_D_rho(&p, phi + h, NULL) - bcs_D_rho(&p, phi - h, NULL)) / (2 * h);
+    worst = fmax(worst, fabs(fd - dd) / fmax(fabs(dd), 1e-3));
+  }
+  printf("dD_rho/dphi vs FD: max rel error %.3e\n", worst);
+  assert_true(worst < 1e-6);
+}
+
+static void test_H(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  double dH;
+  assert_true(fabs(bcs_H(&p, p.theta_e, &dH) - 0.5) < 1e-15);
+  assert_true(fabs(dH - p.gamma_c / 4) < 1e-15);
+  assert_true(bcs_H(&p, 1e6, &dH) == 1.0 && dH == 0.0);
+  assert_true(bcs_H(&p, -1e6, &dH) == 0.0 && dH == 0.0);
+  double worst = 0;
+  for (int i = 0; i < 100; i++) {
+    double J = uni(0.2, 4.0), h = 1e-6;
+    bcs_H(&p, J, &dH);
+    double fd = (bcs_H(&p, J + h, NULL) - bcs_H(&p, J - h, NULL)) / (2 * h);
+    worst = fmax(worst, fabs(fd - dH) / fmax(dH, 1e-8));
+  }
+  printf("dH/dJe vs FD: %.3e\n", worst);
+  assert_true(worst < 1e-6);
+}
+
+/* Source Jacobian vs central FD (relative steps 1e-6 of rho and of K + c). */
+static void test_sources_jacobian(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  double worst = 0;
+  int wi = -1;
+  for (int n = 0; n < 300; n++) {
+    double rho = exp(uni(log(1e2), log(6e5))), c = uni(0, 1e-4), H = uni(0, 1);
+    double s[2], ds[4], sp[2], sm[2], dH[2];
+    bcs_sources(&p, rho, c, H, s, ds);
+    bcs_sources_dH(&p, rho, c, H, dH);
+    double hr = 1e-6 * rho, hc = 1e-6 * (p.K_rho_c + c), hh = 1e-6;
+    double fd[6];
+    bcs_sources(&p, rho + hr, c, H, sp, NULL);
+    bcs_sources(&p, rho - hr, c, H, sm, NULL);
+    fd[0] = (sp[0] - sm[0]) / (2 * hr);
+    fd[2] = (sp[1] - sm[1]) / (2 * hr);
+    bcs_sources(&p, rho, c + hc, H, sp, NULL);
+    bcs_sources(&p, rho, c - hc, H, sm, NULL);
+    fd[1] = (sp[0] - sm[0]) / (2 * hc);
+    fd[3] = (sp[1] - sm[1]) / (2 * hc);
+    bcs_sources(&p, rho, c, H + hh, sp, NULL);
+    bcs_sources(&p, rho, c, H - hh, sm, NULL);
+    fd[4] = (sp[0] - sm[0]) / (2 * hh);
+    fd[5] = (sp[1] - sm[1]) / (2 * hh);
+    /* ds_c/drho and ds_c/dH: s_c is dominated by -d_c c, which depends on neither, so the
+     * FD of s_c - (-d_c c) is taken to avoid cancellation */
+    {
+      bcs_params p0 = p;
+      p0.d_c = 0.0;
+      bcs_sources(&p0, rho + hr, c, H, sp, NULL);
+      bcs_sources(&p0, rho - hr, c, H, sm, NULL);
+      fd[2] = (sp[1] - sm[1]) / (2 * hr);
+      bcs_sources(&p0, rho, c, H + hh, sp, NULL);
+      bcs_sources(&p0, rho, c, H - hh, sm, NULL);
+      fd[5] = (sp[1] - sm[1]) / (2 * hh);
+    }
+    double an[6] = {ds[0], ds[1], ds[2], ds[3], dH[0], dH[1]};
+    for (int i = 0; i < 6; i++) {
+      double er = fabs(fd[i] - an[i]) / fmax(fabs(an[i]), 1e-300);
+      if (er > worst) wi = i;
+      worst = fmax(worst, er);
+    }
+  }
+  printf("sources Jacobian vs FD: max rel error %.3e (entry %d)\n", worst, wi);
+  assert_true(worst < 1e-6);
+}
+
+/* Healthy tissue (rho_phys, c = 0, phi = 1): with K_phi_rho = rho_phys p_phi/d_phi - 1 the
+ * collagen rate is exactly d_phi H (zero at H = 0); with K_rho_rho = 10 rho_phys and
+ * d_rho = 0.9 p_rho, s_rho = 0.9 p_rho_e H rho_phys; s_c = p_c_e H rho_phys / K_c_c.
+ * At Je = 1, H = 1/(1+e^5) = 6.7e-3, so healthy tissue drifts slightly: asserted exactly. */
+static void test_healthy_steady_state(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  double rho = p.rho_phys;
+  for (int k = 0; k < 2; k++) {
+    double H = k == 0 ? 0.0 : bcs_H(&p, 1.0, NULL);
+    double phidot = bcs_phi_dot_plus(&p, rho, 0.0, H, 1.0) - p.d_phi * 1.0;
+    double s[2];
+    bcs_sources(&p, rho, 0.0, H, s, NULL);
+    printf("H = %.6e: phi_dot = %.6e /h, s_rho = %.6e, s_c = %.6e\n", H, phidot, s[0], s[1]);
+    assert_true(fabs(phidot - p.d_phi * H) <= 1e-15);
+    assert_true(fabs(s[0] - 0.9 * p.p_rho_e * H * rho) <= 1e-12 * p.p_rho * rho);
+    assert_true(fabs(s[1] - p.p_c_e * H * rho / p.K_c_c) <= 1e-30);
+  }
+  bcs_ipstate q;
+  bcs_ipstate_healthy(&q);
+  assert_true(q.phi == 1.0 && q.kappa == 1.0 / 3.0 && q.lp[0] == 1.0 && q.a0[0] == 1.0 &&
+              q.s0[1] == 1.0 && q.n0[2] == 1.0);
+  bcs_ipstate_cavity(&q);
+  assert_true(q.phi == 0.01 && q.kappa == 1.0 / 3.0 && q.lp[2] == 1.0);
+}
+
+/* ------------------------------------------------------------------ local update */
+
+/* random "active wound" conditions: high cells and cytokine so that every rate is on */
+static void rand_wound(double *rho, double *c) {
+  *rho = exp(uni(log(5e4), log(4e5)));
+  *c = uni(0, 1e-4);
+}
+
+/* frame rotation between two frames: omega = 1/2 sum e_i x e_i' (first order) */
+static void frame_delta(const bcs_ipstate *a, const bcs_ipstate *b, double w[3]) {
+  const double *ea[3] = {a->a0, a->s0, a->n0}, *eb[3] = {b->a0, b->s0, b->n0};
+  w[0] = w[1] = w[2] = 0;
+  for (int m = 0; m < 3; m++) {
+    const double *x = ea[m], *y = eb[m];
+    w[0] += 0.5 * (x[1] * y[2] - x[2] * y[1]);
+    w[1] += 0.5 * (x[2] * y[0] - x[0] * y[2]);
+    w[2] += 0.5 * (x[0] * y[1] - x[1] * y[0]);
+  }
+}
+static void qvec(const bcs_ipstate *q, double v[5]) {
+  v[0] = q->phi;
+  v[1] = q->kappa;
+  v[2] = q->lp[0];
+  v[3] = q->lp[1];
+  v[4] = q->lp[2];
+}
+static double le_kink_dist(const bcs_ipstate *q, const double C[9]) {
+  const double *e[3] = {q->a0, q->s0, q->n0};
+  double d = 1;
+  for (int m = 0; m < 3; m++) {
+    double s = 0;
+    for (int i = 0; i < 3; i++)
+      for (int j = 0; j < 3; j++) s += e[m][i] * C[i * 3 + j] * e[m][j];
+    double le = sqrt(s) / q->lp[m];
+    d = fmin(d, fmin(fabs(le - 0.95), fabs(le - 1.05)));
+  }
+  return d;
+}
+
+/* dq_dC against central FD of the converged update.  h = 1e-6 on C ~ 1: truncation ~1e-12,
+ * local-solve noise ~1e-15/h = 1e-9, so 1e-6 is a safe bound.  States within 1e-3 of a
+ * dead-zone kink (le = 0.95 or 1.05) after the step are skipped (one-sided there). */
+static void test_local_update_tangent(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  double worst[8] = {0}, h = 1e-6;
+  int tested = 0, skipped = 0, jumps = 0;
+  for (int n = 0; n < 200 && tested < 100; n++) {
+    bcs_ipstate q0, q1;
+    double rho, c, C[9], D[81];
+    rand_q(&q0);
+    rand_wound(&rho, &c);
+    rand_C(C, 1.4);
+    double dt = n % 2 ? 2.0 : 12.0;
+    bcs_err e;
+    int rc = bcs_local_update(&p, dt, rho, c, C, &q0, &q1, D, &e);
+    if (rc) {
+      printf("state %d: %s\n", n, e.msg);
+      printf("dt %.17g rho %.17g c %.17g\nC", dt, rho, c);
+      for (int i = 0; i < 9; i++) printf(" %.17g", C[i]);
+      printf("\nq phi %.17g kappa %.17g lp %.17g %.17g %.17g\nframe", q0.phi, q0.kappa, q0.lp[0], q0.lp[1], q0.lp[2]);
+      for (int i = 0; i < 3; i++) printf(" %.17g", q0.a0[i]);
+      for (int i = 0; i < 3; i++) printf(" %.17g", q0.s0[i]);
+      for (int i = 0; i < 3; i++) printf(" %.17g", q0.n0[i]);
+      printf("\n");
+    }
+    assert_int_equal(rc, BCS_OK);
+    if (le_kink_dist(&q1, C) < 1e-3 || le_kink_dist(&q0, C) < 1e-3) {
+      skipped++;
+      continue;
+    }
+    tested++;
+    double fd[8][9];
+    int jump = 0;
+    for (int k = 0; k < 3; k++)
+      for (int l = 0; l < 3; l++) {
+        double Cp[9], Cm[9];
+        memcpy(Cp, C, sizeof Cp);
+        memcpy(Cm, C, sizeof Cm);
+        if (k == l) { Cp[k * 4] += h; Cm[k * 4] -= h; }
+        else {
+          Cp[k * 3 + l] += h / 2; Cp[l * 3 + k] += h / 2;
+          Cm[k * 3 + l] -= h / 2; Cm[l * 3 + k] -= h / 2;
+        }
+        bcs_ipstate qp, qm;
+        assert_int_equal(bcs_local_update(&p, dt, rho, c, Cp, &q0, &qp, NULL, &e), BCS_OK);
+        assert_int_equal(bcs_local_update(&p, dt, rho, c, Cm, &q0, &qm, NULL, &e), BCS_OK);
+        double vp[5], vm[5], v0[5], w[3], wp[3], wm[3];
+        qvec(&qp, vp);
+        qvec(&qm, vm);
+        qvec(&q1, v0);
+        for (int r = 0; r < 5; r++) {
+          fd[r][k * 3 + l] = (vp[r] - vm[r]) / (2 * h);
+          /* one-sided differences must agree, else the perturbation crossed a kink or the
+           * solution branch changed (then the point is not differentiable: skip it) */
+          if (fabs((vp[r] - v0[r]) - (v0[r] - vm[r])) > 1e-3 * fabs(vp[r] - vm[r]) + 1e-12)
+            jump = 1;
+        }
+        frame_delta(&qm, &qp, w);
+        frame_delta(&q1, &qp, wp);
+        frame_delta(&qm, &q1, wm);
+        for (int r = 0; r < 3; r++) {
+          fd[5 + r][k * 3 + l] = w[r] / (2 * h);
+          if (fabs(wp[r] - wm[r]) > 1e-3 * fabs(w[r]) + 1e-12) jump = 1;
+        }
+      }
+    if (jump) {
+      if (getenv("BCS_DEBUG")) {
+        printf("jump state %d dt %.17g rho %.17g c %.17g\nC", n, dt, rho, c);
+        for (int i = 0; i < 9; i++) printf(" %.17g", C[i]);
+        printf("\nq %.17g %.17g %.17g %.17g %.17g\nframe", q0.phi, q0.kappa, q0.lp[0], q0.lp[1], q0.lp[2]);
+        for (int i = 0; i < 3; i++) printf(" %.17g", q0.a0[i]);
+        for (int i = 0; i < 3; i++) printf(" %.17g", q0.s0[i]);
+        for (int i = 0; i < 3; i++) printf(" %.17g", q0.n0[i]);
+        printf("\n");
+      }
+      jumps++;
+      tested--;
+      continue;
+    }
+    for (int r = 0; r < 8; r++) {
+      double m = 0, err = 0;
+      for (int j = 0; j < 9; j++) {
+        m = fmax(m, fabs(D[r * 9 + j]));
+        err = fmax(err, fabs(D[r * 9 + j] - fd[r][j]));
+      }
+      /* rows that are (near) zero are compared in absolute terms against 1e-9 */
+      worst[r] = fmax(worst[r], err / fmax(m, 1e-3));
+      if (getenv("BCS_DEBUG") && err / fmax(m, 1e-3) > 1e-6)
+        printf("  state %d dt %g row %d err %.3e max %.3e\n", n, dt, r, err, m);
+    }
+    for (int j = 72; j < 81; j++) assert_true(D[j] == 0.0);
+  }
+  printf("dq_dC vs FD (%d states, %d skipped near kinks, %d with one-sided FD mismatch), max rel "
+         "error: phi %.2e kappa %.2e lp %.2e %.2e %.2e rot %.2e %.2e %.2e\n",
+         tested, skipped, jumps, worst[0], worst[1], worst[2], worst[3], worst[4], worst[5], worst[6],
+         worst[7]);
+  assert_true(tested >= 50);
+  assert_true(jumps <= tested / 20); /* non-differentiable points must stay rare */
+  for (int r = 0; r < 8; r++) assert_true(worst[r] < 1e-6);
+}
+
+int main(void) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_D_rho),
+      cmocka_unit_test(test_H),
+      cmocka_unit_test(test_sources_jacobian),
+      cmocka_unit_test(test_healthy_steady_state),
+      cmocka_unit_test(test_local_update_tangent),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}
