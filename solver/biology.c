@@ -650,7 +650,7 @@ static int solve_frame(const ctx *X, const double C[9], double a[3], double fr[3
   for (int pk = 0; pk < 12; pk++) {
     double f[3] = {anew[0] - a[0], anew[1] - a[1], anew[2] - a[2]};
     double da = fabs(f[0]) + fabs(f[1]) + fabs(f[2]);
-    if (m <= 1e-14 || da <= 1e-14) {
+    if (m <= 1e-13 || da <= 1e-14) {
       *mres = m;
       *iters += pk;
       return 1;
@@ -683,7 +683,7 @@ static int solve_frame(const ctx *X, const double C[9], double a[3], double fr[3
   }
   for (it = 0; it < 40; it++) {
     double da = fabs(anew[0] - a[0]) + fabs(anew[1] - a[1]) + fabs(anew[2] - a[2]);
-    if (m <= 1e-14 || da <= 1e-14) {
+    if (m <= 1e-13 || da <= 1e-14) {
       conv = 1;
       break;
     }
@@ -710,7 +710,10 @@ static int solve_frame(const ctx *X, const double C[9], double a[3], double fr[3
     }
     if (!accepted) { /* fixed-point step */
       memcpy(at, anew, sizeof at);
-      if (eval_at_a(X, C, at, frt, outt, &kapt, &mt, anewt) || !(mt < m)) break;
+      if (eval_at_a(X, C, at, frt, outt, &kapt, &mt, anewt) || !(mt < m)) {
+        conv = m <= 1e-12; /* stagnation at the round-off floor of the map */
+        break;
+      }
     }
     memcpy(a, at, 3 * sizeof(double));
     memcpy(fr, frt, 9 * sizeof(double));
@@ -726,6 +729,25 @@ static int solve_frame(const ctx *X, const double C[9], double a[3], double fr[3
 
 int bcs_local_update(const bcs_params *p, double dt, double rho, double c, const double C[9],
                      const bcs_ipstate *qold, bcs_ipstate *qnew, double *dq_dC, bcs_err *e) {
+  /* orthonormalise the incoming frame (Gram-Schmidt, n0 = a0 x s0): the rotation formulas
+   * preserve norms only for unit input, and without this round-off would grow step by step */
+  bcs_ipstate qo = *qold;
+  {
+    double n = sqrt(qo.a0[0] * qo.a0[0] + qo.a0[1] * qo.a0[1] + qo.a0[2] * qo.a0[2]);
+    if (!(n > 0.0) || !isfinite(n))
+      return bcs_fail(e, BCS_ENUM, "local update: fibre direction a0 is zero or not finite");
+    for (int i = 0; i < 3; i++) qo.a0[i] /= n;
+    double d = qo.s0[0] * qo.a0[0] + qo.s0[1] * qo.a0[1] + qo.s0[2] * qo.a0[2];
+    for (int i = 0; i < 3; i++) qo.s0[i] -= d * qo.a0[i];
+    n = sqrt(qo.s0[0] * qo.s0[0] + qo.s0[1] * qo.s0[1] + qo.s0[2] * qo.s0[2]);
+    if (!(n > 1e-8) || !isfinite(n))
+      return bcs_fail(e, BCS_ENUM, "local update: frame s0 is parallel to a0 or not finite");
+    for (int i = 0; i < 3; i++) qo.s0[i] /= n;
+    qo.n0[0] = qo.a0[1] * qo.s0[2] - qo.a0[2] * qo.s0[1];
+    qo.n0[1] = qo.a0[2] * qo.s0[0] - qo.a0[0] * qo.s0[2];
+    qo.n0[2] = qo.a0[0] * qo.s0[1] - qo.a0[1] * qo.s0[0];
+  }
+  qold = &qo;
   eig_cache ec = {0};
   ctx X = {p, dt, rho > 0.0 ? rho : 0.0, c > 0.0 ? c : 0.0, qold, &ec};
   double detC = C[0] * (C[4] * C[8] - C[5] * C[7]) - C[1] * (C[3] * C[8] - C[5] * C[6]) +

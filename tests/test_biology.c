@@ -1,5 +1,8 @@
 /* test_biology.c - kinetics and the implicit local update (solver/biology.c).
  * Run the executable directly to see the measured figures. */
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -70,7 +73,7 @@ static void rand_q(bcs_ipstate *q) {
   q->kappa = uni(0.005, 1.0 / 3.0 - 0.005);
   q->phi = exp(uni(log(0.01), log(2.0)));
 }
-__attribute__((unused)) static double orth_err(const bcs_ipstate *q) {
+static double orth_err(const bcs_ipstate *q) {
   const double *e[3] = {q->a0, q->s0, q->n0};
   double w = 0;
   for (int a = 0; a < 3; a++)
@@ -357,6 +360,270 @@ static void test_local_update_tangent(void **st) {
   for (int r = 0; r < 8; r++) assert_true(worst[r] < 1e-6);
 }
 
+/* rates of MODEL.md section 4 at state q (the rotation with the documented regularisation
+ * w(gap) f(cos theta) of biology.c: eps = 1e-3, ec = 0.1) */
+static void model_rates(const bcs_params *p, const bcs_ipstate *q, double rho, double c,
+                        const double C[9], double rate[5], double adot[3]) {
+  bcs_kin k;
+  bcs_kinematics(q, C, &k);
+  double H = bcs_H(p, k.Je, NULL);
+  double r = bcs_phi_dot_plus(p, rho, c, H, q->phi);
+  rate[0] = r - (p->d_phi + c * rho * p->d_phi_c) * q->phi;
+  double lam[3], V[9];
+  bcs_eig_sym3(k.Ce, lam, V);
+  rate[1] = r / p->tau_kappa * (pow(lam[1] / lam[0], p->gamma_kappa) / 3.0 - q->kappa);
+  const double *e[3] = {q->a0, q->s0, q->n0};
+  for (int m = 0; m < 3; m++) {
+    double le = sqrt(k.Ce[0] * 0 + 0.0), s = 0;
+    for (int i = 0; i < 3; i++)
+      for (int j = 0; j < 3; j++) s += e[m][i] * C[i * 3 + j] * e[m][j];
+    le = sqrt(s) / q->lp[m];
+    double g = le > 1.05 ? le - 1.05 : (le < 0.95 ? le - 0.95 : 0.0);
+    rate[2 + m] = r / p->tau_lp * g;
+  }
+  double *em = V, ca = em[0] * q->a0[0] + em[1] * q->a0[1] + em[2] * q->a0[2];
+  if (ca < 0) {
+    for (int i = 0; i < 3; i++) em[i] = -em[i];
+    ca = -ca;
+  }
+  double gap = (lam[0] - lam[1]) / lam[0];
+  double w = gap * gap / (gap * gap + 1e-6);
+  double f = ca * sqrt(1.0 + 0.01) / sqrt(ca * ca + 0.01);
+  double kk = 2 * M_PI * r * lam[0] / p->tau_omega * w * f;
+  for (int i = 0; i < 3; i++) adot[i] = kk * (em[i] - ca * q->a0[i]);
+}
+
+/* Backward-Euler consistency: (q(dt) - q_n)/dt -> the model rates as dt -> 0.  dt = 1e-6 h:
+ * O(dt) bias ~1e-6 relative, cancellation ~1e-16/1e-6 = 1e-10: tolerance 1e-4 of the largest
+ * rate of each kind. */
+static void test_local_update_rates(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  double worst = 0;
+  for (int n = 0; n < 100; n++) {
+    bcs_ipstate q0, q1;
+    double rho, c, C[9];
+    rand_q(&q0);
+    rand_wound(&rho, &c);
+    rand_C(C, 1.4);
+    double dt = 1e-6, rate[5], adot[3];
+    bcs_err e;
+    assert_int_equal(bcs_local_update(&p, dt, rho, c, C, &q0, &q1, NULL, &e), BCS_OK);
+    model_rates(&p, &q0, rho, c, C, rate, adot);
+    double v0[5], v1[5];
+    qvec(&q0, v0);
+    qvec(&q1, v1);
+    double sc_lp = fmax(fabs(rate[2]), fmax(fabs(rate[3]), fabs(rate[4])));
+    for (int r = 0; r < 5; r++) {
+      double sc = r < 2 ? fabs(rate[r]) : sc_lp;
+      double err = fabs((v1[r] - v0[r]) / dt - rate[r]) / fmax(sc, 1e-12);
+      worst = fmax(worst, err);
+    }
+    double sa = fmax(sqrt(adot[0] * adot[0] + adot[1] * adot[1] + adot[2] * adot[2]), 1e-12);
+    for (int i = 0; i < 3; i++)
+      worst = fmax(worst, fabs((q1.a0[i] - q0.a0[i]) / dt - adot[i]) / sa);
+  }
+  printf("local update (q(dt)-q_n)/dt vs model rates at dt = 1e-6 h: max rel error %.3e\n", worst);
+  assert_true(worst < 1e-4);
+}
+
+static double state_dist(const bcs_ipstate *a, const bcs_ipstate *b) {
+  double d = fabs(a->phi - b->phi) + fabs(a->kappa - b->kappa);
+  for (int i = 0; i < 3; i++)
+    d += fabs(a->lp[i] - b->lp[i]) + fabs(a->a0[i] - b->a0[i]) + fabs(a->s0[i] - b->s0[i]);
+  return d;
+}
+
+/* Convergence: N backward-Euler local updates over T = 24 h at fixed (C, rho, c) against a
+ * Richardson-extrapolated reference (2 q(8192) - q(4096), error O(h^2)): the error must fall at
+ * order 1: observed order within [0.9, 1.1] from N = 8 on (> 0.8 for 4 -> 8). */
+static void test_local_update_order(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  bcs_ipstate q0;
+  rng_s = 12345;
+  rand_q(&q0);
+  q0.lp[0] = 1.0;
+  q0.lp[1] = 0.95;
+  q0.lp[2] = 1.1;
+  q0.phi = 0.2;
+  double C[9], rho = 2e5, c = 5e-5, T = 24.0;
+  rand_C(C, 1.25);
+  bcs_err e;
+  bcs_ipstate qf[2];
+  int Nref[2] = {4096, 8192};
+  for (int k = 0; k < 2; k++) {
+    bcs_ipstate q = q0, qn;
+    for (int i = 0; i < Nref[k]; i++) {
+      int rc = bcs_local_update(&p, T / Nref[k], rho, c, C, &q, &qn, NULL, &e);
+      if (rc) {
+        printf("N = %d step %d: %s\n", Nref[k], i, e.msg);
+        printf("dt %.17g rho %.17g c %.17g\nC", T / Nref[k], rho, c);
+        for (int j = 0; j < 9; j++) printf(" %.17g", C[j]);
+        printf("\nq %.17g %.17g %.17g %.17g %.17g\nframe", q.phi, q.kappa, q.lp[0], q.lp[1], q.lp[2]);
+        for (int j = 0; j < 3; j++) printf(" %.17g", q.a0[j]);
+        for (int j = 0; j < 3; j++) printf(" %.17g", q.s0[j]);
+        for (int j = 0; j < 3; j++) printf(" %.17g", q.n0[j]);
+        printf("\n");
+      }
+      assert_int_equal(rc, BCS_OK);
+      q = qn;
+    }
+    qf[k] = q;
+  }
+  bcs_ipstate ref = qf[1];
+  ref.phi = 2 * qf[1].phi - qf[0].phi;
+  ref.kappa = 2 * qf[1].kappa - qf[0].kappa;
+  for (int i = 0; i < 3; i++) {
+    ref.lp[i] = 2 * qf[1].lp[i] - qf[0].lp[i];
+    ref.a0[i] = 2 * qf[1].a0[i] - qf[0].a0[i];
+    ref.s0[i] = 2 * qf[1].s0[i] - qf[0].s0[i];
+  }
+  double err[6];
+  int Ns[6] = {4, 8, 16, 32, 64, 128};
+  for (int k = 0; k < 6; k++) {
+    bcs_ipstate q = q0, qn;
+    for (int i = 0; i < Ns[k]; i++) {
+      int rc = bcs_local_update(&p, T / Ns[k], rho, c, C, &q, &qn, NULL, &e);
+      if (rc) printf("N = %d step %d: %s\n", Ns[k], i, e.msg);
+      assert_int_equal(rc, BCS_OK);
+      q = qn;
+    }
+    err[k] = state_dist(&q, &ref);
+  }
+  printf("local update over 24 h: N, error, observed order\n");
+  for (int k = 0; k < 6; k++)
+    printf("  %4d  %.4e  %s%.3f\n", Ns[k], err[k], k ? "" : "-", k ? log2(err[k - 1] / err[k]) : 0.0);
+  printf("  change over the step: %.3e (so the dynamics is not trivial)\n", state_dist(&q0, &ref));
+  for (int k = 1; k < 6; k++) { /* pre-asymptotic at N = 4..8, then within 10 % of 1 */
+    double ord = log2(err[k - 1] / err[k]);
+    assert_true(ord > (k < 2 ? 0.8 : 0.9) && ord < 1.1);
+  }
+}
+
+/* Robustness: dt = 48 h with tau_lp at the low end 0.00485 on random wound states (strong
+ * plastic flow, large rotations) and on the section-6 cavity state: every update converges,
+ * no NaN, phi >= 0, kappa in [0, 1/3], lp > 0, frame orthonormal to 1e-12. */
+static void test_local_update_large_dt(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  p.tau_lp = 0.00485;
+  int fails = 0, n_all = 400;
+  double worst_orth = 0, maxrot = 0;
+  for (int n = 0; n < n_all; n++) {
+    bcs_ipstate q0, q1;
+    double rho, c, C[9], D[81];
+    if (n % 4 == 0) {
+      bcs_ipstate_cavity(&q0);
+      rho = uni(0, 4e5);
+      c = p.c_max;
+    } else {
+      rand_q(&q0);
+      rand_wound(&rho, &c);
+    }
+    rand_C(C, 1.4);
+    bcs_err e;
+    int rc = bcs_local_update(&p, 48.0, rho, c, C, &q0, &q1, D, &e);
+    if (rc) {
+      fails++;
+      printf("  state %d: %s\n", n, e.msg);
+      continue;
+    }
+    assert_true(q1.phi >= 0.0 && isfinite(q1.phi));
+    assert_true(q1.kappa >= 0.0 && q1.kappa <= 1.0 / 3.0 + 1e-15);
+    for (int i = 0; i < 3; i++) assert_true(q1.lp[i] > 0.0 && isfinite(q1.lp[i]));
+    for (int i = 0; i < 81; i++) assert_true(isfinite(D[i]));
+    worst_orth = fmax(worst_orth, orth_err(&q1));
+    maxrot = fmax(maxrot, acos(fmin(1.0, fabs(q1.a0[0] * q0.a0[0] + q1.a0[1] * q0.a0[1] +
+                                                q1.a0[2] * q0.a0[2]))));
+  }
+  printf("dt = 48 h, tau_lp = 0.00485: %d/%d converged, frame orthonormality error %.2e, largest "
+         "fibre rotation %.1f deg\n",
+         n_all - fails, n_all, worst_orth, maxrot * 180 / M_PI);
+  assert_int_equal(fails, 0);
+  assert_true(worst_orth < 1e-12);
+}
+
+/* Determinism where e_max is undefined: Ce = I (C = Fp^2) gives lmax = lmed = lmin; the
+ * update must not rotate the frame (w = 0), must set the kappa target to 1/3 and be
+ * bit-identical when repeated; a 1e-10 perturbation of C changes the frame by < 1e-6. */
+static void test_local_update_isotropic(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  for (int n = 0; n < 50; n++) {
+    bcs_ipstate q0, q1, q2, q3;
+    rand_q(&q0);
+    double C[9] = {0}, D[81];
+    const double *e[3] = {q0.a0, q0.s0, q0.n0};
+    for (int m = 0; m < 3; m++)
+      for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) C[i * 3 + j] += q0.lp[m] * q0.lp[m] * e[m][i] * e[m][j];
+    bcs_err err;
+    assert_int_equal(bcs_local_update(&p, 48.0, 3e5, 5e-5, C, &q0, &q1, D, &err), BCS_OK);
+    assert_int_equal(bcs_local_update(&p, 48.0, 3e5, 5e-5, C, &q0, &q2, D, &err), BCS_OK);
+    assert_memory_equal(&q1, &q2, sizeof q1);
+    for (int i = 0; i < 3; i++) {
+      assert_true(fabs(q1.a0[i] - q0.a0[i]) < 1e-14 && fabs(q1.s0[i] - q0.s0[i]) < 1e-14);
+      assert_true(q1.lp[i] == q0.lp[i]); /* le = 1: dead zone */
+    }
+    assert_true(q1.kappa > q0.kappa - 1e-15 && q1.kappa <= 1.0 / 3.0);
+    for (int i = 0; i < 81; i++) assert_true(isfinite(D[i]));
+    double Cp[9];
+    memcpy(Cp, C, sizeof Cp);
+    Cp[1] += 1e-10;
+    Cp[3] += 1e-10;
+    Cp[8] += 1e-10;
+    assert_int_equal(bcs_local_update(&p, 48.0, 3e5, 5e-5, Cp, &q0, &q3, NULL, &err), BCS_OK);
+    assert_true(state_dist(&q3, &q1) < 1e-6);
+  }
+}
+
+/* Healthy tissue at rest (C = I, rho_phys, c = 0) over 168 h in 7 steps: lp, frame unchanged,
+ * kappa stays 1/3 and phi drifts only by the H(1) production: phi_dot = d_phi H(1) at phi = 1,
+ * i.e. < 1.1e-3 over a week. */
+static void test_local_update_healthy(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  bcs_ipstate q, qn;
+  bcs_ipstate_healthy(&q);
+  double C[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  bcs_err e;
+  for (int k = 0; k < 7; k++) {
+    assert_int_equal(bcs_local_update(&p, 24.0, p.rho_phys, 0.0, C, &q, &qn, NULL, &e), BCS_OK);
+    q = qn;
+  }
+  double drift = p.d_phi * bcs_H(&p, 1.0, NULL) * 168.0;
+  printf("healthy 168 h: phi - 1 = %.4e (linearised estimate %.4e)\n", q.phi - 1, drift);
+  assert_true(q.phi > 1.0 && q.phi - 1.0 < 1.1 * drift);
+  assert_true(q.kappa == 1.0 / 3.0 && q.lp[0] == 1.0 && q.lp[1] == 1.0 && q.lp[2] == 1.0);
+  assert_true(q.a0[0] == 1.0 && q.s0[1] == 1.0 && q.n0[2] == 1.0);
+}
+
+/* Failures are reported, the output state is untouched. */
+static void test_local_update_errors(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  bcs_ipstate q, qn;
+  bcs_ipstate_healthy(&q);
+  memset(&qn, 0x5A, sizeof qn);
+  bcs_ipstate keep = qn;
+  double C[9] = {1, 0, 0, 0, 1, 0, 0, 0, -1};
+  bcs_err e;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_local_update(&p, 1.0, 1e4, 0.0, C, &q, &qn, NULL, &e), BCS_ENUM);
+  assert_non_null(strstr(e.msg, "det C"));
+  assert_memory_equal(&qn, &keep, sizeof qn);
+  double I[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  assert_int_equal(bcs_local_update(&p, -1.0, 1e4, 0.0, I, &q, &qn, NULL, &e), BCS_ENUM);
+  assert_memory_equal(&qn, &keep, sizeof qn);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_D_rho),
@@ -364,6 +631,12 @@ int main(void) {
       cmocka_unit_test(test_sources_jacobian),
       cmocka_unit_test(test_healthy_steady_state),
       cmocka_unit_test(test_local_update_tangent),
+      cmocka_unit_test(test_local_update_rates),
+      cmocka_unit_test(test_local_update_order),
+      cmocka_unit_test(test_local_update_large_dt),
+      cmocka_unit_test(test_local_update_isotropic),
+      cmocka_unit_test(test_local_update_healthy),
+      cmocka_unit_test(test_local_update_errors),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
