@@ -41,6 +41,7 @@ typedef struct bcs_mesh_info {
   double cavity_volume_fe_mm3, breast_volume_fe_mm3; /* sum of element volumes as the solver
                                   sees them (tet10: quadrature of the curved map) */
   double h_cavity_mm, h_skin_mm, h_far_mm;                  /* target element sizes */
+  long long n_straightened;       /* tet10: curved elements straightened (invalid Jacobian) */
   char fidelity[24];              /* level used */
   unsigned long long geometry_key; /* cache key (geometry hash + fidelity + version) */
 } bcs_mesh_info;
@@ -105,6 +106,12 @@ double bcs_tet_gamma(const double *p0, const double *p1, const double *p2, const
  * and region of the first inverted or degenerate element. */
 int bcs_mesh_quality(const bcs_mesh *m, double *qmin, double *qmean, long long hist[10],
                      double *region_volume, bcs_err *e);
+
+/* tet10 only: move the edge nodes of every element whose Jacobian determinant is not clearly
+ * positive (min < 1e-3 max over 37 sample points) to the straight edge midpoints; repeats
+ * while any element is invalid (at most 5 passes).  *nfixed = number of elements
+ * straightened.  gmsh's curving can fold elements near the poles/seams of OCC spheres. */
+int bcs_mesh_straighten_invalid(bcs_mesh *m, long long *nfixed, bcs_err *e);
 
 /* tri3 corner triples of the boundary triangles of m with face tag `tag' (BCS_FACE_*).
  * *tri receives a malloc'd array [3*ntri] (caller frees). */

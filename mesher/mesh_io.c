@@ -123,14 +123,30 @@ static void collapsed_rule(double pts[27][3], double w[27]) {
       }
 }
 
+/* Minimum and maximum of the Jacobian determinant of tet10 element k over the 27 rule points
+ * and the 10 nodes. */
+static void tet10_jrange(const bcs_mesh *m, int64_t k, double *jmin, double *jmax) {
+  double pts[27][3], w[27];
+  collapsed_rule(pts, w);
+  static const double nodes[10][3] = {{0, 0, 0},   {1, 0, 0},   {0, 1, 0}, {0, 0, 1},
+                                      {.5, 0, 0},  {.5, .5, 0}, {0, .5, 0}, {0, 0, .5},
+                                      {.5, 0, .5}, {0, .5, .5}};
+  double lo = INFINITY, hi = -INFINITY;
+  for (int i = 0; i < 37; i++) {
+    const double *q = i < 27 ? pts[i] : nodes[i - 27];
+    double dj = tet10_detj(m, k, q[0], q[1], q[2]);
+    if (dj < lo) lo = dj;
+    if (dj > hi) hi = dj;
+  }
+  *jmin = lo;
+  *jmax = hi;
+}
+
 int bcs_mesh_quality(const bcs_mesh *m, double *qmin, double *qmean, long long hist[10],
                      double *region_volume, bcs_err *e) {
   static const char *rname[4] = {"?", "breast", "cavity", "chest wall"};
   double pts[27][3], w[27];
   collapsed_rule(pts, w);
-  static const double nodes[10][3] = {{0, 0, 0},     {1, 0, 0},     {0, 1, 0},     {0, 0, 1},
-                                      {.5, 0, 0},    {.5, .5, 0},   {0, .5, 0},    {0, 0, .5},
-                                      {.5, 0, .5},   {0, .5, .5}};
   double mn = INFINITY, sum = 0.0;
   for (int i = 0; i < 10; i++) hist[i] = 0;
   if (region_volume)
@@ -141,18 +157,9 @@ int bcs_mesh_quality(const bcs_mesh *m, double *qmin, double *qmean, long long h
     int reg = m->region[k];
     double vol = fabs(bcs_mesh_tet_volume(m, k));
     if (m->order == 2) {
-      double jmin = INFINITY, jmax = -INFINITY, v = 0.0;
-      for (int i = 0; i < 27; i++) {
-        double dj = tet10_detj(m, k, pts[i][0], pts[i][1], pts[i][2]);
-        v += w[i] * dj;
-        if (dj < jmin) jmin = dj;
-        if (dj > jmax) jmax = dj;
-      }
-      for (int i = 0; i < 10; i++) {
-        double dj = tet10_detj(m, k, nodes[i][0], nodes[i][1], nodes[i][2]);
-        if (dj < jmin) jmin = dj;
-        if (dj > jmax) jmax = dj;
-      }
+      double jmin, jmax, v = 0.0;
+      for (int i = 0; i < 27; i++) v += w[i] * tet10_detj(m, k, pts[i][0], pts[i][1], pts[i][2]);
+      tet10_jrange(m, k, &jmin, &jmax);
       vol = v;
       if (!(jmin > 0.0) && q > 0.0) q = jmin / jmax; /* curved element folded somewhere */
     }
@@ -175,6 +182,32 @@ int bcs_mesh_quality(const bcs_mesh *m, double *qmin, double *qmean, long long h
   *qmin = m->nelem ? mn : 0.0;
   *qmean = m->nelem ? sum / (double)m->nelem : 0.0;
   return BCS_OK;
+}
+
+int bcs_mesh_straighten_invalid(bcs_mesh *m, long long *nfixed, bcs_err *e) {
+  static const int edge[6][2] = {{0, 1}, {1, 2}, {0, 2}, {0, 3}, {1, 3}, {2, 3}};
+  *nfixed = 0;
+  if (m->order != 2) return BCS_OK;
+  for (int pass = 0; pass < 5; pass++) {
+    long long bad = 0;
+    for (int64_t k = 0; k < m->nelem; k++) {
+      double jmin, jmax;
+      tet10_jrange(m, k, &jmin, &jmax);
+      if (jmin > 1e-3 * jmax) continue;
+      const int64_t *c = m->cells + (size_t)k * 10;
+      for (int a = 0; a < 6; a++) {
+        double *xm = m->x + 3 * c[4 + a];
+        const double *x0 = m->x + 3 * c[edge[a][0]], *x1 = m->x + 3 * c[edge[a][1]];
+        for (int d = 0; d < 3; d++) xm[d] = 0.5 * (x0[d] + x1[d]);
+      }
+      bad++;
+    }
+    *nfixed += bad;
+    if (bad == 0) return BCS_OK;
+  }
+  return bcs_fail(e, BCS_EMESH,
+                  "curved tet10 elements stay invalid after straightening their edges five "
+                  "times: use a tet4 fidelity level");
 }
 
 /* ---------- boundary extraction ---------- */
@@ -422,6 +455,7 @@ int bcs_mesh_info_write_json(const bcs_mesh_info *in, const char *path, bcs_err 
   json_object_object_add(o, "t_mesh_s", json_object_new_double(in->t_mesh_s));
   json_object_object_add(o, "cached", json_object_new_boolean(in->cached));
   json_object_object_add(o, "quality_measure", json_object_new_string("gamma = 3 r_in / r_circ"));
+  json_object_object_add(o, "tet10_straightened", json_object_new_int64(in->n_straightened));
   json_object_object_add(o, "quality_min", json_object_new_double(in->quality_min));
   json_object_object_add(o, "quality_mean", json_object_new_double(in->quality_mean));
   json_object *h = json_object_new_array();

@@ -19,8 +19,9 @@
  * loses a volume fraction of about 3 h^2 / (8 r^2) (mean sagitta h^2/(8r) over the surface), so
  * k = 0.115 at standard keeps the cavity volume deficit near 0.5 %, below the 1 % target.
  *
- * Meshing: one thread, Frontal-Delaunay 2-D, HXT 3-D (deterministic with one thread: tested),
- * gmsh optimiser + Netgen optimiser.  Second order ("-p2"): gmshModelMeshSetOrder(2) with
+ * Meshing: one thread, Frontal-Delaunay 2-D, Delaunay 3-D (HXT is not reproducible in gmsh
+ * 4.8 even with one thread), gmsh's tet optimiser (Netgen's is not compiled into Debian's
+ * gmsh).  Second order ("-p2"): gmshModelMeshSetOrder(2) with
  * curved edges on the geometry (Mesh.SecondOrderLinear = 0); the quality check samples the
  * Jacobian of every curved element.
  */
@@ -390,9 +391,14 @@ static int set_options(int verbose, double hmin, double hmax, bcs_err *e) {
   BCS_TRY(opt("Mesh.MaxNumThreads2D", 1, e));
   BCS_TRY(opt("Mesh.MaxNumThreads3D", 1, e));
   BCS_TRY(opt("Mesh.Algorithm", 6, e));    /* Frontal-Delaunay */
-  BCS_TRY(opt("Mesh.Algorithm3D", 10, e)); /* HXT */
+  /* Delaunay 3-D: HXT (10) is not reproducible here even with one thread (node counts vary
+   * run to run); Netgen's optimiser is not compiled into Debian's gmsh 4.8. */
+  BCS_TRY(opt("Mesh.Algorithm3D", 1, e));
   BCS_TRY(opt("Mesh.Optimize", 1, e));
-  BCS_TRY(opt("Mesh.OptimizeNetgen", 1, e));
+  BCS_TRY(opt("Mesh.OptimizeNetgen", 0, e));
+  BCS_TRY(opt("Mesh.OptimizeThreshold", 0.5, e)); /* default 0.3 leaves a few slivers */
+  BCS_TRY(opt("Mesh.HighOrderOptimize", 0, e)); /* did not repair folded tet10 here: see
+                                                    bcs_mesh_straighten_invalid */
   BCS_TRY(opt("Mesh.MeshSizeFromPoints", 0, e));
   BCS_TRY(opt("Mesh.MeshSizeFromCurvature", 0, e));
   BCS_TRY(opt("Mesh.MeshSizeExtendFromBoundary", 0, e));
@@ -424,7 +430,7 @@ static int entity_elems(int dim, int tag, int type, size_t **nodes, size_t *nn, 
   return BCS_OK;
 }
 
-static int convert(const model_ents *me, int order, bcs_mesh *m, bcs_err *e) {
+static int convert(const model_ents *me, int order, bcs_mesh *m, size_t **tag_of, bcs_err *e) {
   int ierr = 0;
   int tet_type = order == 2 ? 11 : 4, tri_type = order == 2 ? 9 : 2;
   int npe = order == 2 ? 10 : 4, tnpe = order == 2 ? 6 : 3;
@@ -489,9 +495,16 @@ static int convert(const model_ents *me, int order, bcs_mesh *m, bcs_err *e) {
   }
   rc = bcs_mesh_alloc(m, order, nn, nelem, ntri, e);
   if (rc) goto faces;
+  *tag_of = malloc(sizeof **tag_of * (size_t)(nn + 1));
+  if (!*tag_of) {
+    rc = bcs_fail(e, BCS_ENOMEM, "out of memory converting the mesh");
+    goto faces;
+  }
   for (size_t i = 0; i < nntag; i++)
-    if (idx[ntag[i]] >= 0)
+    if (idx[ntag[i]] >= 0) {
       for (int d = 0; d < 3; d++) m->x[3 * idx[ntag[i]] + d] = coord[3 * i + d];
+      (*tag_of)[idx[ntag[i]]] = ntag[i];
+    }
   int64_t k = 0;
   for (int v = 0; v < 3; v++) {
     for (size_t j = 0; j < vnn[v]; j += (size_t)npe, k++) {
@@ -636,11 +649,28 @@ int bcs_mesher_mesh(const bcs_patient *p, int verbose, const char *msh_path, bcs
     gmshModelMeshSetOrder(2, &ierr);
     if (ierr) rc = gmsh_fail(e, "raising the mesh to second order");
   }
+  size_t *tag_of = NULL;
+  if (rc == BCS_OK) rc = convert(&me, order, m, &tag_of, e);
+  if (rc == BCS_OK && order == 2) {
+    /* straighten folded curved elements and push the moved nodes back so .msh == .h5 */
+    double *x0 = malloc(sizeof *x0 * (size_t)(3 * m->nnodes + 1));
+    if (!x0) rc = bcs_fail(e, BCS_ENOMEM, "out of memory");
+    if (rc == BCS_OK) {
+      memcpy(x0, m->x, sizeof *x0 * (size_t)(3 * m->nnodes));
+      rc = bcs_mesh_straighten_invalid(m, &info->n_straightened, e);
+    }
+    for (int64_t i = 0; rc == BCS_OK && info->n_straightened && i < m->nnodes; i++)
+      if (memcmp(x0 + 3 * i, m->x + 3 * i, 3 * sizeof(double)) != 0) {
+        gmshModelMeshSetNode(tag_of[i], m->x + 3 * i, 3, NULL, 0, &ierr);
+        if (ierr) rc = gmsh_fail(e, "moving a straightened edge node");
+      }
+    free(x0);
+  }
+  free(tag_of);
   if (rc == BCS_OK && msh_path) {
     gmshWrite(msh_path, &ierr);
     if (ierr) rc = gmsh_fail(e, "writing the .msh file");
   }
-  if (rc == BCS_OK) rc = convert(&me, order, m, e);
   ents_free(&me);
   gmshFinalize(&ierr);
   info->t_mesh_s = bcs_wtime() - t0;
