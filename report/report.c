@@ -732,12 +732,12 @@ static json_object *build_json(rp_ctx *c) {
   jset(ro, "input_hash", json_object_new_string(c->pat.input_hash));
   jset(ro, "fidelity", json_object_new_string(p->fidelity));
   if (c->solve) {
-    json_object *so;
+    json_object *so = NULL;
     json_object_deep_copy(c->solve, &so, NULL);
     jset(ro, "solve", so);
   } else jset(ro, "solve", NULL);
   if (c->meshinfo) {
-    json_object *mo;
+    json_object *mo = NULL;
     json_object_deep_copy(c->meshinfo, &mo, NULL);
     jset(ro, "mesh", mo);
   } else jset(ro, "mesh", NULL);
