@@ -296,6 +296,30 @@ static int frame_map(const ctx *X, dl e[3][3], const dl lp[3], dl r, const dl C[
   const bcs_params *p = X->p;
   const bcs_ipstate *qn = X->qn;
   dl Fi[9], T[9], Ce[9];
+  int need_d = r.d != 0.0;
+  for (int m = 0; m < 3 && !need_d; m++)
+    need_d = lp[m].d != 0.0 || e[m][0].d != 0.0 || e[m][1].d != 0.0 || e[m][2].d != 0.0;
+  for (int i = 0; i < 9 && !need_d; i++) need_d = C[i].d != 0.0;
+  if (!need_d) { /* values only: plain arithmetic, same operation order as below */
+    double Fv[9] = {0}, Tv[9];
+    for (int m = 0; m < 3; m++) {
+      double w = 1.0 / lp[m].v;
+      for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) Fv[i * 3 + j] += w * (e[m][i].v * e[m][j].v);
+    }
+    for (int i = 0; i < 3; i++)
+      for (int j = 0; j < 3; j++) {
+        double sum = 0.0;
+        for (int k = 0; k < 3; k++) sum += C[i * 3 + k].v * Fv[k * 3 + j];
+        Tv[i * 3 + j] = sum;
+      }
+    for (int i = 0; i < 3; i++)
+      for (int j = 0; j < 3; j++) {
+        double sum = 0.0;
+        for (int k = 0; k < 3; k++) sum += Fv[i * 3 + k] * Tv[k * 3 + j];
+        Ce[i * 3 + j] = K(sum);
+      }
+  } else {
   for (int i = 0; i < 9; i++) Fi[i] = K(0.0);
   for (int m = 0; m < 3; m++) {
     dl w = dvd(K(1.0), lp[m]);
@@ -314,6 +338,7 @@ static int frame_map(const ctx *X, dl e[3][3], const dl lp[3], dl r, const dl C[
       for (int m = 0; m < 3; m++) s = add(s, mul(Fi[i * 3 + m], T[m * 3 + j]));
       Ce[i * 3 + j] = s;
     }
+  }
   double Cv[9], dC[9], lamv[3], V[9];
   for (int i = 0; i < 9; i++) {
     Cv[i] = Ce[i].v;
@@ -644,9 +669,11 @@ static int solve_frame(const ctx *X, const double C[9], double a[3], double fr[3
   for (int i = 0; i < 9; i++) Cd[i] = K(C[i]);
   int conv = 0, it;
   if (eval_at_a(X, C, a, fr, out, kap, &m, anew)) return 0;
-  /* fast path: fixed-point iteration with Anderson(1) acceleration on a, while it contracts
-   * well (isotropic Fp: exact at once); Newton below otherwise */
-  double fprev[3] = {0, 0, 0}, aprev[3] = {0, 0, 0};
+  /* fast path: fixed-point iteration with Anderson(2) acceleration on a (the map is locally
+   * a 2-D contraction on the sphere, so two secant directions capture it), while it
+   * contracts well (isotropic Fp: exact at once); Newton below otherwise */
+  double fh[2][3] = {{0}}, ah[2][3] = {{0}}; /* previous residuals f = M(a) - a and iterates */
+  int nh = 0;
   for (int pk = 0; pk < 12; pk++) {
     double f[3] = {anew[0] - a[0], anew[1] - a[1], anew[2] - a[2]};
     double da = fabs(f[0]) + fabs(f[1]) + fabs(f[2]);
@@ -657,23 +684,45 @@ static int solve_frame(const ctx *X, const double C[9], double a[3], double fr[3
     }
     double at[3], frt[3][3], outt[5], kapt, mt, anewt[3];
     memcpy(at, anew, sizeof at);
-    if (pk > 0) {
-      double df[3] = {f[0] - fprev[0], f[1] - fprev[1], f[2] - fprev[2]};
-      double dd = df[0] * df[0] + df[1] * df[1] + df[2] * df[2];
-      if (dd > 0.0) {
-        double g = (df[0] * f[0] + df[1] * f[1] + df[2] * f[2]) / dd, n = 0.0;
-        for (int i = 0; i < 3; i++) {
-          at[i] = a[i] + f[i] - g * ((a[i] - aprev[i]) + df[i]);
-          n += at[i] * at[i];
-        }
-        n = sqrt(n);
-        for (int i = 0; i < 3; i++) at[i] /= n;
+    if (nh > 0) {
+      /* minimise |f - dF g| over g (dF columns f - f_prev, f_prev - f_prev2) */
+      double dF[2][3], dX[2][3], g[2] = {0, 0};
+      for (int i = 0; i < 3; i++) {
+        dF[0][i] = f[i] - fh[0][i];
+        dX[0][i] = a[i] - ah[0][i];
+        dF[1][i] = fh[0][i] - fh[1][i];
+        dX[1][i] = ah[0][i] - ah[1][i];
       }
+      double A00 = 0, A01 = 0, A11 = 0, b0 = 0, b1 = 0;
+      for (int i = 0; i < 3; i++) {
+        A00 += dF[0][i] * dF[0][i];
+        A01 += dF[0][i] * dF[1][i];
+        A11 += dF[1][i] * dF[1][i];
+        b0 += dF[0][i] * f[i];
+        b1 += dF[1][i] * f[i];
+      }
+      double det = A00 * A11 - A01 * A01;
+      if (nh >= 2 && det > 1e-10 * A00 * A11) {
+        g[0] = (b0 * A11 - b1 * A01) / det;
+        g[1] = (A00 * b1 - A01 * b0) / det;
+      } else if (A00 > 0.0) {
+        g[0] = b0 / A00;
+      }
+      double n = 0.0;
+      for (int i = 0; i < 3; i++) {
+        at[i] = a[i] + f[i] - g[0] * (dX[0][i] + dF[0][i]) - g[1] * (dX[1][i] + dF[1][i]);
+        n += at[i] * at[i];
+      }
+      n = sqrt(n);
+      for (int i = 0; i < 3; i++) at[i] /= n;
     }
     if (eval_at_a(X, C, at, frt, outt, &kapt, &mt, anewt)) break;
     if (!(mt < 0.3 * m)) break; /* slow or diverging: Newton from the better point */
-    memcpy(aprev, a, sizeof aprev);
-    memcpy(fprev, f, sizeof fprev);
+    memcpy(ah[1], ah[0], sizeof ah[0]);
+    memcpy(fh[1], fh[0], sizeof fh[0]);
+    memcpy(ah[0], a, sizeof ah[0]);
+    memcpy(fh[0], f, sizeof fh[0]);
+    nh = nh < 2 ? nh + 1 : 2;
     memcpy(a, at, 3 * sizeof(double));
     memcpy(fr, frt, 9 * sizeof(double));
     memcpy(out, outt, 5 * sizeof(double));

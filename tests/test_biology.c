@@ -271,7 +271,9 @@ static void test_local_update_tangent(void **st) {
     rand_q(&q0);
     rand_wound(&rho, &c);
     rand_C(C, 1.4);
-    double dt = n % 2 ? 2.0 : 12.0;
+    /* every third state at the extreme: dt = 48 h with tau_lp at its lower bound */
+    double dt = n % 3 == 2 ? 48.0 : (n % 3 ? 2.0 : 12.0);
+    p.tau_lp = n % 3 == 2 ? 0.00485 : 0.05;
     bcs_err e;
     int rc = bcs_local_update(&p, dt, rho, c, C, &q0, &q1, D, &e);
     if (rc) {
@@ -527,6 +529,13 @@ static void test_local_update_large_dt(void **st) {
     rand_C(C, 1.4);
     bcs_err e;
     int rc = bcs_local_update(&p, 48.0, rho, c, C, &q0, &q1, D, &e);
+    if (!rc) { /* bitwise reproducible */
+      bcs_ipstate q2;
+      double D2[81];
+      assert_int_equal(bcs_local_update(&p, 48.0, rho, c, C, &q0, &q2, D2, &e), BCS_OK);
+      assert_memory_equal(&q1, &q2, sizeof q1);
+      assert_memory_equal(D, D2, sizeof D);
+    }
     if (rc) {
       fails++;
       printf("  state %d: %s\n", n, e.msg);
