@@ -2,7 +2,7 @@
  *
  * bcs_mesher_run builds the geometry of MODEL.md section 2 with gmsh's OpenCASCADE kernel
  * (hemisphere breast of radius p->breast_radius_mm on z = 0, chest-wall slab
- * 180 x 180 x 20 mm with z in [-20, 0], cavity sphere/ellipsoid with semi-axes
+ * 180 x 180 x 20 mm with z in [-20, 0] (widened to 2(R + 15) mm square when R > 75 mm), cavity sphere/ellipsoid with semi-axes
  * p->semi_axes_mm along the global x, y, z axes at p->centre_mm; no cavity if p->intact),
  * fragments it into one conforming mesh, meshes it with a graded size field at the level
  * p->fidelity ("coarse" | "standard" | "fine", optional suffix "-p2" for tet10), checks the

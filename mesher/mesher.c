@@ -2,7 +2,7 @@
  * mesh cache and the mesh stage driver bcs_mesher_run.
  *
  * Geometry (MODEL.md section 2): upper hemisphere of radius R on z = 0, slab
- * [-90,90]^2 x [-20,0], cavity = unit sphere dilated to the semi-axes (global x, y, z axes) at
+ * [-90,90]^2 x [-20,0] (widened to [-(R+15), R+15]^2 when R > 75 mm), cavity = unit sphere dilated to the semi-axes (global x, y, z axes) at
  * the centre.  The three are fragmented into one conforming model; the volumes are identified
  * from the fragment map (the cavity's image is the cavity, the rest of the hemisphere's image
  * is the breast, the slab's image is the chest wall) and the faces from their bounding boxes:
@@ -40,7 +40,15 @@
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
 #endif
-#define SLAB_HALF 90.0
+#define SLAB_HALF_REF 90.0 /* MODEL.md: slab 180 x 180 x 20 mm */
+#define SLAB_RIM 15.0      /* mm of slab kept beyond the breast base for large breasts */
+#define BREAST_R_MAX 150.0 /* mm (about 7 litres): beyond any plausible breast */
+/* Half width of the chest-wall slab: the reference 90 mm, widened to R + 15 mm for breasts
+ * whose base would otherwise reach the clamped sides (R > 75 mm, about 880 cm^3). */
+static double slab_half(const bcs_patient *p) {
+  return fmax(SLAB_HALF_REF, p->breast_radius_mm + SLAB_RIM);
+}
+#define SLAB_HALF (slab_half(p))
 #define SLAB_DEPTH 20.0
 #define GEO_TOL 1e-3 /* mm: bounding-box tolerance for face identification */
 
@@ -598,6 +606,23 @@ static int mesh_checks(const bcs_patient *p, const bcs_mesh *m, bcs_mesh_info *i
   return BCS_OK;
 }
 
+/* Geometry checks done before anything is created or written. */
+static int validate(const bcs_patient *p, bcs_err *e) {
+  if (!(p->breast_radius_mm > 10.0 && p->breast_radius_mm < BREAST_R_MAX))
+    return bcs_fail(e, BCS_EINPUT,
+                    "breast radius %.2f mm is outside the meshable range (10, %.0f) mm; check "
+                    "the breast volume",
+                    p->breast_radius_mm, BREAST_R_MAX);
+  if (!p->intact) {
+    for (int i = 0; i < 3; i++)
+      if (!(p->semi_axes_mm[i] > 0.5))
+        return bcs_fail(e, BCS_EINPUT, "cavity semi-axis %d is %.3g mm; it must exceed 0.5 mm", i,
+                        p->semi_axes_mm[i]);
+    BCS_TRY(check_cavity_inside(p, e));
+  }
+  return BCS_OK;
+}
+
 int bcs_mesher_mesh(const bcs_patient *p, int verbose, const char *msh_path, bcs_mesh *m,
                     bcs_mesh_info *info, bcs_err *e) {
   bcs_mesh_info local;
@@ -611,18 +636,7 @@ int bcs_mesher_mesh(const bcs_patient *p, int verbose, const char *msh_path, bcs
   info->h_cavity_mm = hc;
   info->h_skin_mm = hs;
   info->h_far_mm = hf;
-  if (!(p->breast_radius_mm > 10.0 && p->breast_radius_mm < SLAB_HALF))
-    return bcs_fail(e, BCS_EINPUT,
-                    "breast radius %.2f mm is outside (10, %.0f) mm, the range the chest-wall slab "
-                    "of %.0f x %.0f mm can carry",
-                    p->breast_radius_mm, SLAB_HALF, 2 * SLAB_HALF, 2 * SLAB_HALF);
-  if (!p->intact) {
-    for (int i = 0; i < 3; i++)
-      if (!(p->semi_axes_mm[i] > 0.5))
-        return bcs_fail(e, BCS_EINPUT, "cavity semi-axis %d is %.3g mm; it must exceed 0.5 mm", i,
-                        p->semi_axes_mm[i]);
-    BCS_TRY(check_cavity_inside(p, e));
-  }
+  BCS_TRY(validate(p, e));
   double t0 = bcs_wtime();
   int ierr = 0;
   gmshInitialize(0, NULL, 0, &ierr);
@@ -766,6 +780,12 @@ int bcs_mesher_run(const bcs_patient *p, const char *dir, int verbose, bcs_mesh_
   if (!info) info = &local;
   char path[4096], tmp[4096], cdir[4096], key[32];
   const char *fid = p->fidelity[0] ? p->fidelity : "standard";
+  {
+    double hc, hs, hf;
+    int order;
+    BCS_TRY(bcs_mesher_sizes(p, fid, &hc, &hs, &hf, &order, e));
+    BCS_TRY(validate(p, e)); /* before the run folder is created */
+  }
   BCS_TRY(bcs_mkdirs(dir, e));
   unsigned long long k = cache_key(p, fid);
   snprintf(key, sizeof key, "%016llx", k);
