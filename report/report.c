@@ -561,7 +561,7 @@ static int figures(rp_ctx *c, bcs_err *e) {
       rp_png *f = new_fig(c, view == 0 ? "skin_frontal.png" : "skin_lateral.png",
                           view == 0 ? "frontal view of the skin coloured by inward displacement"
                                     : "lateral view of the skin coloured by inward displacement", cap);
-      int st = rp_plot_surface(f, 640, 560, title, xi, xd, w, c->skin.nn, c->skin.tri, c->skin.nt, view,
+      int st = rp_plot_surface(f, 530, 480, title, xi, xd, w, c->skin.nn, c->skin.tri, c->skin.nt, view,
                                c->pat.p.side, "inward displacement (mm)", e);
       if (st) {
         free(xi), free(xd), free(w);
@@ -883,7 +883,7 @@ static const char *CSS =
     ".moderate{background:#fff8e1;border-color:#f9a825}.high{background:#fdecea;border-color:#c62828}"
     ".unknown{background:#eee;border-color:#888}figure{margin:16px 0}figcaption{font-size:0.9em;color:#444;"
     "max-width:820px}img{max-width:100%;height:auto;border:1px solid #ddd}.small{font-size:0.85em;color:#555}"
-    ".two{display:flex;flex-wrap:wrap;gap:12px}";
+    ".two{display:flex;flex-wrap:wrap;gap:12px}.two figure{margin:8px 0;max-width:540px}";
 
 static void html_fig(rp_buf *b, const rp_png *f) {
   char *b64 = bcs_base64(f->data, f->n);

@@ -109,7 +109,7 @@ static void fmt_tick(char *b, size_t n, double v, double step) {
   if (fabs(v) < step * 1e-6) v = 0;
   int dec = step >= 1 ? 0 : (int)ceil(-log10(step) - 1e-9);
   if (dec > 6) dec = 6;
-  if (fabs(v) >= 1e5 || (fabs(v) > 0 && fabs(v) < 1e-4 && step < 1e-4)) snprintf(b, n, "%.2g", v);
+  if (fabs(v) >= 1e8 || (fabs(v) > 0 && fabs(v) < 1e-4 && step < 1e-4)) snprintf(b, n, "%.2g", v);
   else snprintf(b, n, "%.*f", dec, v);
 }
 
@@ -209,8 +209,15 @@ static void draw_axes(cairo_t *cr, const frame *f, double xs, double ys, const c
     fmt_tick(b, sizeof b, v, xs);
     text_at(cr, px, f->py1 + 7, 0.5, 0, b);
   }
+  double tw = 0;
   for (double v = f->y0; v <= f->y1 + 1e-9 * ys; v += ys) {
     double py = floor(FY(f, v)) + 0.5;
+    {
+      cairo_text_extents_t te;
+      fmt_tick(b, sizeof b, v, ys);
+      cairo_text_extents(cr, b, &te);
+      tw = fmax(tw, te.x_advance);
+    }
     if (grid) {
       cairo_set_source_rgb(cr, 0.9, 0.9, 0.9);
       cairo_move_to(cr, f->px0, py);
@@ -228,7 +235,7 @@ static void draw_axes(cairo_t *cr, const frame *f, double xs, double ys, const c
   cairo_rectangle(cr, floor(f->px0) + 0.5, floor(f->py0) + 0.5, floor(f->px1 - f->px0), floor(f->py1 - f->py0));
   cairo_stroke(cr);
   text_at(cr, 0.5 * (f->px0 + f->px1), f->py1 + 26, 0.5, 0, xl);
-  text_rot(cr, f->px0 - 58, 0.5 * (f->py0 + f->py1), yl);
+  text_rot(cr, f->px0 - tw - 22, 0.5 * (f->py0 + f->py1), yl);
 }
 
 int rp_plot_xy(rp_png *out, int w, int h, const char *title, const char *xlabel, const char *ylabel,
@@ -250,12 +257,17 @@ int rp_plot_xy(rp_png *out, int w, int h, const char *title, const char *xlabel,
   if (!isfinite(x0)) x0 = 0, x1 = 1;
   if (!isfinite(y0)) y0 = 0, y1 = 1;
   if (x0 > 0 && x0 < 0.3 * (x1 - x0)) x0 = 0;
+  for (int k = 0; k < ns; k++) /* markers on the right edge would be cut in half */
+    if (s[k].style == 1) {
+      x1 += 0.02 * (x1 - x0);
+      break;
+    }
   double xs, ys;
   frame f;
   nice_range(&x0, &x1, &xs, 8);
   nice_range(&y0, &y1, &ys, 6);
   f.x0 = x0, f.x1 = x1, f.y0 = y0, f.y1 = y1;
-  f.px0 = 80, f.px1 = w - 230, f.py0 = 36, f.py1 = h - 52;
+  f.px0 = 90, f.px1 = w - 230, f.py0 = 36, f.py1 = h - 52;
   title_at(cr, 0.5 * (f.px0 + f.px1), 8, title);
   draw_axes(cr, &f, xs, ys, xlabel, ylabel, 1);
   cairo_save(cr);
@@ -470,15 +482,14 @@ int rp_plot_surface(rp_png *out, int w, int h, const char *title, const double *
     for (int j = 0; j < 3; j++) {
       double rgb[3], v = wv[t[j]];
       cmap_div(isfinite(v) ? 0.5 + 0.5 * v / vmax : 0.5, rgb);
-      /* Lambert shading with a head light: 0.6 .. 1 of the map colour */
+      /* Lambert shading with a head light: 0.6 .. 1 of the map colour (the view-direction
+       * component of the unit vertex normal; project() is linear) */
       const double *n = vn + 3 * t[j];
       double ln = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]), cosv = 1;
       if (ln > 0) {
-        double sx, sy, dd, o[3] = {0, 0, 0}, nn3[3];
-        for (int d = 0; d < 3; d++) nn3[d] = n[d] / ln;
-        project(&P, nn3, &sx, &sy, &dd);
-        project(&P, o, &sx, &sy, &cosv);
-        cosv = fabs(dd - cosv);
+        double sx, sy, nn3[3] = {n[0] / ln, n[1] / ln, n[2] / ln};
+        project(&P, nn3, &sx, &sy, &cosv);
+        cosv = fabs(cosv);
       }
       double sh = 0.6 + 0.4 * cosv;
       cairo_mesh_pattern_set_corner_color_rgb(pat, (unsigned)j, sh * rgb[0], sh * rgb[1], sh * rgb[2]);
@@ -545,13 +556,6 @@ typedef struct pt2 {
   double s, z;
 } pt2;
 
-static int cmp_ang(const void *a, const void *b, void *c) {
-  (void)c;
-  (void)a;
-  (void)b;
-  return 0;
-}
-
 static int poly_section(const double p[4][3], const double nrm[3], const double e1[3], pt2 *out) {
   static const int ed[6][2] = {{0, 1}, {1, 2}, {0, 2}, {0, 3}, {1, 3}, {2, 3}};
   double d[4];
@@ -579,7 +583,6 @@ static int poly_section(const double p[4][3], const double nrm[3], const double 
       pt2 tp = out[j];
       out[j] = out[j - 1], out[j - 1] = tp;
     }
-  (void)cmp_ang;
   return n;
 }
 
@@ -589,9 +592,6 @@ int rp_plot_section(rp_png *out, int w, int h, const char *title, const bcs_mesh
   double r = hypot(c[0], c[1]), e1[3] = {0, 1, 0};
   if (r > 1e-6) e1[0] = c[0] / r, e1[1] = c[1] / r;
   double nrm[3] = {-e1[1], e1[0], 0}; /* ez x e1 */
-  cairo_surface_t *surf;
-  cairo_t *cr;
-  BCS_TRY(start(&surf, &cr, w, h, e));
   /* pass 1: extent and value range of the cut elements */
   double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY}, vlo = INFINITY, vhi = -INFINITY;
   pt2 poly[4];
@@ -610,8 +610,6 @@ int rp_plot_section(rp_png *out, int w, int h, const char *title, const bcs_mesh
       if (isfinite(val[k])) vlo = fmin(vlo, val[k]), vhi = fmax(vhi, val[k]);
     }
   if (!isfinite(lo[0])) {
-    cairo_destroy(cr);
-    cairo_surface_destroy(surf);
     return bcs_fail(e, BCS_ESTATE, "cross-section: the plane through (%g, %g, %g) cuts no element", c[0], c[1], c[2]);
   }
   if (!(vhi - vlo > 1e-3)) {
@@ -627,6 +625,12 @@ int rp_plot_section(rp_png *out, int w, int h, const char *title, const bcs_mesh
   f.x0 = lo[0], f.x1 = hi[0], f.y0 = lo[1], f.y1 = hi[1];
   f.px0 = 80, f.px1 = 80 + sc * (hi[0] - lo[0]);
   f.py0 = 40, f.py1 = 40 + sc * (hi[1] - lo[1]);
+  /* crop the picture to the section (the colour bar needs up to 290 px) */
+  int hh = (int)ceil(fmax(f.py1 + 56, 40 + 290));
+  if (hh < h) h = hh;
+  cairo_surface_t *surf;
+  cairo_t *cr;
+  BCS_TRY(start(&surf, &cr, w, h, e));
   title_at(cr, 0.5 * (f.px0 + f.px1), 8, title);
   cairo_save(cr);
   cairo_rectangle(cr, f.px0, f.py0, f.px1 - f.px0, f.py1 - f.py0);

@@ -22,7 +22,8 @@ trap 'rm -rf "$profile"' EXIT INT TERM
 # Test copy: the page's Content-Security-Policy also admits this one inline verdict script (the
 # product page has no scripts).  Everything else stays forbidden, so a network fetch would be a
 # CSP violation on the console.
-verdict='<script>window.addEventListener("load",function(){var im=document.images,bad=[];for(var i=0;i<im.length;i++){if(!im[i].complete||im[i].naturalWidth===0)bad.push(im[i].alt);}var ext=performance.getEntriesByType("resource").map(function(r){return r.name;}).filter(function(n){return n.indexOf("data:")!==0;});var d=document.createElement("div");d.id="bcs-verdict";d.textContent=((im.length>0&&bad.length===0&&ext.length===0)?"BCSPASS":"BCSFAIL")+" images="+im.length+" bad=["+bad.join("|")+"] external=["+ext.join("|")+"]";document.body.appendChild(d);});</script>'
+verdict='<script>window.addEventListener("load",function(){var im=document.images,bad=[];for(var i=0;i<im.length;i++){if(!im[i].complete||im[i].naturalWidth===0)bad.push(im[i].alt);}var ext=performance.getEntriesByType("resource").map(function(r){return r.name;}).filter(function(n){return n.indexOf("data:")!==0;});var ok=im.length>0;if(bad.length>0)ok=false;if(ext.length>0)ok=false;var d=document.createElement("div");d.id="bcs-verdict";d.textContent=(ok?"BCSPASS":"BCSFAIL")+" images="+im.length+" bad=["+bad.join("|")+"] external=["+ext.join("|")+"]";document.body.appendChild(d);});</script>'
+# (no '&', '#' or backslash in the script: it is a sed replacement)
 sed -e "s#style-src 'unsafe-inline'#style-src 'unsafe-inline'; script-src 'unsafe-inline'#" \
     -e "s#</body>#${verdict}</body>#" "$html" > "$art/check.html"
 flags="--headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking
