@@ -16,14 +16,6 @@
 #include "bcs_report.h"
 #include "bcs_solver.h"
 
-/* Stages whose implementation has not landed yet are compiled out (set to 1 when they link). */
-#ifndef BCS_HAVE_SOLVER_STAGE
-#define BCS_HAVE_SOLVER_STAGE 0
-#endif
-#ifndef BCS_HAVE_REPORT_STAGE
-#define BCS_HAVE_REPORT_STAGE 0
-#endif
-
 /* Run-folder files written by the stages after patient.json; removed when patient.json is
  * replaced by a different patient so that no stale result survives a failed re-run. */
 static const char *STAGE_FILES[] = {
@@ -88,10 +80,6 @@ static int run_mesh(const bcs_patient *p, const bcs_cli *cli, bcs_err *e) {
 }
 
 static int run_solve(const bcs_cli *cli, bcs_err *e) {
-#if !BCS_HAVE_SOLVER_STAGE
-  return bcs_fail(e, BCS_ESTATE, "the solve stage is not built into this bcsplan yet (run "
-                  "folder %s holds the inputs and mesh)", cli->dir);
-#else
   bcs_solve_opts o;
   bcs_solve_opts_default(&o);
   if (cli->has_until) o.until_h = cli->until_h;
@@ -106,14 +94,9 @@ static int run_solve(const bcs_cli *cli, bcs_err *e) {
   printf("bcsplan: solve: done in %.1f s -> %s/fields.xdmf, curves.csv\n", bcs_wtime() - t0,
          cli->dir);
   return BCS_OK;
-#endif
 }
 
 static int run_report(const bcs_cli *cli, bcs_err *e) {
-#if !BCS_HAVE_REPORT_STAGE
-  return bcs_fail(e, BCS_ESTATE, "the report stage is not built into this bcsplan yet (run "
-                  "folder %s)", cli->dir);
-#else
   bcs_report_summary s;
   memset(&s, 0, sizeof s);
   int rc = bcs_report_run_summary(cli->dir, &s, e);
@@ -121,7 +104,6 @@ static int run_report(const bcs_cli *cli, bcs_err *e) {
   printf("bcsplan: report: risk %s%s%s -> %s/report.html\n", s.risk,
          s.partial ? ", PARTIAL: " : "", s.partial ? s.reasons : "", cli->dir);
   return BCS_OK;
-#endif
 }
 
 /* solve/report need a run folder made by plan or mesh. */
