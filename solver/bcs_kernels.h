@@ -94,6 +94,18 @@ void bcs_ipstate_cavity(bcs_ipstate *q);
 
 /* ---- additions (kernels engineer) ---- */
 
+/* Notes on the functions above (implementation facts callers rely on):
+ * - bcs_energy returns NAN when det C <= 0 or trA <= 0.
+ * - bcs_local_update clips rho < 0 and c < 0 to 0; it orthonormalises the incoming frame
+ *   (Gram-Schmidt on a0, s0; n0 = a0 x s0) before use; qnew may alias qold.  The fibre
+ *   rotation rate carries two documented regularisations (biology.c header): the eigen-gap
+ *   weight w = g^2/(g^2 + 1e-6), g = (lmax - lmed)/lmax, and f(cos theta) which switches the
+ *   rotation off continuously when a0 is perpendicular to e_max (f >= 0.985 below 60 deg).
+ *   Cost (CPU, this machine): ~5 us per call at a healthy point, ~11 us at an active point with
+ *   anisotropic Fp, ~25 us with dq_dC.  With strongly anisotropic Fp and large dt r the
+ *   backward-Euler frame equations can have more than one root; the one returned is
+ *   deterministic (same inputs, same bits) but may switch under tiny changes of C. */
+
 /* Rows of dq_dC / dSdq: the internal variables of one integration point. Rows 5..7 are the
  * infinitesimal rotation omega of the whole frame: d a0 = omega x a0, d s0 = omega x s0,
  * d n0 = omega x n0.  Row 8 is reserved (always 0). */

@@ -11,6 +11,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include <cmocka.h>
 
@@ -613,6 +614,43 @@ static void test_local_update_healthy(void **st) {
   assert_true(q.a0[0] == 1.0 && q.s0[1] == 1.0 && q.n0[2] == 1.0);
 }
 
+/* Cost per call (printed, CPU time): a healthy point (isotropic Fp) and an active cavity point
+ * with anisotropic Fp, without and with dq_dC.  Asserts only that every call converges. */
+static double cpu_us(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e6 + ts.tv_nsec * 1e-3;
+}
+static void test_local_update_cost(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  double C[9] = {1.05, 0.02, 0.01, 0.02, 0.97, 0.0, 0.01, 0.0, 1.0}, D[81];
+  const char *name[2] = {"healthy (lp = 1)", "cavity, lp_a = 0.93"};
+  for (int k = 0; k < 2; k++) {
+    bcs_ipstate q, qn;
+    if (k == 0) bcs_ipstate_healthy(&q);
+    else {
+      bcs_ipstate_cavity(&q);
+      q.lp[0] = 0.93;
+    }
+    double rho = k ? 3e5 : p.rho_phys, c = k ? 5e-5 : 0.0;
+    for (int withD = 0; withD < 2; withD++) {
+      int n = 4000;
+      bcs_err e;
+      double t0 = cpu_us();
+      for (int i = 0; i < n; i++) {
+        double Ci[9];
+        memcpy(Ci, C, sizeof Ci);
+        Ci[0] += 1e-6 * (i % 100);
+        assert_int_equal(bcs_local_update(&p, 2.0, rho, c, Ci, &q, &qn, withD ? D : NULL, &e), BCS_OK);
+      }
+      printf("local update cost, %s%s: %.2f us/call\n", name[k], withD ? ", with dq_dC" : "",
+             (cpu_us() - t0) / n);
+    }
+  }
+}
+
 /* Failures are reported, the output state is untouched. */
 static void test_local_update_errors(void **st) {
   (void)st;
@@ -646,6 +684,7 @@ int main(void) {
       cmocka_unit_test(test_local_update_isotropic),
       cmocka_unit_test(test_local_update_healthy),
       cmocka_unit_test(test_local_update_errors),
+      cmocka_unit_test(test_local_update_cost),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
