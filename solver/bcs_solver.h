@@ -35,7 +35,8 @@ typedef struct bcs_solve_opts {
   int checkpoint_every;      /* accepted steps between checkpoints (default 25) */
   double checkpoint_minutes; /* and at least every this many wall minutes (default 5) */
   double tol_scale;    /* multiplies every time-step tolerance (error and change bounds);
-                          default 1 (for refinement studies) */
+                          default 1 (for refinement studies; env BCS_TOL_SCALE multiplies
+                          it, so the CLI can be used for them) */
   /* Internal hooks for tests and benchmarks (not on the command line): */
   const struct bcs_params *params; /* NULL = reference values with the patient's stiffness */
   int stop_after_steps; /* > 0: after this many accepted steps write the checkpoint and

@@ -52,7 +52,13 @@
 #define NQV 14 /* doubles per packed bcs_ipstate */
 #define NSCAL 40
 #define CK_BOUNDARY 5 /* steps between the points where a checkpoint may be taken */
-#define NEG_TOL 1e-8 /* scaled; the transport Newton converges to 1e-10 */
+/* Negative rho or c beyond -NEG_TOL (scaled) cut the step.  Smaller undershoots are clamped
+ * to 0 on acceptance: they come from the Newton tolerance (1e-10) and, on Delaunay meshes
+ * with obtuse tetrahedra (no discrete maximum principle for the lumped P1 transport, see
+ * bcs_transport.h), from the sharp initial cytokine front, where the undershoot is
+ * proportional to dt and cutting the step cannot remove it.  The clamped amount is tracked
+ * (solve.json "clamped_max") so that it can be checked to be negligible. */
+#define NEG_TOL 1e-3
 
 const char *bcs_cut_reason_name(int r) {
   static const char *n[BCS_CUT_NREASONS] = {"mechanics", "inverted", "transport",
@@ -174,9 +180,12 @@ typedef struct hctx {
   /* counters */
   double steps, rejected, cuts[BCS_CUT_NREASONS], newton, stagger, factorizations, tr_iters;
   double wall_before, rho_peak, rho_peak_t;
+  double clamped_max; /* largest negative undershoot clamped to 0 (scaled), see NEG_TOL */
+  double t_local, t_transport, t_mech; /* seconds in the three sub-solves (this session) */
   int last_stagger, last_newton;
   double last_err;
   int ck_every; /* checkpoint boundary period (steps) */
+  double tol_scale; /* opts.tol_scale times env BCS_TOL_SCALE */
   double last_ckpt_step;
   /* local update failures (per thread, smallest index) */
   int64_t lu_bad[16];
@@ -447,9 +456,12 @@ static int write_solve_json(hctx *H, const char *status, bcs_err *e) {
   n += snprintf(buf + n, sizeof buf - n,
                 "},\n  \"newton_iterations\": %.0f,\n  \"stagger_iterations\": %.0f,\n"
                 "  \"factorizations\": %.0f,\n  \"transport_iterations\": %.0f,\n"
-                "  \"wall_s\": %.3f,\n  \"fidelity\": \"%s\",\n  \"nnodes\": %lld,\n"
+                "  \"wall_s\": %.3f,\n  \"wall_s_local_update\": %.3f,\n"
+                "  \"wall_s_transport\": %.3f,\n  \"wall_s_mechanics\": %.3f,\n"
+                "  \"fidelity\": \"%s\",\n  \"nnodes\": %lld,\n"
                 "  \"nelem\": %lld,\n  \"ndof\": %lld,\n  \"order\": %d,\n  \"nthreads\": %d,\n",
-                H->newton, H->stagger, H->factorizations, H->tr_iters, wall, H->fidelity,
+                H->newton, H->stagger, H->factorizations, H->tr_iters, wall, H->t_local,
+                H->t_transport, H->t_mech, H->fidelity,
                 (long long)H->N, (long long)H->E, (long long)(5 * H->N), H->m->order, H->nthreads);
   char tmp[64];
 #define JNUM(x, f) (f && isfinite(x) ? (snprintf(tmp, sizeof tmp, "%.8g", x), tmp) : "null")
@@ -459,6 +471,7 @@ static int write_solve_json(hctx *H, const char *status, bcs_err *e) {
                 JNUM(v384, f2));
   n += snprintf(buf + n, sizeof buf - n, "  \"cavity_volume_fraction_672h\": %s,\n",
                 JNUM(v672, f3));
+  n += snprintf(buf + n, sizeof buf - n, "  \"clamped_max\": %.3g,\n", H->clamped_max);
   n += snprintf(buf + n, sizeof buf - n, "  \"rho_centre_peak\": %s,\n", JNUM(H->rho_peak, 1));
   n += snprintf(buf + n, sizeof buf - n, "  \"rho_centre_peak_time_h\": %s\n}\n",
                 JNUM(H->rho_peak_t, 1));
@@ -496,6 +509,7 @@ static int checkpoint_io(hctx *H, int write, bcs_err *e) {
     sc[j++] = H->wall_before + (bcs_wtime() - H->wall0);
     sc[j++] = H->rho_peak;
     sc[j++] = H->rho_peak_t;
+    sc[j++] = H->clamped_max;
     sc[j++] = (double)H->N;
     sc[j++] = (double)H->E;
     for (int r = 0; r < BCS_CUT_NREASONS; r++) sc[j++] = H->cuts[r];
@@ -536,6 +550,7 @@ static int checkpoint_io(hctx *H, int write, bcs_err *e) {
       H->wall_before = sc[j++];
       H->rho_peak = sc[j++];
       H->rho_peak_t = sc[j++];
+      H->clamped_max = sc[j++];
       if ((int64_t)sc[j] != H->N || (int64_t)sc[j + 1] != H->E)
         rc = bcs_fail(e, BCS_ESTATE, "checkpoint of '%s' is for another mesh; start again "
                       "without --resume", H->dir);
@@ -633,9 +648,11 @@ static int try_step(hctx *H, double dt, step_info *si) {
     }
     bcs_transport_qp_to_nodes(H->T, 1, H->Je_qp, 0, H->Je_nod);
     bcs_transport_stats ts;
+    double tw0 = bcs_wtime();
     int s = bcs_transport_step(H->T, dt, H->rho, H->c, H->C, H->phi_qp, H->Je_nod, H->rhot, H->ct,
                                &ts, &e);
     si->transport_its += ts.iterations;
+    H->t_transport += bcs_wtime() - tw0;
     if (s) {
       snprintf(si->why, sizeof si->why, "transport at iteration %d: %s", k, e.msg);
       return BCS_CUT_TRANSPORT;
@@ -644,8 +661,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
       snprintf(si->why, sizeof si->why, "non-finite rho or c at iteration %d", k);
       return BCS_CUT_NAN;
     }
-    /* Values below zero at the level of the transport Newton tolerance (NEG_TOL in scaled
-     * units) are solver noise and are clamped to 0 on acceptance; anything more is a cut. */
+    /* see NEG_TOL */
     if (ts.min_rho < -NEG_TOL * rp || ts.min_c < -NEG_TOL * cm) {
       snprintf(si->why, sizeof si->why, "negative density: min rho = %.3g, min c = %.3g",
                ts.min_rho, ts.min_c);
@@ -656,7 +672,9 @@ static int try_step(hctx *H, double dt, step_info *si) {
     bcs_transport_nodes_to_qp(H->T, H->ct, 1, H->c_qp);
     for (int i = 0; i < 16; i++) H->lu_bad[i] = -1;
     lu_ctx L = {H, dt};
+    double tw = bcs_wtime();
     parfor(H->nthreads, nq, lu_range, &L);
+    H->t_local += bcs_wtime() - tw;
     int64_t bad = -1;
     int bt = -1;
     for (int i = 0; i < 16; i++)
@@ -675,7 +693,9 @@ static int try_step(hctx *H, double dt, step_info *si) {
     /* 3. mechanics */
     bcs_newton_stats ms;
     memset(&ms, 0, sizeof ms);
+    tw0 = bcs_wtime();
     s = bcs_mech_solve(H->M, H->qt, H->rhot, H->ct, H->ut, &H->nopt, &ms, &e);
+    H->t_mech += bcs_wtime() - tw0;
     si->newton += ms.iterations;
     si->factorizations += ms.factorizations;
     if (s) {
@@ -731,7 +751,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
   ch[3] = dq[1];
   ch[4] = dq[2];
   static const char *fname[5] = {"rho/rho_phys", "c/c_max", "phi", "lp", "kappa"};
-  double ts = H->o->tol_scale > 0 ? H->o->tol_scale : 1.0;
+  double ts = H->tol_scale;
   si->bound = 0;
   int worst = 0;
   for (int f = 0; f < 5; f++) {
@@ -952,6 +972,9 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   H->nthreads = o->nthreads > 0 ? o->nthreads : (nc > 0 ? (int)nc : 1);
   if (H->nthreads > 16) H->nthreads = 16;
   H->ck_every = CK_BOUNDARY;
+  H->tol_scale = o->tol_scale > 0 ? o->tol_scale : 1.0;
+  const char *tse = getenv("BCS_TOL_SCALE"); /* refinement studies through the CLI */
+  if (tse && atof(tse) > 0) H->tol_scale *= atof(tse);
   int stop_after = o->stop_after_steps;
   const char *env = getenv("BCS_STOP_AFTER_STEPS");
   if (stop_after <= 0 && env && *env) stop_after = atoi(env);
@@ -1132,8 +1155,14 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
     }
     /* accept (clamp the solver-noise negatives, see NEG_TOL) */
     for (int64_t a = 0; a < H->N; a++) {
-      if (H->rhot[a] < 0) H->rhot[a] = 0;
-      if (H->ct[a] < 0) H->ct[a] = 0;
+      if (H->rhot[a] < 0) {
+        H->clamped_max = fmax(H->clamped_max, -H->rhot[a] / H->par[0].rho_phys);
+        H->rhot[a] = 0;
+      }
+      if (H->ct[a] < 0) {
+        H->clamped_max = fmax(H->clamped_max, -H->ct[a] / H->par[0].c_max);
+        H->ct[a] = 0;
+      }
     }
     double Vt = H->has_cavity ? bcs_mech_volume(H->M, H->ut, BCS_REGION_CAVITY) / H->V0_cav : 0;
     double *sw;

@@ -1,6 +1,7 @@
 /* healing_box.c - experiment/benchmark helper (not a test): run the coupled simulation on a
  * box with a spherical cavity.
  *   healing_box DIR [until_h] [nx ny nz] [order] [max_dt] [fidelity] [verbose]
+ *   healing_box --run DIR [until_h] [max_dt] [verbose] [resume]   (existing run folder)
  */
 #include "test_healing_util.h"
 
@@ -8,6 +9,21 @@ int main(int argc, char **argv) {
   if (argc < 2) {
     fprintf(stderr, "usage: healing_box DIR [until_h] [nx ny nz] [order] [max_dt] [fidelity] [verbose]\n");
     return 2;
+  }
+  if (!strcmp(argv[1], "--run") && argc > 2) { /* solve an existing run folder */
+    bcs_solve_opts o;
+    bcs_solve_opts_default(&o);
+    o.until_h = argc > 3 ? atof(argv[3]) : 0;
+    o.max_dt_h = argc > 4 ? atof(argv[4]) : 0;
+    o.verbose = argc > 5 ? atoi(argv[5]) : 1;
+    o.resume = argc > 6 ? atoi(argv[6]) : 0;
+    o.progress = 0;
+    bcs_err e;
+    bcs_err_clear(&e);
+    double t0 = bcs_wtime();
+    int rc = bcs_solver_run(argv[2], &o, &e);
+    fprintf(stderr, "rc %d (%s) %.2f s\n", rc, e.msg, bcs_wtime() - t0);
+    return rc ? 1 : 0;
   }
   box_case b;
   box_case_default(&b);

@@ -153,13 +153,17 @@ static int run(const char *dir, double until, double max_dt, int stop_after, int
   return rc;
 }
 
-/* Intact tissue (no cavity): after the t = 0+ equilibration nothing may drift.  rho, c and
- * phi are at a steady state of the kinetics (K_phi_rho is chosen so that phi = 1 is steady
- * at rho = rho_phys; s_rho(rho_phys, 0) = p_rho (1 - 0.1) rho_phys - 0.9 p_rho rho_phys = 0
- * only up to the H(Je) term, H(1) ~ 7e-3, which feeds a slow drift of order
- * p_rho_e H t ~ 1e-2 over 16 weeks), so the tolerances are 2 % for rho (the mechanosensing
- * drift plus margin), 1e-12 c_max for c (nothing produces c: p_c_e H rho / K_c_c ~ 3e-15 g/mm^3
- * per hour, far below c_max) scaled to that production over 16 weeks, and 1 % for phi. */
+/* Intact tissue (no cavity): after the t = 0+ equilibration nothing may drift beyond what the
+ * mechanosensing switch H(Je) explains.  The healthy state is steady only at H = 0; at Je <= 1,
+ * H <= H(1) = 1/(1 + e^5) = 6.7e-3, which drives (r = rho/rho_phys):
+ *   rho: dr/dt = p_rho r [(1 + H/2)(1 - r/10) - 0.9] ~ 0.45 p_rho H = 2.7e-6 /h at r = 1, so at
+ *        most 0.73 % in 2688 h (the steady state r = 1.03 is far slower to reach): bound 1 %;
+ *   phi: steady shift (H + dr)/(1 + 1/(K_phi_rho + 1)) <= (0.0067 + 0.0073)/1.485 = 0.94 %
+ *        (relaxation time 1/(1.485 d_phi) = 690 h, so it is nearly reached): bound 1 %;
+ *   c:   production p_c_e H rho/K_c_c = 2.0e-15 g/mm^3/h against decay d_c: steady
+ *        c/c_max = 2.0e-9: bound 5e-9.
+ * A real coupling error (wrong sign, unbalanced source, the cavity state leaking in) gives
+ * drifts orders of magnitude above these. */
 static void test_intact_16_weeks(void **state) {
   (void)state;
   char dir[4200], h5[4200];
@@ -196,8 +200,8 @@ static void test_intact_16_weeks(void **state) {
   for (int64_t k = 0; k < E; k++) dphi = fmax(dphi, fabs(phi[k] - 1.0));
   fprintf(stderr, "intact 16 weeks: max |rho/rho_phys - 1| = %.3e, max c/c_max = %.3e, "
           "max |phi - 1| = %.3e\n", drho, dc, dphi);
-  assert_true(drho < 0.02);
-  assert_true(dc < 1e-6);
+  assert_true(drho < 0.01);
+  assert_true(dc < 5e-9);
   assert_true(dphi < 0.01);
   /* the healthy breast's volume after equilibration stays put (no remodelling drive) */
   double(*rows)[10] = NULL;
