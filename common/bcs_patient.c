@@ -155,16 +155,67 @@ static int valid_location(const char *s) {
   return 0;
 }
 
-/* Structural checks of a patient before writing (programming errors upstream). */
-static int check_patient(const bcs_patient *p, const char *where, bcs_err *e) {
-  if (!valid_location(p->location))
-    return bcs_fail(e, BCS_EINPUT, "%s: location '%.16s' is not one of UOQ UIQ LOQ LIQ central "
+/* Invariants of a resolved patient, checked before writing and after reading, so that a
+ * patient.json that was written can always be read back.  code: BCS_EINPUT when writing
+ * (the caller built an inconsistent patient), BCS_ESTATE when reading a run folder. */
+static int validate_patient(const bcs_patient *p, const char *where, int code, bcs_err *e) {
+  const double BIG = 1e300;
+  struct {
+    const char *key;
+    double v, lo, hi;
+    int lo_open, hi_open;
+  } R[] = {
+      {"cbvp_pct", p->cbvp_pct, 0, 100, 1, 1},           {"clock_h", p->clock_h, 0, 12, 0, 1},
+      {"distance_mm", p->distance_mm, 0, BIG, 0, 0},     {"height_mm", p->height_mm, 0, BIG, 1, 0},
+      {"depth_mm", p->depth_mm, 0, BIG, 0, 0},           {"fibro_frac", p->fibro_frac, 0, 1, 0, 0},
+      {"breast_volume_mm3", p->breast_volume_mm3, 0, BIG, 1, 0},
+      {"breast_radius_mm", p->breast_radius_mm, 0, BIG, 1, 0},
+      {"cavity_volume_mm3", p->cavity_volume_mm3, 0, BIG, 1, 0},
+      {"axes_ratio[0]", p->axes_ratio[0], 0, BIG, 1, 0}, {"axes_ratio[1]", p->axes_ratio[1], 0, BIG, 1, 0},
+      {"axes_ratio[2]", p->axes_ratio[2], 0, BIG, 1, 0},
+      {"semi_axes_mm[0]", p->semi_axes_mm[0], 0, BIG, 1, 0},
+      {"semi_axes_mm[1]", p->semi_axes_mm[1], 0, BIG, 1, 0},
+      {"semi_axes_mm[2]", p->semi_axes_mm[2], 0, BIG, 1, 0},
+      {"centre_mm[0]", p->centre_mm[0], -BIG, BIG, 0, 0}, {"centre_mm[1]", p->centre_mm[1], -BIG, BIG, 0, 0},
+      {"centre_mm[2]", p->centre_mm[2], 0, BIG, 1, 0},
+      {"E_MPa", p->E_MPa, 0, BIG, 1, 0},                 {"nu", p->nu, -1, 0.5, 1, 1},
+      {"k0_MPa", p->k0_MPa, 0, BIG, 1, 0},               {"k1_MPa", p->k1_MPa, 0, BIG, 1, 0},
+      {"until_h", p->until_h, 0, 2 * 2688.0, 1, 0},      {"max_dt_h", p->max_dt_h, 0, BIG, 0, 0},
+  };
+  for (size_t i = 0; i < sizeof R / sizeof R[0]; i++) {
+    double v = R[i].v;
+    int bad = !isfinite(v) || (R[i].lo_open ? v <= R[i].lo : v < R[i].lo) ||
+              (R[i].hi_open ? v >= R[i].hi : v > R[i].hi);
+    if (bad)
+      return bcs_fail(e, code, "%s: \"%s\" = %.17g is outside %s%g, %g%s", where, R[i].key, v,
+                      R[i].lo_open ? "(" : "[", R[i].lo, R[i].hi, R[i].hi_open ? ")" : "]");
+  }
+  if (p->side != BCS_SIDE_LEFT && p->side != BCS_SIDE_RIGHT)
+    return bcs_fail(e, code, "%s: \"side\" must be left or right", where);
+  if (p->cavity_shape != BCS_CAVITY_SPHERE && p->cavity_shape != BCS_CAVITY_ELLIPSOID)
+    return bcs_fail(e, code, "%s: \"cavity_shape\" must be sphere or ellipsoid", where);
+  if (memchr(p->location, '\0', sizeof p->location) == NULL || !valid_location(p->location))
+    return bcs_fail(e, code, "%s: \"location\" '%.16s' is not one of UOQ UIQ LOQ LIQ central "
                     "clock reference", where, p->location);
-  if (!bcs_fidelity_valid(p->fidelity))
-    return bcs_fail(e, BCS_EINPUT, "%s: fidelity '%.24s' is not coarse|standard|fine "
+  if (memchr(p->fidelity, '\0', sizeof p->fidelity) == NULL || !bcs_fidelity_valid(p->fidelity))
+    return bcs_fail(e, code, "%s: \"fidelity\" '%.24s' is not coarse|standard|fine "
                     "(optionally -p2)", where, p->fidelity);
-  if (p->birads < 'A' || p->birads > 'D')
-    return bcs_fail(e, BCS_EINPUT, "%s: birads must be one of A B C D", where);
+  if (p->birads != bcs_birads_band(p->fibro_frac))
+    return bcs_fail(e, code, "%s: \"birads\" '%c' does not match fibro_frac %g (band %c; use "
+                    "bcs_patient_set_material)", where, p->birads ? p->birads : '?', p->fibro_frac,
+                    bcs_birads_band(p->fibro_frac));
+  if (p->intact != 0 && p->intact != 1)
+    return bcs_fail(e, code, "%s: \"intact\" must be 0 or 1", where);
+  /* geometric consistency (relative 1e-9: the values are printed with 17 digits) */
+  const double *s = p->semi_axes_mm;
+  double vs = 4.0 / 3.0 * PI * s[0] * s[1] * s[2];
+  if (fabs(vs - p->cavity_volume_mm3) > 1e-9 * p->cavity_volume_mm3)
+    return bcs_fail(e, code, "%s: \"cavity_volume_mm3\" %.17g does not match the semi-axes "
+                    "(%.17g)", where, p->cavity_volume_mm3, vs);
+  double Rb = p->breast_radius_mm, vb = 2.0 / 3.0 * PI * Rb * Rb * Rb;
+  if (fabs(vb - p->breast_volume_mm3) > 1e-9 * vb)
+    return bcs_fail(e, code, "%s: \"breast_volume_mm3\" %.17g does not match "
+                    "\"breast_radius_mm\" (%.17g)", where, p->breast_volume_mm3, vb);
   return BCS_OK;
 }
 
@@ -178,7 +229,7 @@ unsigned long long bcs_patient_input_hash(const bcs_patient *p) {
 }
 
 int bcs_patient_write_json(const bcs_patient *p, const char *path, bcs_err *e) {
-  BCS_TRY(check_patient(p, path, e));
+  BCS_TRY(validate_patient(p, path, BCS_EINPUT, e));
   sbuf b = {0};
   patient_body(p, &b);
   if (b.oom) {
@@ -222,19 +273,15 @@ static const char *PATIENT_KEYS[] = {
     "k0_MPa", "k1_MPa", "until_h", "max_dt_h", "intact", "bcsplan_version", "input_hash"};
 #define NKEYS (sizeof PATIENT_KEYS / sizeof PATIENT_KEYS[0])
 
-static int get_num(json_object *o, const char *path, const char *key, double lo, double hi,
-                   int lo_open, double *out, bcs_err *e) {
+static int get_num(json_object *o, const char *path, const char *key, double *out, bcs_err *e) {
   json_object *v;
   if (!json_object_object_get_ex(o, key, &v))
     return bcs_fail(e, BCS_ESTATE, "%s: key \"%s\" is missing (re-run `bcsplan mesh` or "
                     "`bcsplan plan` to regenerate the run folder)", path, key);
   if (!json_object_is_type(v, json_type_double) && !json_object_is_type(v, json_type_int))
     return bcs_fail(e, BCS_ESTATE, "%s: \"%s\" must be a number", path, key);
-  double x = json_object_get_double(v);
-  if (!isfinite(x) || x > hi || (lo_open ? x <= lo : x < lo))
-    return bcs_fail(e, BCS_ESTATE, "%s: \"%s\" = %.17g is outside %s%g, %g]", path, key, x,
-                    lo_open ? "(" : "[", lo, hi);
-  *out = x;
+  *out = json_object_get_double(v);
+  if (!isfinite(*out)) return bcs_fail(e, BCS_ESTATE, "%s: \"%s\" is not finite", path, key);
   return BCS_OK;
 }
 
@@ -281,8 +328,7 @@ static int parse_patient(json_object *o, const char *path, bcs_patient *p, bcs_e
   }
   memset(p, 0, sizeof *p);
   const char *s;
-  const double BIG = 1e300;
-  BCS_TRY(get_num(o, path, "cbvp_pct", 0, 100, 1, &p->cbvp_pct, e));
+  BCS_TRY(get_num(o, path, "cbvp_pct", &p->cbvp_pct, e));
   BCS_TRY(get_str(o, path, "side", &s, e));
   if (strcmp(s, "left") == 0) p->side = BCS_SIDE_LEFT;
   else if (strcmp(s, "right") == 0) p->side = BCS_SIDE_RIGHT;
@@ -292,19 +338,16 @@ static int parse_patient(json_object *o, const char *path, bcs_patient *p, bcs_e
     return bcs_fail(e, BCS_ESTATE, "%s: \"location\" '%s' is not one of UOQ UIQ LOQ LIQ "
                     "central clock reference", path, s);
   snprintf(p->location, sizeof p->location, "%s", s);
-  BCS_TRY(get_num(o, path, "clock_h", 0, 12, 0, &p->clock_h, e));
-  BCS_TRY(get_num(o, path, "distance_mm", 0, BIG, 0, &p->distance_mm, e));
-  BCS_TRY(get_num(o, path, "height_mm", 0, BIG, 0, &p->height_mm, e));
-  BCS_TRY(get_num(o, path, "depth_mm", 0, BIG, 0, &p->depth_mm, e));
+  BCS_TRY(get_num(o, path, "clock_h", &p->clock_h, e));
+  BCS_TRY(get_num(o, path, "distance_mm", &p->distance_mm, e));
+  BCS_TRY(get_num(o, path, "height_mm", &p->height_mm, e));
+  BCS_TRY(get_num(o, path, "depth_mm", &p->depth_mm, e));
   BCS_TRY(get_str(o, path, "birads", &s, e));
   if (strlen(s) != 1 || s[0] < 'A' || s[0] > 'D')
     return bcs_fail(e, BCS_ESTATE, "%s: \"birads\" must be one of \"A\" \"B\" \"C\" \"D\"", path);
   p->birads = s[0];
-  BCS_TRY(get_num(o, path, "fibro_frac", 0, 1, 0, &p->fibro_frac, e));
-  if (bcs_birads_band(p->fibro_frac) != p->birads)
-    return bcs_fail(e, BCS_ESTATE, "%s: \"birads\" %c does not match fibro_frac %g (band %c)",
-                    path, p->birads, p->fibro_frac, bcs_birads_band(p->fibro_frac));
-  BCS_TRY(get_num(o, path, "breast_volume_mm3", 0, BIG, 1, &p->breast_volume_mm3, e));
+  BCS_TRY(get_num(o, path, "fibro_frac", &p->fibro_frac, e));
+  BCS_TRY(get_num(o, path, "breast_volume_mm3", &p->breast_volume_mm3, e));
   BCS_TRY(get_str(o, path, "cavity_shape", &s, e));
   if (strcmp(s, "sphere") == 0) p->cavity_shape = BCS_CAVITY_SPHERE;
   else if (strcmp(s, "ellipsoid") == 0) p->cavity_shape = BCS_CAVITY_ELLIPSOID;
@@ -316,35 +359,21 @@ static int parse_patient(json_object *o, const char *path, bcs_patient *p, bcs_e
     return bcs_fail(e, BCS_ESTATE, "%s: \"fidelity\" '%s' is not coarse|standard|fine "
                     "(optionally with -p2)", path, s);
   snprintf(p->fidelity, sizeof p->fidelity, "%s", s);
-  BCS_TRY(get_num(o, path, "breast_radius_mm", 0, BIG, 1, &p->breast_radius_mm, e));
-  BCS_TRY(get_num(o, path, "cavity_volume_mm3", 0, BIG, 1, &p->cavity_volume_mm3, e));
+  BCS_TRY(get_num(o, path, "breast_radius_mm", &p->breast_radius_mm, e));
+  BCS_TRY(get_num(o, path, "cavity_volume_mm3", &p->cavity_volume_mm3, e));
   BCS_TRY(get_vec3(o, path, "semi_axes_mm", p->semi_axes_mm, e));
   BCS_TRY(get_vec3(o, path, "centre_mm", p->centre_mm, e));
-  for (int i = 0; i < 3; i++)
-    if (!(p->semi_axes_mm[i] > 0) || !(p->axes_ratio[i] > 0))
-      return bcs_fail(e, BCS_ESTATE, "%s: \"semi_axes_mm\" and \"axes_ratio\" must be "
-                      "positive", path);
-  BCS_TRY(get_num(o, path, "E_MPa", 0, BIG, 1, &p->E_MPa, e));
-  BCS_TRY(get_num(o, path, "nu", -1, 0.5, 1, &p->nu, e));
-  if (p->nu >= 0.5)
-    return bcs_fail(e, BCS_ESTATE, "%s: \"nu\" must be below 0.5", path);
-  BCS_TRY(get_num(o, path, "k0_MPa", 0, BIG, 1, &p->k0_MPa, e));
-  BCS_TRY(get_num(o, path, "k1_MPa", 0, BIG, 1, &p->k1_MPa, e));
-  BCS_TRY(get_num(o, path, "until_h", 0, 2 * 2688.0, 1, &p->until_h, e));
-  BCS_TRY(get_num(o, path, "max_dt_h", 0, BIG, 0, &p->max_dt_h, e));
+  BCS_TRY(get_num(o, path, "E_MPa", &p->E_MPa, e));
+  BCS_TRY(get_num(o, path, "nu", &p->nu, e));
+  BCS_TRY(get_num(o, path, "k0_MPa", &p->k0_MPa, e));
+  BCS_TRY(get_num(o, path, "k1_MPa", &p->k1_MPa, e));
+  BCS_TRY(get_num(o, path, "until_h", &p->until_h, e));
+  BCS_TRY(get_num(o, path, "max_dt_h", &p->max_dt_h, e));
   json_object *v;
   if (!json_object_object_get_ex(o, "intact", &v) || !json_object_is_type(v, json_type_boolean))
     return bcs_fail(e, BCS_ESTATE, "%s: \"intact\" must be true or false", path);
   p->intact = json_object_get_boolean(v) ? 1 : 0;
-  /* geometric consistency (relative 1e-9: the values were printed with 17 digits) */
-  double vs = 4.0 / 3.0 * PI * p->semi_axes_mm[0] * p->semi_axes_mm[1] * p->semi_axes_mm[2];
-  if (fabs(vs - p->cavity_volume_mm3) > 1e-9 * p->cavity_volume_mm3)
-    return bcs_fail(e, BCS_ESTATE, "%s: cavity_volume_mm3 %.17g does not match the semi-axes "
-                    "(%.17g)", path, p->cavity_volume_mm3, vs);
-  double R = p->breast_radius_mm, vb = 2.0 / 3.0 * PI * R * R * R;
-  if (fabs(vb - p->breast_volume_mm3) > 1e-9 * vb)
-    return bcs_fail(e, BCS_ESTATE, "%s: breast_volume_mm3 %.17g does not match "
-                    "breast_radius_mm (%.17g)", path, p->breast_volume_mm3, vb);
+  BCS_TRY(validate_patient(p, path, BCS_ESTATE, e));
   if (json_object_object_get_ex(o, "input_hash", &v)) {
     if (!json_object_is_type(v, json_type_string))
       return bcs_fail(e, BCS_ESTATE, "%s: \"input_hash\" must be a string", path);

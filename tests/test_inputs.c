@@ -803,6 +803,23 @@ static void test_patient_json_hash_and_validation(void **state) {
   }
   free(a);
   assert_int_not_equal(bcs_patient_read_json(&q, "/nonexistent/patient.json", &e), BCS_OK);
+  /* writing checks the same invariants: an inconsistent patient is refused, no file left */
+  char path3[4200];
+  snprintf(path3, sizeof path3, "%s/p3.json", TMP);
+  remove(path3);
+  q = p;
+  q.fibro_frac = 0.9; /* birads still B */
+  assert_int_equal(bcs_patient_write_json(&q, path3, &e), BCS_EINPUT);
+  assert_non_null(strstr(e.msg, "birads"));
+  q = p;
+  q.semi_axes_mm[1] *= 1.01; /* volume no longer matches */
+  assert_int_equal(bcs_patient_write_json(&q, path3, &e), BCS_EINPUT);
+  assert_non_null(strstr(e.msg, "cavity_volume_mm3"));
+  q = p;
+  q.until_h = 0;
+  assert_int_equal(bcs_patient_write_json(&q, path3, &e), BCS_EINPUT);
+  assert_non_null(strstr(e.msg, "until_h"));
+  assert_false(bcs_exists(path3));
 }
 
 int main(void) {
