@@ -166,8 +166,10 @@ static int validate_patient(const bcs_patient *p, const char *where, int code, b
     int lo_open, hi_open;
   } R[] = {
       {"cbvp_pct", p->cbvp_pct, 0, 100, 1, 1},           {"clock_h", p->clock_h, 0, 12, 0, 1},
-      {"distance_mm", p->distance_mm, 0, BIG, 0, 0},     {"height_mm", p->height_mm, 0, BIG, 1, 0},
-      {"depth_mm", p->depth_mm, 0, BIG, 0, 0},           {"fibro_frac", p->fibro_frac, 0, 1, 0, 0},
+      {"distance_mm", p->distance_mm, 0, BIG, 0, 0},
+      /* height, depth and centre are descriptive here (the input stage checks the fit;
+       * test geometries such as boxes may put a centre anywhere): finite only */
+      {"height_mm", p->height_mm, -BIG, BIG, 0, 0},      {"depth_mm", p->depth_mm, -BIG, BIG, 0, 0},           {"fibro_frac", p->fibro_frac, 0, 1, 0, 0},
       {"breast_volume_mm3", p->breast_volume_mm3, 0, BIG, 1, 0},
       {"breast_radius_mm", p->breast_radius_mm, 0, BIG, 1, 0},
       {"cavity_volume_mm3", p->cavity_volume_mm3, 0, BIG, 1, 0},
@@ -177,7 +179,7 @@ static int validate_patient(const bcs_patient *p, const char *where, int code, b
       {"semi_axes_mm[1]", p->semi_axes_mm[1], 0, BIG, 1, 0},
       {"semi_axes_mm[2]", p->semi_axes_mm[2], 0, BIG, 1, 0},
       {"centre_mm[0]", p->centre_mm[0], -BIG, BIG, 0, 0}, {"centre_mm[1]", p->centre_mm[1], -BIG, BIG, 0, 0},
-      {"centre_mm[2]", p->centre_mm[2], 0, BIG, 1, 0},
+      {"centre_mm[2]", p->centre_mm[2], -BIG, BIG, 0, 0},
       {"E_MPa", p->E_MPa, 0, BIG, 1, 0},                 {"nu", p->nu, -1, 0.5, 1, 1},
       {"k0_MPa", p->k0_MPa, 0, BIG, 1, 0},               {"k1_MPa", p->k1_MPa, 0, BIG, 1, 0},
       {"until_h", p->until_h, 0, 2 * 2688.0, 1, 0},      {"max_dt_h", p->max_dt_h, 0, BIG, 0, 0},
