@@ -51,7 +51,8 @@ int main(int argc, char **argv) {
     if (!force_box) fprintf(stderr, "mech_bench: mesher failed (%s); using a box mesh\n", e.msg);
     kind = "box";
     int order = strstr(fid, "-p2") ? 2 : 1;
-    int nc = strncmp(fid, "coarse", 6) == 0 ? 9 : strncmp(fid, "fine", 4) == 0 ? 22 : 14;
+    int nc = strncmp(fid, "coarse", 6) == 0 ? 20 : strncmp(fid, "fine", 4) == 0 ? 46 : 30;
+    if (order == 2) nc /= 2; /* about the same node count as tet4 at twice the size */
     double lo[3] = {-90, -90, -20}, hi[3] = {90, 90, 60};
     int n[3] = {nc, nc, nc * 4 / 9 + 1};
     if (bcs_mesh_box(&m, lo, hi, n, order, &e)) {

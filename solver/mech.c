@@ -274,7 +274,8 @@ static int elem_fn(void *vctx, int64_t k, int tid) {
   memset(fe, 0, sizeof fe);
   double Ke[30][30];
   int wantK = A->Ax != NULL;
-  if (wantK) memset(Ke, 0, sizeof Ke);
+  if (wantK)
+    for (int r = 0; r < 3 * npe; r++) memset(Ke[r], 0, sizeof(double) * 3 * (size_t)npe);
   double Eel = 0;
   for (int g = 0; g < NQP; g++) {
     const double *d = M->dNdX + ((k * NQP + g) * npe) * 3;
@@ -683,6 +684,12 @@ out:
     S.t_factor = (ls1.t_factor - ls0.t_factor) + (ls1.t_analyse - ls0.t_analyse);
     S.t_solve = ls1.t_solve - ls0.t_solve;
     S.lu_fallback = ls1.n_lu > ls0.n_lu;
+    if (o->verbose)
+      fprintf(stderr, "mech: linear solver: analyse %.2fs, factor %.2fs (%d Cholesky, %d LU, %d not "
+              "SPD), solve %.2fs; last factor %.3g GFLOP, nnz(L) %.3g M\n",
+              ls1.t_analyse - ls0.t_analyse, ls1.t_factor - ls0.t_factor, ls1.n_chol - ls0.n_chol,
+              ls1.n_lu - ls0.n_lu, ls1.n_not_posdef - ls0.n_not_posdef, S.t_solve, ls1.fl / 1e9,
+              ls1.lnz / 1e6);
   }
   S.iterations = it;
   S.res = norm_free(M, f ? f : u);

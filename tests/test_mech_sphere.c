@@ -137,7 +137,7 @@ static int setup_reference(void **st) {
   bcs_params p;
   bcs_params_reference(&p);
   gp.k0 = p.k0;
-  gp.k1 = p.k1;
+  gp.k1 = getenv("TM_K1") ? atof(getenv("TM_K1")) : p.k1; /* experiments only */
   shoot_ctx a = {gp, gsl_odeiv2_step_rk8pd, 1e-13, NT, tR, tr, td};
   double s = solve_s(&a);
   shoot(s, &a);
@@ -238,7 +238,10 @@ static sphere_res run(int n, int order) {
   assert_int_equal(shell_mesh(n, order, &m), 0);
   bcs_params par[3];
   tm_params3(par);
-  for (int r = 0; r < 3; r++) par[r].kf = 0;
+  for (int r = 0; r < 3; r++) {
+    par[r].kf = 0;
+    par[r].k1 = gp.k1;
+  }
   bcs_mech *M;
   double t0 = bcs_wtime();
   TM_CHECK(bcs_mech_create(&M, &m, par, 2, &err));
