@@ -13,6 +13,7 @@ void bcs_pattern_free(bcs_pattern *P) {
   free(P->nstart);
   free(P->deg);
   free(P->emap);
+  free(P->eoff);
   free(P->cptr);
   free(P->celem);
   memset(P, 0, sizeof *P);
@@ -26,8 +27,8 @@ static int cmp_i64(const void *a, const void *b) {
 /* Greedy colouring with up to 64*NW colours, conflicts through shared corner nodes (an edge
  * node is shared only if its two corners are). */
 #define NW 8
-static int colour_elements(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
-  int64_t nn = m->nnodes, ne = m->nelem;
+static int colour_elements(bcs_pattern *P, int ncolour, bcs_err *e) {
+  int64_t nn = P->nnodes, ne = P->nelem;
   uint64_t *mask = calloc((size_t)(nn * NW + 1), sizeof(uint64_t));
   int *col = malloc(sizeof(int) * (size_t)(ne + 1));
   if (!mask || !col) {
@@ -38,8 +39,10 @@ static int colour_elements(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
   int ncol = 0;
   for (int64_t k = 0; k < ne; k++) {
     uint64_t used[NW] = {0};
-    const int64_t *c = m->cells + k * m->npe;
-    for (int a = 0; a < 4; a++)
+    const int64_t *c = bcs_pattern_setnodes(P, k);
+    int nc = (int)bcs_pattern_setlen(P, k);
+    if (ncolour > 0 && ncolour < nc) nc = ncolour;
+    for (int a = 0; a < nc; a++)
       for (int w = 0; w < NW; w++) used[w] |= mask[c[a] * NW + w];
     int cc = -1;
     for (int w = 0; w < NW && cc < 0; w++)
@@ -52,7 +55,7 @@ static int colour_elements(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
     }
     col[k] = cc;
     if (cc + 1 > ncol) ncol = cc + 1;
-    for (int a = 0; a < 4; a++) mask[c[a] * NW + cc / 64] |= (uint64_t)1 << (cc % 64);
+    for (int a = 0; a < nc; a++) mask[c[a] * NW + cc / 64] |= (uint64_t)1 << (cc % 64);
   }
   free(mask);
   P->ncolor = ncol;
@@ -77,25 +80,32 @@ static int colour_elements(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
 }
 
 int bcs_pattern_build(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
+  return bcs_pattern_build_sets(P, m->nnodes, m->nelem, m->npe, NULL, m->cells, 4, e);
+}
+
+int bcs_pattern_build_sets(bcs_pattern *P, int64_t nnodes, int64_t nsets, int npe,
+                           const int64_t *sptr, const int64_t *snodes, int ncolour, bcs_err *e) {
   memset(P, 0, sizeof *P);
-  int64_t nn = m->nnodes, ne = m->nelem;
-  int npe = m->npe;
+  int64_t nn = nnodes, ne = nsets;
   P->nnodes = nn;
   P->nelem = ne;
-  P->npe = npe;
+  P->npe = sptr ? 0 : npe;
+  P->sptr = sptr;
+  P->snodes = snodes;
+  int64_t tot = sptr ? sptr[ne] : ne * npe; /* total set entries */
   if (3 * nn > 2147483600LL)
     return bcs_fail(e, BCS_EINPUT, "assembly: %lld nodes exceed the 32-bit DOF index range",
                     (long long)nn);
   P->n = (int)(3 * nn);
   /* node -> elements */
   int64_t *n2e_ptr = calloc((size_t)(nn + 1), sizeof(int64_t));
-  int64_t *n2e = malloc(sizeof(int64_t) * (size_t)(ne * npe + 1));
+  int64_t *n2e = malloc(sizeof(int64_t) * (size_t)(tot + 1));
   if (!n2e_ptr || !n2e) {
     free(n2e_ptr);
     free(n2e);
     return bcs_fail(e, BCS_ENOMEM, "assembly: out of memory (node-element map)");
   }
-  for (int64_t i = 0; i < ne * npe; i++) n2e_ptr[m->cells[i] + 1]++;
+  for (int64_t i = 0; i < tot; i++) n2e_ptr[snodes[i] + 1]++;
   for (int64_t a = 0; a < nn; a++) n2e_ptr[a + 1] += n2e_ptr[a];
   {
     int64_t *fill = malloc(sizeof(int64_t) * (size_t)(nn + 1));
@@ -105,16 +115,32 @@ int bcs_pattern_build(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
       return bcs_fail(e, BCS_ENOMEM, "assembly: out of memory (node-element map)");
     }
     memcpy(fill, n2e_ptr, sizeof(int64_t) * (size_t)nn);
-    for (int64_t k = 0; k < ne; k++)
-      for (int a = 0; a < npe; a++) n2e[fill[m->cells[k * npe + a]]++] = k;
+    for (int64_t k = 0; k < ne; k++) {
+      const int64_t *c = bcs_pattern_setnodes(P, k);
+      for (int64_t a = 0; a < bcs_pattern_setlen(P, k); a++) n2e[fill[c[a]]++] = k;
+    }
     free(fill);
   }
   /* neighbour lists: two passes (count, then fill) with a scratch buffer per node */
   P->nstart = calloc((size_t)(nn + 1), sizeof(int64_t));
   P->deg = calloc((size_t)(nn + 1), sizeof(int));
-  int64_t maxbuf = 0;
+  int64_t maxbuf = 0, maxlen = 0, nemap = 0;
+  P->eoff = malloc(sizeof(int64_t) * (size_t)(ne + 1));
+  if (!P->eoff) {
+    free(n2e_ptr);
+    free(n2e);
+    return bcs_fail(e, BCS_ENOMEM, "assembly: out of memory (set offsets)");
+  }
+  for (int64_t k = 0; k < ne; k++) {
+    int64_t l = bcs_pattern_setlen(P, k);
+    if (l > maxlen) maxlen = l;
+    P->eoff[k] = nemap;
+    nemap += l * l;
+  }
+  P->eoff[ne] = nemap;
   for (int64_t a = 0; a < nn; a++) {
-    int64_t c = (n2e_ptr[a + 1] - n2e_ptr[a]) * npe;
+    int64_t c = 0;
+    for (int64_t q = n2e_ptr[a]; q < n2e_ptr[a + 1]; q++) c += bcs_pattern_setlen(P, n2e[q]);
     if (c > maxbuf) maxbuf = c;
   }
   int64_t *buf = malloc(sizeof(int64_t) * (size_t)(maxbuf + 1));
@@ -127,8 +153,10 @@ int bcs_pattern_build(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
   for (int pass = 0; pass < 2; pass++) {
     for (int64_t a = 0; a < nn; a++) {
       int64_t cnt = 0;
-      for (int64_t q = n2e_ptr[a]; q < n2e_ptr[a + 1]; q++)
-        for (int b = 0; b < npe; b++) buf[cnt++] = m->cells[n2e[q] * npe + b];
+      for (int64_t q = n2e_ptr[a]; q < n2e_ptr[a + 1]; q++) {
+        const int64_t *c = bcs_pattern_setnodes(P, n2e[q]);
+        for (int64_t b = 0; b < bcs_pattern_setlen(P, n2e[q]); b++) buf[cnt++] = c[b];
+      }
       qsort(buf, (size_t)cnt, sizeof(int64_t), cmp_i64);
       int64_t u = 0;
       for (int64_t i = 0; i < cnt; i++)
@@ -157,7 +185,7 @@ int bcs_pattern_build(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
   /* CSC arrays */
   P->Ap = malloc(sizeof(int) * (size_t)(P->n + 1));
   P->Ai = malloc(sizeof(int) * (size_t)(P->nnz + 1));
-  P->emap = malloc(sizeof(int) * (size_t)(ne * npe * npe + 1));
+  P->emap = malloc(sizeof(int) * (size_t)(nemap + 1));
   if (!P->Ap || !P->Ai || !P->emap) {
     rc = bcs_fail(e, BCS_ENOMEM, "assembly: out of memory for a pattern of %lld nonzeros",
                   (long long)P->nnz);
@@ -174,9 +202,10 @@ int bcs_pattern_build(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
   }
   P->Ap[P->n] = (int)P->nnz;
   for (int64_t k = 0; k < ne; k++) {
-    const int64_t *c = m->cells + k * npe;
-    for (int a = 0; a < npe; a++)
-      for (int b = 0; b < npe; b++) {
+    const int64_t *c = bcs_pattern_setnodes(P, k);
+    int len = (int)bcs_pattern_setlen(P, k);
+    for (int a = 0; a < len; a++)
+      for (int b = 0; b < len; b++) {
         const int64_t *lst = nbr + P->nstart[c[b]];
         int lo = 0, hi = P->deg[c[b]] - 1;
         while (lo < hi) { /* binary search of node c[a] in nbr(c[b]) */
@@ -184,10 +213,11 @@ int bcs_pattern_build(bcs_pattern *P, const bcs_mesh *m, bcs_err *e) {
           if (lst[mid] < c[a]) lo = mid + 1;
           else hi = mid;
         }
-        P->emap[(k * npe + a) * npe + b] = (int)(9 * P->nstart[c[b]] + 3 * lo);
+        P->emap[P->eoff[k] + a * len + b] = (int)(9 * P->nstart[c[b]] + 3 * lo);
       }
   }
-  rc = colour_elements(P, m, e);
+  (void)maxlen;
+  rc = colour_elements(P, ncolour, e);
 done:
   free(buf);
   free(nbr);

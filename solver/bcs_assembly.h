@@ -24,27 +24,42 @@
 #include "bcs_mesh.h"
 
 typedef struct bcs_pattern {
-  int64_t nnodes, nelem;
-  int npe;
+  int64_t nnodes, nelem; /* nelem = number of node sets (elements, or element patches) */
+  int npe;               /* nodes per set when uniform (sptr == NULL), else 0 */
+  const int64_t *sptr;   /* [nelem+1] set offsets into snodes, NULL for uniform sets */
+  const int64_t *snodes; /* set node lists (not owned: mesh cells or caller's patch lists) */
+  int64_t *eoff;         /* [nelem+1] offsets of each set's len*len block in emap */
   int n;             /* number of DOFs = 3*nnodes */
   int64_t nnz;
   int *Ap, *Ai;      /* [n+1], [nnz] */
   int64_t *nstart;   /* [nnodes+1] */
   int *deg;          /* [nnodes] */
-  int *emap;         /* [nelem*npe*npe] */
+  int *emap;         /* [sum len^2] */
   int ncolor;
   int64_t *cptr;     /* [ncolor+1] into celem */
   int64_t *celem;    /* elements grouped by colour, increasing index inside a colour */
 } bcs_pattern;
 
 int bcs_pattern_build(bcs_pattern *P, const bcs_mesh *m, bcs_err *e);
+/* General form: nsets node sets, set s = snodes[sptr[s] .. sptr[s+1]) (sptr NULL: uniform sets
+ * of npe nodes).  Colouring uses the first ncolour nodes of each set (0 = all; a tet10 needs only
+ * its corners).  snodes/sptr must outlive P. */
+int bcs_pattern_build_sets(bcs_pattern *P, int64_t nnodes, int64_t nsets, int npe,
+                           const int64_t *sptr, const int64_t *snodes, int ncolour, bcs_err *e);
 void bcs_pattern_free(bcs_pattern *P);
 
-/* Position of DOF pair (3*na+i, 3*nb+j) for local nodes a, b of element k. */
-static inline int64_t bcs_pattern_pos(const bcs_pattern *P, const int64_t *cells, int64_t k,
-                                      int a, int b, int i, int j) {
-  int64_t nb = cells[k * P->npe + b];
-  return (int64_t)P->emap[(k * P->npe + a) * P->npe + b] + 3 * j * (int64_t)P->deg[nb] + i;
+static inline int64_t bcs_pattern_setlen(const bcs_pattern *P, int64_t k) {
+  return P->sptr ? P->sptr[k + 1] - P->sptr[k] : P->npe;
+}
+static inline const int64_t *bcs_pattern_setnodes(const bcs_pattern *P, int64_t k) {
+  return P->snodes + (P->sptr ? P->sptr[k] : k * P->npe);
+}
+/* Position of DOF pair (3*na+i, 3*nb+j) for local nodes a, b of set k. */
+static inline int64_t bcs_pattern_pos(const bcs_pattern *P, int64_t k, int a, int b, int i,
+                                      int j) {
+  int64_t len = bcs_pattern_setlen(P, k);
+  int64_t nb = bcs_pattern_setnodes(P, k)[b];
+  return (int64_t)P->emap[P->eoff[k] + a * len + b] + 3 * j * (int64_t)P->deg[nb] + i;
 }
 
 /* Element callback: returns 0 or a nonzero status for element k (the loop goes on; the

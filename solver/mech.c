@@ -369,7 +369,7 @@ static int elem_fn(void *vctx, int64_t k, int tid) {
   if (wantK)
     for (int a = 0; a < npe; a++)
       for (int b = 0; b < npe; b++) {
-        int64_t base = bcs_pattern_pos(&M->P, m->cells, k, a, b, 0, 0);
+        int64_t base = bcs_pattern_pos(&M->P, k, a, b, 0, 0);
         int64_t dj = 3 * (int64_t)M->P.deg[cn[b]];
         for (int j = 0; j < 3; j++)
           for (int i = 0; i < 3; i++) A->Ax[base + dj * j + i] += Ke[3 * a + i][3 * b + j];
