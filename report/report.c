@@ -576,7 +576,7 @@ static int figures(rp_ctx *c, bcs_err *e) {
     snprintf(title, sizeof title, "Section through the cavity centre, t = %.4g h", c->sm[1].time_h);
     snprintf(cap, sizeof cap, "Cross-section through the cavity centre (%.1f, %.1f, %.1f) mm in the plane containing "
              "the nipple axis, deformed configuration at t = %g h, elements coloured by the permanent volume change "
-             "Jp (1 = none, < 1 = permanent contraction); dashed: intact skin.",
+             "Jp (1 = none, < 1 = permanent contraction); dashed: intact skin; white: cavity surface.",
              c->pat.p.centre_mm[0], c->pat.p.centre_mm[1], c->pat.p.centre_mm[2], c->sm[1].time_h);
     rp_png *f = new_fig(c, "section_jp.png", "cross-section through the cavity coloured by Jp", cap);
     bcs_err e2;

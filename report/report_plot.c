@@ -654,15 +654,17 @@ int rp_plot_section(rp_png *out, int w, int h, const char *title, const bcs_mesh
     cairo_fill_preserve(cr);
     cairo_stroke(cr); /* same colour: hides hairline seams */
   }
-  /* skin traces: intact dashed, deformed solid */
-  for (int pass = 0; pass < 2; pass++) {
+  /* traces: intact skin dashed, deformed skin solid black, deformed cavity surface white */
+  for (int pass = 0; pass < 3; pass++) {
     const double *uu = pass == 0 ? ui : u;
-    cairo_set_source_rgb(cr, 0, 0, 0);
-    cairo_set_line_width(cr, pass == 0 ? 1.6 : 1.0);
+    int tag = pass == 2 ? BCS_FACE_CAVITY : BCS_FACE_SKIN;
+    if (pass == 2) cairo_set_source_rgb(cr, 1, 1, 1);
+    else cairo_set_source_rgb(cr, 0, 0, 0);
+    cairo_set_line_width(cr, pass == 0 ? 1.6 : pass == 1 ? 1.0 : 1.4);
     double dash[2] = {5, 3};
     if (pass == 0) cairo_set_dash(cr, dash, 2, 0);
     for (int64_t k = 0; k < m->ntri; k++) {
-      if (m->tri_tag[k] != BCS_FACE_SKIN) continue;
+      if (m->tri_tag[k] != tag) continue;
       const int64_t *t = m->tris + (size_t)m->tri_npe * k;
       double d[3], x[3][3];
       for (int j = 0; j < 3; j++) {
@@ -706,5 +708,15 @@ int rp_plot_section(rp_png *out, int w, int h, const char *title, const bcs_mesh
   cairo_line_to(cr, f.px1 + 40, ly + 16);
   cairo_stroke(cr);
   text_at(cr, f.px1 + 44, ly + 16, 0, 0.5, "deformed");
+  cairo_set_source_rgb(cr, 0.55, 0.55, 0.55);
+  cairo_rectangle(cr, f.px1 + 12, ly + 26, 30, 12);
+  cairo_fill(cr);
+  cairo_set_source_rgb(cr, 1, 1, 1);
+  cairo_set_line_width(cr, 1.4);
+  cairo_move_to(cr, f.px1 + 14, ly + 32);
+  cairo_line_to(cr, f.px1 + 40, ly + 32);
+  cairo_stroke(cr);
+  cairo_set_source_rgb(cr, 0, 0, 0);
+  text_at(cr, f.px1 + 44, ly + 32, 0, 0.5, "cavity");
   return finish_png(surf, cr, out, e);
 }

@@ -34,7 +34,7 @@ static json_object *get(json_object *o, const char *path) {
 
 static void test_real_run_report(void **st) {
   (void)st;
-  char cmd[9000], p[4200];
+  char cmd[16384], p[4200];
   snprintf(cmd, sizeof cmd, "'%s' report '%s' > '%s/report.log' 2>&1", g_bin, g_dir, g_dir);
   int s = system(cmd);
   assert_true(WIFEXITED(s));
@@ -109,7 +109,7 @@ int main(void) {
   }
   snprintf(g_bin, sizeof g_bin, "%s", bin);
   snprintf(g_dir, sizeof g_dir, "%s/tests/report_realrun", b ? b : ".");
-  char cmd[9000];
+  char cmd[16384];
   snprintf(cmd, sizeof cmd, "rm -rf '%s' && mkdir -p '%s'", g_dir, g_dir);
   if (system(cmd) != 0) return 1;
   char log[4200];

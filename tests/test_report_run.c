@@ -303,7 +303,26 @@ static void test_partial_folders(void **st) {
     int s = system(cmd);
     assert_true(WIFEXITED(s));
     print_message("bcsplan report on a partial folder: exit %d\n", WEXITSTATUS(s));
-    assert_true(WEXITSTATUS(s) == 0 || WEXITSTATUS(s) < 64); /* an error status, never a signal */
+    assert_int_equal(WEXITSTATUS(s), 0);
+    /* and on the complete synthetic folder: the library build has the CGAL distances; the
+     * deformed point of deepest dent lies about the dent depth from the intact skin, so
+     * Hausdorff >= 0.9 x depth (it is 3.97 vs 3.97 mm here), and RMS <= Hausdorff */
+    fresh(dir, sizeof dir, "driver_complete", 2688);
+    snprintf(cmd, sizeof cmd, "'%s' report '%s' > '%s/driver.log' 2>&1", bin, dir, dir);
+    s = system(cmd);
+    assert_true(WIFEXITED(s));
+    assert_int_equal(WEXITSTATUS(s), 0);
+    json_object *jd = load_json(dir, "report.json");
+    json_object *hd = get(jd, "surface.last.surface_hausdorff_distance_mm");
+    assert_non_null(hd);
+    double h = json_object_get_double(hd), r = getd(jd, "surface.last.surface_rms_distance_mm");
+    double depth = getd(jd, "surface.last.max_inward_displacement_mm");
+    print_message("bcsplan report: Hausdorff %.3f mm, RMS %.3f mm, dent depth %.3f mm\n", h, r, depth);
+    assert_true(h >= 0.9 * depth && h <= 1.5 * depth);
+    assert_true(r > 0 && r <= h);
+    json_object_put(jd);
+  } else {
+    print_message("BCSPLAN not built: driver checks skipped\n");
   }
 }
 

@@ -13,6 +13,7 @@
 
 #include "bcs_fs.h"
 #include "bcs_mesh.h"
+#include "bcs_patient.h"
 
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
@@ -110,21 +111,22 @@ SYN_FN int syn_write_text(const char *dir, const char *name, const char *text) {
   return fclose(f);
 }
 
-/* patient.json of the reference patient (right breast, UOQ, CBVP 8.7 %) */
+/* patient.json of the reference patient (right breast, UOQ, CBVP 8.7 %) through the shared
+ * writer (so that the driver's validating reader accepts it); R overrides the radius only
+ * when it differs from the reference one (then the file carries no input hash). */
 SYN_FN int syn_write_patient(const char *dir, double R) {
-  char t[4096];
-  snprintf(t, sizeof t,
-           "{\n  \"cbvp_pct\": 8.7236,\n  \"side\": \"right\",\n  \"location\": \"reference\",\n"
-           "  \"clock_h\": 10.7375,\n  \"distance_mm\": 28.504,\n  \"height_mm\": 35.5,\n  \"depth_mm\": 39.8,\n"
-           "  \"birads\": \"B\",\n  \"fibro_frac\": 0.3,\n  \"breast_volume_mm3\": %.6f,\n"
-           "  \"cavity_shape\": \"sphere\",\n  \"axes_ratio\": [1, 1, 1],\n  \"fidelity\": \"coarse\",\n"
-           "  \"breast_radius_mm\": %.6f,\n  \"cavity_volume_mm3\": 115500,\n"
-           "  \"semi_axes_mm\": [30.21096, 30.21096, 30.21096],\n  \"centre_mm\": [-17.5, 22.5, 35.5],\n"
-           "  \"E_MPa\": 0.019,\n  \"nu\": 0.49,\n  \"k0_MPa\": 0.006375,\n  \"k1_MPa\": 0.31666667,\n"
-           "  \"until_h\": 2688,\n  \"max_dt_h\": 0,\n  \"intact\": false,\n  \"bcsplan_version\": \"test\",\n"
-           "  \"input_hash\": \"0123456789abcdef\"\n}\n",
-           2.0 / 3.0 * M_PI * R * R * R, R);
-  return syn_write_text(dir, "patient.json", t);
+  bcs_patient p;
+  bcs_patient_reference(&p);
+  snprintf(p.fidelity, sizeof p.fidelity, "coarse");
+  if (fabs(R - p.breast_radius_mm) > 1e-12) return -1;
+  char path[4096];
+  if (snprintf(path, sizeof path, "%s/patient.json", dir) >= (int)sizeof path) return -1;
+  bcs_err e;
+  if (bcs_patient_write_json(&p, path, &e)) {
+    fprintf(stderr, "%s\n", e.msg);
+    return -1;
+  }
+  return 0;
 }
 
 /* the synthetic history: V/V0 dips to 0.2 at 2.3 weeks and recovers to 0.35 */
