@@ -252,6 +252,49 @@ static double largest_cbvp(const geo *g) {
 
 /* ---- resolution ---- */
 
+static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char *fn, bcs_err *e);
+static int check_pairs(const bcs_patient_input *in, const char *file, bcs_err *e);
+
+/* Re-check every set value with the same rules as the parsers (for callers that fill a
+ * bcs_patient_input directly, e.g. cohorts): each value is formatted and re-applied. */
+static int validate_input(const bcs_patient_input *in, bcs_err *e) {
+  bcs_patient_input scratch;
+  bcs_patient_input_init(&scratch);
+  for (int i = 0; i < NFIELDS; i++) {
+    unsigned bit = FIELDS[i].bit;
+    if (!(in->set & bit)) continue;
+    char t[128];
+    switch (bit) {
+      case BCS_IN_CBVP: snprintf(t, sizeof t, "%.17g", in->cbvp_pct); break;
+      case BCS_IN_LOCATION: snprintf(t, sizeof t, "%.15s", in->location); break;
+      case BCS_IN_CLOCK: snprintf(t, sizeof t, "%.17g", in->clock_h); break;
+      case BCS_IN_SIDE:
+        snprintf(t, sizeof t, "%s", in->side == BCS_SIDE_LEFT ? "left"
+                                    : in->side == BCS_SIDE_RIGHT ? "right" : "?");
+        break;
+      case BCS_IN_DISTANCE: snprintf(t, sizeof t, "%.17g", in->distance_mm); break;
+      case BCS_IN_DEPTH: snprintf(t, sizeof t, "%.17g", in->depth_mm); break;
+      case BCS_IN_DENSITY: snprintf(t, sizeof t, "%c", in->density ? in->density : '?'); break;
+      case BCS_IN_FIBRO: snprintf(t, sizeof t, "%.17g", in->fibro_pct); break;
+      case BCS_IN_BREAST_VOLUME: snprintf(t, sizeof t, "%.17g", in->breast_volume_cm3); break;
+      case BCS_IN_CAVITY:
+        snprintf(t, sizeof t, "%s", in->cavity_shape == BCS_CAVITY_SPHERE ? "sphere"
+                                    : in->cavity_shape == BCS_CAVITY_ELLIPSOID ? "ellipsoid" : "?");
+        break;
+      case BCS_IN_AXES:
+        snprintf(t, sizeof t, "%.17g:%.17g:%.17g", in->axes[0], in->axes[1], in->axes[2]);
+        break;
+      case BCS_IN_FIDELITY: snprintf(t, sizeof t, "%.23s", in->fidelity); break;
+      case BCS_IN_UNTIL: snprintf(t, sizeof t, "%.17g", in->until_h); break;
+      case BCS_IN_MAX_DT: snprintf(t, sizeof t, "%.17g", in->max_dt_h); break;
+      default: snprintf(t, sizeof t, "%s", in->intact ? "true" : "false"); break;
+    }
+    BCS_TRY(apply(&scratch, bit, t, name_of(bit, (in->from_file & bit) ? "patient file" : NULL).s,
+                  e));
+  }
+  return check_pairs(in, NULL, e);
+}
+
 /* Name of a raw input field for messages, according to where it came from. */
 #define FN(bit) name_of(bit, (in->from_file & (bit)) ? "patient file" : NULL).s
 
@@ -386,6 +429,7 @@ int bcs_inputs_largest_cbvp(const bcs_patient_input *in, double *cbvp_pct, bcs_e
   bcs_patient p;
   geo g;
   char where[256];
+  BCS_TRY(validate_input(in, e));
   BCS_TRY(setup_geometry(in, &p, &g, where, sizeof where, e));
   *cbvp_pct = largest_cbvp(&g);
   return BCS_OK;
@@ -395,6 +439,7 @@ int bcs_inputs_resolve(const bcs_patient_input *in, bcs_patient *out, bcs_err *e
   bcs_patient p;
   geo g;
   char where[256];
+  BCS_TRY(validate_input(in, e));
   BCS_TRY(setup_geometry(in, &p, &g, where, sizeof where, e));
   /* material */
   double f = BCS_REF_FIBRO_FRAC;

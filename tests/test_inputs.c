@@ -552,6 +552,42 @@ static void test_bad_inputs(void **state) {
   }
 }
 
+/* Callers filling bcs_patient_input directly get the same validation as the parsers. */
+static void test_resolve_validates(void **state) {
+  (void)state;
+  bcs_patient_input in;
+  bcs_patient p;
+  bcs_err e;
+  double L;
+  bcs_patient_input_init(&in);
+  in.set = BCS_IN_CBVP;
+  in.cbvp_pct = -3;
+  assert_int_equal(bcs_inputs_resolve(&in, &p, &e), BCS_EINPUT);
+  assert_non_null(strstr(e.msg, "--cbvp"));
+  assert_int_equal(bcs_inputs_largest_cbvp(&in, &L, &e), BCS_EINPUT);
+  bcs_patient_input_init(&in);
+  in.set = BCS_IN_LOCATION;
+  snprintf(in.location, sizeof in.location, "top");
+  assert_int_equal(bcs_inputs_resolve(&in, &p, &e), BCS_EINPUT);
+  assert_non_null(strstr(e.msg, "--location"));
+  bcs_patient_input_init(&in);
+  in.set = BCS_IN_DENSITY | BCS_IN_FIBRO;
+  in.density = 'B';
+  in.fibro_pct = 30;
+  assert_int_equal(bcs_inputs_resolve(&in, &p, &e), BCS_EINPUT);
+  assert_non_null(strstr(e.msg, "--density"));
+  bcs_patient_input_init(&in);
+  in.set = BCS_IN_FIBRO | BCS_IN_CLOCK;
+  in.fibro_pct = 60;
+  in.clock_h = 3;
+  in.from_file = BCS_IN_FIBRO;
+  assert_int_equal(bcs_inputs_resolve(&in, &p, &e), BCS_OK);
+  assert_true(p.birads == 'C' && fabs(p.centre_mm[0] - hypot(17.5, 22.5)) < 1e-9);
+  in.fibro_pct = 160;
+  assert_int_equal(bcs_inputs_resolve(&in, &p, &e), BCS_EINPUT);
+  assert_non_null(strstr(e.msg, "\"fibroglandular\" (patient file)"));
+}
+
 static void test_commands(void **state) {
   (void)state;
   bcs_cli cli;
@@ -842,6 +878,7 @@ int main(void) {
       cmocka_unit_test(test_no_fit_largest),
       cmocka_unit_test(test_distance_depth),
       cmocka_unit_test(test_bad_inputs),
+      cmocka_unit_test(test_resolve_validates),
       cmocka_unit_test(test_commands),
       cmocka_unit_test(test_patient_file),
       cmocka_unit_test(test_patient_file_bad),
