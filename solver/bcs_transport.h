@@ -21,10 +21,11 @@
  *   callers must check stats.min_rho / stats.min_c.
  *
  * Unknowns are solved in scaled form (rho/rho_phys, c/c_max); all arrays in this API are in
- * physical units (cells/mm^3, g/mm^3).  Linear algebra: KLU on the 2-unknowns-per-node
- * pattern of the node graph (node-major DOF 2a + f, f = 0 rho, f = 1 c; cross-field entries
- * only in the nodal diagonal blocks); symbolic analysis once in bcs_transport_create, numeric
- * refactorisation reused.  No allocation in bcs_transport_step (after the first call).
+ * physical units (cells/mm^3, g/mm^3).  Linear algebra: UMFPACK (METIS ordering) on the
+ * 2-unknowns-per-node pattern of the node graph (node-major DOF 2a + f, f = 0 rho, f = 1 c;
+ * cross-field entries only in the nodal diagonal blocks); symbolic analysis once in
+ * bcs_transport_create, one numeric factorisation per Newton iteration.  bcs_transport_step
+ * itself allocates nothing (UMFPACK's numeric object is reallocated internally).
  *
  * Dirichlet (default): every node of a BCS_FACE_CLAMP triangle has rho = rho_phys, c = 0;
  * zero flux elsewhere.  bcs_transport_set_dirichlet replaces that set (per node and field).
@@ -69,7 +70,7 @@ typedef struct bcs_transport_stats {
 void bcs_transport_opts_default(bcs_transport_opts *o);
 
 /* Create for a mesh (kept by pointer: must outlive T) and parameters (copied).  Builds the
- * node graph, lumped masses, the default Dirichlet set and the KLU symbolic analysis. */
+ * node graph, lumped masses, the default Dirichlet set and the UMFPACK symbolic analysis. */
 int bcs_transport_create(bcs_transport **T, const bcs_mesh *m, const bcs_params *p,
                          bcs_err *e);
 void bcs_transport_destroy(bcs_transport *T);
