@@ -95,7 +95,8 @@ void bcs_ipstate_cavity(bcs_ipstate *q);
 /* ---- additions (kernels engineer) ---- */
 
 /* Notes on the functions above (implementation facts callers rely on):
- * - bcs_energy returns NAN when det C <= 0 or trA <= 0.
+ * - bcs_energy returns NAN when det C <= 0 or trA <= 0 or the fibre exponential overflows
+ *   (|Ef| > ~120); bcs_stress and bcs_stress_dq return BCS_ENUM in the same cases.
  * - bcs_local_update clips rho < 0 and c < 0 to 0; it orthonormalises the incoming frame
  *   (Gram-Schmidt on a0, s0; n0 = a0 x s0) before use; qnew may alias qold.  The fibre
  *   rotation rate carries two documented regularisations (biology.c header): the eigen-gap

@@ -116,6 +116,7 @@ static int law_eval(const bcs_params *p, const bcs_ipstate *q, double rho, doubl
     }
   L->Ef = ddot9(L->N, C) - 1.0;
   L->ex = exp(p->k2 * L->Ef * L->Ef);
+  if (!isfinite(L->ex)) return BCS_ENUM; /* fibre term overflow: absurd stretch */
   L->gE = L->Ef * L->ex;
   L->gp = L->ex * (1.0 + 2.0 * p->k2 * L->Ef * L->Ef);
   L->trA = ddot9(L->A0, C);

@@ -370,6 +370,8 @@ static void test_inverted(void **st) {
   double Dq[81];
   assert_int_equal(bcs_stress_dq(&p, &q, 1e4, 0, C1, Dq), BCS_ENUM);
   assert_true(isnan(bcs_energy(&p, &q, 1e4, 0, C1)));
+  double Cbig[9] = {1e4, 0, 0, 0, 1, 0, 0, 0, 1}; /* Ef ~ 3e3: exp(k2 Ef^2) overflows */
+  assert_int_equal(bcs_stress(&p, &q, 1e4, 0, Cbig, S, NULL, NULL, NULL), BCS_ENUM);
 }
 
 /* Reference parameters: k0, k1 from E = 19 kPa, nu = 0.49 reproduce MODEL.md's printed
