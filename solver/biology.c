@@ -390,18 +390,21 @@ static int frame_map(const ctx *X, dl e[3][3], const dl lp[3], dl r, const dl C[
   if (mm.v > 1e-14) {
     dl st = dsq(mm);
     dl thn = datan2(st, ct);
-    /* theta + beta sin(theta) = theta_n on [0, theta_n]: f increasing and concave */
-    double th = thn.v / (1.0 + beta.v), lo = 0.0, hi = thn.v;
-    for (int it = 0; it < 100; it++) {
+    /* theta + beta sin(theta) = theta_n on [0, theta_n]: f increasing and concave, so Newton
+     * from theta_n lands left of the root and then converges monotonically from the left;
+     * the bracket guards against round-off. */
+    double lo = 0.0, hi = thn.v;
+    double th = thn.v - beta.v * sin(thn.v) / (1.0 + beta.v * cos(thn.v));
+    if (!(th > lo)) th = 0.5 * hi;
+    for (int it = 0; it < 60; it++) {
       double f = th + beta.v * sin(th) - thn.v;
+      if (f == 0.0) break;
       if (f > 0) hi = th; else lo = th;
       double thn1 = th - f / (1.0 + beta.v * cos(th));
-      if (!(thn1 > lo && thn1 < hi)) thn1 = 0.5 * (lo + hi);
-      if (fabs(thn1 - th) <= 1e-17 + 1e-16 * th) {
-        th = thn1;
-        break;
-      }
+      if (!(thn1 >= lo && thn1 <= hi)) thn1 = 0.5 * (lo + hi);
+      double d = fabs(thn1 - th);
       th = thn1;
+      if (d <= 2e-16 * thn.v) break;
     }
     dl thd = {th, (thn.d - sin(th) * beta.d) / (1.0 + beta.v * cos(th))};
     dl del = sub(thn, thd);
