@@ -203,6 +203,15 @@ static const char *jget_str(json_object *o, const char *k) {
 static int read_inputs(rp_ctx *c, bcs_err *e) {
   char path[4096];
   BCS_TRY(rp_patient_read(bcs_path(path, sizeof path, c->dir, "patient.json"), &c->pat, &c->warn, e));
+  {
+    /* the shared validating reader: a file it rejects is still reported (values as found) */
+    bcs_patient chk;
+    bcs_err ev;
+    bcs_err_clear(&ev);
+    if (bcs_patient_read_json(&chk, path, &ev) != BCS_OK)
+      rp_msg(&c->warn, "patient.json does not pass bcsplan's validation (%s); the report uses its values as found",
+             ev.msg);
+  }
   const bcs_patient *p = &c->pat.p;
   c->is_reference = strcmp(p->location, "reference") == 0 ||
                     (fabs(p->cbvp_pct - 8.7) < 0.05 && fabs(p->fibro_frac - 0.30) < 0.005 &&
@@ -1127,6 +1136,16 @@ int bcs_report_run_summary(const char *dir, bcs_report_summary *sum, bcs_err *e)
   if (!st) {
     bcs_path(path, sizeof path, dir, "figures");
     st = bcs_mkdirs(path, e);
+    /* a picture this run cannot draw must not survive from an earlier report */
+    static const char *known[] = {"contraction.png", "cavity_rho.png", "cavity_phi.png", "skin_frontal.png",
+                                  "skin_lateral.png", "section_jp.png"};
+    for (int i = 0; i < 6 && !st; i++) {
+      int made = 0;
+      for (int k = 0; k < c->nfig; k++) made |= strcmp(c->fig[k].name, known[i]) == 0;
+      char fp[4200];
+      snprintf(fp, sizeof fp, "%s/%s", path, known[i]);
+      if (!made) remove(fp);
+    }
     for (int i = 0; i < c->nfig && !st; i++) {
       char fp[4200];
       snprintf(fp, sizeof fp, "%s/%s", path, c->fig[i].name);

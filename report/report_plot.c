@@ -626,7 +626,7 @@ int rp_plot_section(rp_png *out, int w, int h, const char *title, const bcs_mesh
   f.px0 = 80, f.px1 = 80 + sc * (hi[0] - lo[0]);
   f.py0 = 40, f.py1 = 40 + sc * (hi[1] - lo[1]);
   /* crop the picture to the section (the colour bar needs up to 290 px) */
-  int hh = (int)ceil(fmax(f.py1 + 56, 40 + 290));
+  int hh = (int)ceil(fmax(f.py1 + 56, 40 + 320));
   if (hh < h) h = hh;
   cairo_surface_t *surf;
   cairo_t *cr;
