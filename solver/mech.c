@@ -45,6 +45,11 @@ struct bcs_mech {
   int have_factor;
   bcs_mech_stress_fn sfn;
   void *sctx;
+  /* F-bar patches (tet4 only): patch -> elements, patch -> nodes */
+  int fbar;
+  int64_t npatch;
+  int64_t *pptr, *pelem;   /* [npatch+1], [nelem] */
+  int64_t *psptr, *psnode; /* [npatch+1], node lists */
 };
 
 static int default_stress(void *ctx, const bcs_params *p, const bcs_ipstate *q, double rho,
@@ -81,6 +86,10 @@ void bcs_mech_destroy(bcs_mech *M) {
   free(M->fixed);
   free(M->fixval);
   bcs_linsolve_destroy(M->ls);
+  free(M->pptr);
+  free(M->pelem);
+  free(M->psptr);
+  free(M->psnode);
   free(M);
 }
 
@@ -256,6 +265,7 @@ typedef struct asm_ctx {
   double *Ax;    /* matrix values or NULL */
   double *S_out; /* per-point S or NULL */
   double *E_out; /* per-element energy or NULL */
+  double *C_out; /* per-point C (F-bar: Cbar) or NULL (F-bar mode only) */
   /* first failure per thread slot */
   int bad_g[64];
   double bad_J[64];
@@ -377,13 +387,396 @@ static int elem_fn(void *vctx, int64_t k, int tid) {
   return 0;
 }
 
+
+/* ---------------------------------------------------------------- F-bar patches (tet4)
+ * Fbar = (Jbar/J)^(1/3) F with Jbar = sum_e V_e J_e / sum_e V_e over a patch of 2-5 face-
+ * connected tets of one region (F-bar-patch method, de Souza Neto et al. 2005): the number of
+ * volume constraints drops from one per tet (about 6 per node: locking) to about one per patch.
+ * W is evaluated at Cbar = Fbar^T Fbar, so R is the exact gradient of sum w W(Cbar) and the
+ * tangent below its exact Hessian (checked against finite differences in test_mech).
+ * With beta = w f^2, tau = S:C, d = dJbar/Jbar - dJ/J (a vector over the patch DOFs):
+ *   r_p  = beta (P:G_p + tau/3 d_p)
+ *   K_pq = beta [ 2/3 (d_q PG_p + d_p PG_q) + 2/9 (tau + f^2 C:D:C) d_p d_q
+ *                 + 2f^2/3 (d_q a_p + d_p a_q) + 2 f^2 A_p:D:A_q + dN_a.S.dN_b delta_ij
+ *                 + tau/3 T_e(p,q) ]
+ *          + Gamma [ sum_e c_e (h_e,p h_e,q - T_e(p,q)) - hb_p hb_q ],  Gamma = sum beta tau/3,
+ * A_p = sym(F^T G_p), a_p = A_p:D:C, h_e = F^-T grad N, hb = sum c_e h_e, c_e = V_e J_e/sum V J,
+ * T_e((a,i),(b,j)) = h_e,(b,i) h_e,(a,j). */
+#define MAXPE 8  /* elements per patch */
+#define MAXPN 24 /* nodes per patch */
+
+static void inv3m(const double A[9], double det, double B[9]) {
+  B[0] = (A[4] * A[8] - A[5] * A[7]) / det;
+  B[1] = (A[2] * A[7] - A[1] * A[8]) / det;
+  B[2] = (A[1] * A[5] - A[2] * A[4]) / det;
+  B[3] = (A[5] * A[6] - A[3] * A[8]) / det;
+  B[4] = (A[0] * A[8] - A[2] * A[6]) / det;
+  B[5] = (A[2] * A[3] - A[0] * A[5]) / det;
+  B[6] = (A[3] * A[7] - A[4] * A[6]) / det;
+  B[7] = (A[1] * A[6] - A[0] * A[7]) / det;
+  B[8] = (A[0] * A[4] - A[1] * A[3]) / det;
+}
+
+static int patch_fn(void *vctx, int64_t s, int tid) {
+  asm_ctx *A = vctx;
+  bcs_mech *M = A->M;
+  const bcs_mesh *m = M->m;
+  const int64_t *pn = bcs_pattern_setnodes(&M->P, s);
+  const int np = (int)bcs_pattern_setlen(&M->P, s), n3 = 3 * np;
+  const int64_t e0 = M->pptr[s];
+  const int nel = (int)(M->pptr[s + 1] - e0);
+  const int wantK = A->Ax != NULL;
+  double Fe[MAXPE][9], Fi[MAXPE][9], Je[MAXPE], Ve[MAXPE], y[MAXPE][4][3];
+  int loc[MAXPE][4];
+  double VP = 0, VJ = 0;
+  for (int t = 0; t < nel; t++) {
+    int64_t k = M->pelem[e0 + t];
+    double ue[10][3];
+    gather(M, k, A->u, ue);
+    point_F(M, k, 0, (const double(*)[3])ue, Fe[t]); /* tet4: F is constant */
+    Je[t] = det3(Fe[t]);
+    if (!(Je[t] > 0)) {
+      A->bad_g[tid] = 0;
+      A->bad_J[tid] = Je[t];
+      return BCS_ENUM;
+    }
+    inv3m(Fe[t], Je[t], Fi[t]);
+    Ve[t] = 0;
+    for (int g = 0; g < NQP; g++) Ve[t] += M->w[k * NQP + g];
+    VP += Ve[t];
+    VJ += Ve[t] * Je[t];
+    const double *d = M->dNdX + (k * NQP) * 4 * 3;
+    for (int a = 0; a < 4; a++) {
+      int64_t node = m->cells[k * 4 + a];
+      loc[t][a] = -1;
+      for (int b = 0; b < np; b++)
+        if (pn[b] == node) loc[t][a] = b;
+      for (int i = 0; i < 3; i++)
+        y[t][a][i] = Fi[t][i] * d[3 * a] + Fi[t][3 + i] * d[3 * a + 1] + Fi[t][6 + i] * d[3 * a + 2];
+    }
+  }
+  const double Jbar = VJ / VP;
+  double hb[3 * MAXPN], c_e[MAXPE];
+  memset(hb, 0, sizeof(double) * (size_t)n3);
+  for (int t = 0; t < nel; t++) {
+    c_e[t] = Ve[t] * Je[t] / VJ;
+    for (int a = 0; a < 4; a++)
+      for (int i = 0; i < 3; i++) hb[3 * loc[t][a] + i] += c_e[t] * y[t][a][i];
+  }
+  double r[3 * MAXPN];
+  static _Thread_local double K[3 * MAXPN][3 * MAXPN];
+  memset(r, 0, sizeof(double) * (size_t)n3);
+  if (wantK)
+    for (int p = 0; p < n3; p++) memset(K[p], 0, sizeof(double) * (size_t)n3);
+  double Gamma = 0;
+  for (int t = 0; t < nel; t++) {
+    const int64_t k = M->pelem[e0 + t];
+    const int64_t *cn = m->cells + k * 4;
+    const bcs_params *par = &M->par[m->region[k] - 1];
+    const double *F = Fe[t];
+    double C[9], Cb[9];
+    FtF(F, C);
+    const double f = cbrt(Jbar / Je[t]), f2 = f * f;
+    for (int i = 0; i < 9; i++) Cb[i] = f2 * C[i];
+    double eg = 0;
+    for (int g = 0; g < NQP; g++) {
+      const double *d = M->dNdX + ((k * NQP + g) * 4) * 3;
+      const double w = M->w[k * NQP + g], beta = w * f2;
+      double rg = 0, cg = 0;
+      for (int a = 0; a < 4; a++) {
+        if (A->rho) rg += M->N[g][a] * A->rho[cn[a]];
+        if (A->c) cg += M->N[g][a] * A->c[cn[a]];
+      }
+      const bcs_ipstate *qs = &A->q[k * NQP + g];
+      if (A->C_out) memcpy(A->C_out + 9 * (k * NQP + g), Cb, sizeof Cb);
+      if (!A->q) continue;
+      if (A->E_out) {
+        eg += w * bcs_energy(par, qs, rg, cg, Cb);
+        continue;
+      }
+      if (!A->f && !A->S_out && !wantK) continue;
+      double S[9], D[81];
+      int st = M->sfn(M->sctx, par, qs, rg, cg, Cb, S, wantK ? D : NULL);
+      if (st) {
+        A->bad_g[tid] = g;
+        A->bad_J[tid] = Je[t];
+        return st;
+      }
+      for (int i = 0; i < 9; i++)
+        if (!isfinite(S[i])) return BCS_ENUM + 100;
+      if (A->S_out) memcpy(A->S_out + 9 * (k * NQP + g), S, sizeof S);
+      if (!A->f && !wantK) continue;
+      double P[9], tau = 0;
+      for (int i = 0; i < 9; i++) tau += S[i] * C[i];
+      for (int i = 0; i < 3; i++)
+        for (int J = 0; J < 3; J++)
+          P[3 * i + J] = F[3 * i] * S[J] + F[3 * i + 1] * S[3 + J] + F[3 * i + 2] * S[6 + J];
+      /* patch vectors */
+      double dv[3 * MAXPN], PG[3 * MAXPN], av[3 * MAXPN];
+      for (int p = 0; p < n3; p++) {
+        dv[p] = hb[p];
+        PG[p] = 0;
+        av[p] = 0;
+      }
+      for (int a = 0; a < 4; a++)
+        for (int i = 0; i < 3; i++) {
+          int p = 3 * loc[t][a] + i;
+          dv[p] -= y[t][a][i];
+          PG[p] = P[3 * i] * d[3 * a] + P[3 * i + 1] * d[3 * a + 1] + P[3 * i + 2] * d[3 * a + 2];
+        }
+      for (int p = 0; p < n3; p++) r[p] += beta * (PG[p] + tau / 3.0 * dv[p]);
+      if (!wantK) continue;
+      double DC[9], CDC = 0;
+      for (int IJ = 0; IJ < 9; IJ++) {
+        double sum = 0;
+        for (int KL = 0; KL < 9; KL++) sum += D[IJ * 9 + KL] * C[KL];
+        DC[IJ] = sum;
+        CDC += C[IJ] * sum;
+      }
+      /* element DOFs: A_p (sym), DA_p = D:A_p */
+      double Ap[12][9], DA[12][9];
+      for (int a = 0; a < 4; a++)
+        for (int i = 0; i < 3; i++) {
+          int q = 3 * a + i;
+          for (int I = 0; I < 3; I++)
+            for (int J = 0; J < 3; J++)
+              Ap[q][3 * I + J] = 0.5 * (F[3 * i + I] * d[3 * a + J] + F[3 * i + J] * d[3 * a + I]);
+          double sa = 0;
+          for (int IJ = 0; IJ < 9; IJ++) {
+            double sum = 0;
+            for (int KL = 0; KL < 9; KL++) sum += D[IJ * 9 + KL] * Ap[q][KL];
+            DA[q][IJ] = sum;
+            sa += Ap[q][IJ] * DC[IJ];
+          }
+          av[3 * loc[t][a] + i] = sa;
+        }
+      const double cdd = beta * (2.0 / 9.0) * (tau + f2 * CDC);
+      for (int p = 0; p < n3; p++) {
+        const double bp = beta * (2.0 / 3.0) * PG[p] + beta * (2.0 * f2 / 3.0) * av[p];
+        const double bd = beta * (2.0 / 3.0) * dv[p];
+        const double bd2 = beta * (2.0 * f2 / 3.0) * dv[p];
+        for (int q = 0; q < n3; q++)
+          K[p][q] += bp * dv[q] + bd * PG[q] + bd2 * av[q] + cdd * dv[p] * dv[q];
+      }
+      for (int a = 0; a < 4; a++)
+        for (int b = 0; b < 4; b++) {
+          double sdd = 0;
+          for (int I = 0; I < 3; I++)
+            for (int J = 0; J < 3; J++) sdd += d[3 * a + I] * S[3 * I + J] * d[3 * b + J];
+          for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) {
+              int pa = 3 * a + i, qb = 3 * b + j;
+              double ad = 0;
+              for (int IJ = 0; IJ < 9; IJ++) ad += Ap[pa][IJ] * DA[qb][IJ];
+              double v = 2 * f2 * ad + (i == j ? sdd : 0.0) + tau / 3.0 * y[t][b][i] * y[t][a][j];
+              K[3 * loc[t][a] + i][3 * loc[t][b] + j] += beta * v;
+            }
+        }
+      Gamma += beta * tau / 3.0;
+    }
+    if (A->E_out) A->E_out[k] = eg;
+  }
+  if (A->E_out || (!A->f && !wantK)) return 0;
+  if (wantK) {
+    for (int t = 0; t < nel; t++)
+      for (int a = 0; a < 4; a++)
+        for (int b = 0; b < 4; b++)
+          for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++)
+              K[3 * loc[t][a] + i][3 * loc[t][b] + j] +=
+                  Gamma * c_e[t] * (y[t][a][i] * y[t][b][j] - y[t][b][i] * y[t][a][j]);
+    for (int p = 0; p < n3; p++)
+      for (int q = 0; q < n3; q++) K[p][q] -= Gamma * hb[p] * hb[q];
+    for (int a = 0; a < np; a++)
+      for (int b = 0; b < np; b++) {
+        int64_t base = bcs_pattern_pos(&M->P, s, a, b, 0, 0);
+        int64_t dj = 3 * (int64_t)M->P.deg[pn[b]];
+        for (int j = 0; j < 3; j++)
+          for (int i = 0; i < 3; i++) A->Ax[base + dj * j + i] += K[3 * a + i][3 * b + j];
+      }
+  }
+  if (A->f)
+    for (int a = 0; a < np; a++)
+      for (int i = 0; i < 3; i++) A->f[3 * pn[a] + i] += r[3 * a + i];
+  return 0;
+}
+
+typedef struct frec {
+  int64_t v[3], k;
+} frec;
+
+static int cmpf(const void *x, const void *y) {
+  const int64_t *a = x, *b = y;
+  for (int i = 0; i < 3; i++)
+    if (a[i] != b[i]) return a[i] < b[i] ? -1 : 1;
+  return (a[3] > b[3]) - (a[3] < b[3]);
+}
+
+/* Deterministic patches: each element in index order, if unassigned, opens a patch and takes its
+ * unassigned face neighbours of the same region (up to 4 elements per patch); single elements
+ * left over join the smallest neighbouring patch of their region (up to MAXPE elements). */
+static int build_patches(bcs_mech *M, bcs_err *e) {
+  const bcs_mesh *m = M->m;
+  int64_t ne = m->nelem;
+  frec *fr = malloc(sizeof(frec) * (size_t)(4 * ne));
+  int64_t *nb = malloc(sizeof(int64_t) * (size_t)(4 * ne));
+  int64_t *pid = malloc(sizeof(int64_t) * (size_t)ne);
+  int64_t *psz = calloc((size_t)ne + 1, sizeof(int64_t));
+  if (!fr || !nb || !pid || !psz) {
+    free(fr);
+    free(nb);
+    free(pid);
+    free(psz);
+    return bcs_fail(e, BCS_ENOMEM, "mech: out of memory building F-bar patches");
+  }
+  static const int fv[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+  for (int64_t k = 0; k < ne; k++)
+    for (int f = 0; f < 4; f++) {
+      frec *r = fr + 4 * k + f;
+      int64_t a = m->cells[4 * k + fv[f][0]], b = m->cells[4 * k + fv[f][1]], c = m->cells[4 * k + fv[f][2]], t;
+      if (a > b) { t = a; a = b; b = t; }
+      if (b > c) { t = b; b = c; c = t; }
+      if (a > b) { t = a; a = b; b = t; }
+      r->v[0] = a;
+      r->v[1] = b;
+      r->v[2] = c;
+      r->k = 4 * k + f;
+      nb[4 * k + f] = -1;
+    }
+  qsort(fr, (size_t)(4 * ne), sizeof(frec), cmpf);
+  for (int64_t i = 0; i + 1 < 4 * ne; i++)
+    if (fr[i].v[0] == fr[i + 1].v[0] && fr[i].v[1] == fr[i + 1].v[1] && fr[i].v[2] == fr[i + 1].v[2]) {
+      nb[fr[i].k] = fr[i + 1].k / 4;
+      nb[fr[i + 1].k] = fr[i].k / 4;
+    }
+  free(fr);
+  for (int64_t k = 0; k < ne; k++) pid[k] = -1;
+  int64_t np = 0;
+  for (int64_t k = 0; k < ne; k++) {
+    if (pid[k] >= 0) continue;
+    pid[k] = np;
+    psz[np] = 1;
+    for (int f = 0; f < 4 && psz[np] < 5; f++) {
+      int64_t n = nb[4 * k + f];
+      if (n >= 0 && pid[n] < 0 && m->region[n] == m->region[k]) {
+        pid[n] = np;
+        psz[np]++;
+      }
+    }
+    np++;
+  }
+  for (int64_t k = 0; k < ne; k++) {
+    if (psz[pid[k]] != 1) continue;
+    int64_t best = -1;
+    for (int f = 0; f < 4; f++) {
+      int64_t n = nb[4 * k + f];
+      if (n >= 0 && m->region[n] == m->region[k] && psz[pid[n]] < MAXPE &&
+          (best < 0 || psz[pid[n]] < psz[best]))
+        best = pid[n];
+    }
+    if (best >= 0) {
+      psz[pid[k]] = 0;
+      pid[k] = best;
+      psz[best]++;
+    }
+  }
+  free(nb);
+  /* compact ids in order of first appearance */
+  int64_t *newid = malloc(sizeof(int64_t) * (size_t)(np + 1));
+  for (int64_t p = 0; p < np; p++) newid[p] = -1;
+  int64_t nq = 0;
+  for (int64_t k = 0; k < ne; k++)
+    if (newid[pid[k]] < 0) newid[pid[k]] = nq++;
+  M->npatch = nq;
+  M->pptr = calloc((size_t)nq + 1, sizeof(int64_t));
+  M->pelem = malloc(sizeof(int64_t) * (size_t)ne);
+  M->psptr = calloc((size_t)nq + 1, sizeof(int64_t));
+  M->psnode = malloc(sizeof(int64_t) * (size_t)(4 * ne));
+  if (!M->pptr || !M->pelem || !M->psptr || !M->psnode) {
+    free(newid);
+    free(pid);
+    free(psz);
+    return bcs_fail(e, BCS_ENOMEM, "mech: out of memory building F-bar patches");
+  }
+  for (int64_t k = 0; k < ne; k++) M->pptr[newid[pid[k]] + 1]++;
+  for (int64_t p = 0; p < nq; p++) M->pptr[p + 1] += M->pptr[p];
+  int64_t *fill = malloc(sizeof(int64_t) * (size_t)(nq + 1));
+  memcpy(fill, M->pptr, sizeof(int64_t) * (size_t)nq);
+  for (int64_t k = 0; k < ne; k++) M->pelem[fill[newid[pid[k]]]++] = k;
+  free(fill);
+  free(newid);
+  free(pid);
+  free(psz);
+  int64_t cnt = 0;
+  for (int64_t p = 0; p < nq; p++) {
+    M->psptr[p] = cnt;
+    for (int64_t t = M->pptr[p]; t < M->pptr[p + 1]; t++)
+      for (int a = 0; a < 4; a++) {
+        int64_t v = m->cells[4 * M->pelem[t] + a], seen = 0;
+        for (int64_t q = M->psptr[p]; q < cnt; q++)
+          if (M->psnode[q] == v) seen = 1;
+        if (!seen) M->psnode[cnt++] = v;
+      }
+    if (cnt - M->psptr[p] > MAXPN || M->pptr[p + 1] - M->pptr[p] > MAXPE)
+      return bcs_fail(e, BCS_ESTATE, "mech: F-bar patch %lld too large", (long long)p);
+  }
+  M->psptr[nq] = cnt;
+  return BCS_OK;
+}
+
+int bcs_mech_set_fbar(bcs_mech *M, int on, bcs_err *e) {
+  on = on ? 1 : 0;
+  if (on && M->npe != 4)
+    return bcs_fail(e, BCS_EINPUT, "mech: F-bar patches are for tet4 meshes only (tet10 does not "
+                    "lock at k1/k0 = 50; see test_mech_sphere)");
+  if (on == M->fbar) return BCS_OK;
+  bcs_pattern Pn;
+  if (on && !M->pptr) BCS_TRY(build_patches(M, e));
+  int rc = on ? bcs_pattern_build_sets(&Pn, M->nn, M->npatch, 0, M->psptr, M->psnode, 0, e)
+              : bcs_pattern_build(&Pn, M->m, e);
+  if (rc) return rc;
+  double *Ax = calloc((size_t)Pn.nnz + 1, sizeof(double)), *Kd = calloc((size_t)Pn.nnz + 1, sizeof(double));
+  bcs_linsolve *ls = NULL;
+  if (!Ax || !Kd || bcs_linsolve_create(&ls, Pn.n, Pn.Ap, Pn.Ai, e)) {
+    free(Ax);
+    free(Kd);
+    bcs_pattern_free(&Pn);
+    return e && e->code ? e->code : bcs_fail(e, BCS_ENOMEM, "mech: out of memory (F-bar pattern)");
+  }
+  bcs_pattern_free(&M->P);
+  M->P = Pn;
+  free(M->Ax);
+  free(M->Kd);
+  M->Ax = Ax;
+  M->Kd = Kd;
+  bcs_linsolve_destroy(M->ls);
+  M->ls = ls;
+  M->have_factor = 0;
+  M->fbar = on;
+  return BCS_OK;
+}
+
 static int run_elements(bcs_mech *M, asm_ctx *A, bcs_err *e) {
   for (int t = 0; t < 64; t++) {
     A->bad_g[t] = -1;
     A->bad_J[t] = 0;
   }
   int64_t bad = -1;
-  int s = bcs_assembly_run(&M->P, M->nthreads, elem_fn, A, &bad, e);
+  int s = bcs_assembly_run(&M->P, M->nthreads, M->fbar ? patch_fn : elem_fn, A, &bad, e);
+  if (s && M->fbar) { /* bad is a patch: name its worst element */
+    int64_t kb = M->pelem[M->pptr[bad]];
+    double Jmin = INFINITY;
+    for (int64_t t = M->pptr[bad]; t < M->pptr[bad + 1]; t++) {
+      double ue[10][3], F[9];
+      gather(M, M->pelem[t], A->u, ue);
+      point_F(M, M->pelem[t], 0, (const double(*)[3])ue, F);
+      if (det3(F) < Jmin) {
+        Jmin = det3(F);
+        kb = M->pelem[t];
+      }
+    }
+    bad = kb;
+  }
   if (s) {
     /* recompute the failing point serially for the message (the thread slot is unknown) */
     double ue[10][3], F[9];
@@ -463,7 +856,14 @@ int bcs_mech_energy(const bcs_mech *M, const bcs_ipstate *q, const double *rho,
 }
 
 int bcs_mech_qp_C(const bcs_mech *M, const double *u, double *C, bcs_err *e) {
-  (void)e;
+  if (M->fbar) {
+    asm_ctx A;
+    memset(&A, 0, sizeof A);
+    A.M = (bcs_mech *)M;
+    A.u = u;
+    A.C_out = C;
+    return run_elements((bcs_mech *)M, &A, e);
+  }
   for (int64_t k = 0; k < M->ne; k++) {
     double ue[10][3], F[9];
     gather(M, k, u, ue);

@@ -93,7 +93,7 @@ static void rough_state(const bcs_mesh *m, bcs_ipstate *q, double *rho, double *
  * Step h = 1e-6 mm on a unit box: truncation ~ h^2 f''' ~ 1e-12 relative, round-off
  * ~ eps |f| / h ~ 1e-10 relative; 1e-6 leaves margin yet catches any missing term (dropping
  * the geometric stiffness alone gives ~1e-2 here). */
-static double tangent_fd_error(int order, int real_law) {
+static double tangent_fd_error(int order, int real_law, int fbar) {
   bcs_err err;
   bcs_err_clear(&err);
   bcs_mesh m;
@@ -105,6 +105,7 @@ static double tangent_fd_error(int order, int real_law) {
   bcs_mech *M;
   TM_CHECK(bcs_mech_create(&M, &m, par, 2, &err));
   if (!real_law) bcs_mech_set_stress(M, nh_stress, NULL);
+  if (fbar) TM_CHECK(bcs_mech_set_fbar(M, 1, &err));
   bcs_ipstate *q = tm_states(&m, 4);
   int nd = 3 * (int)m.nnodes;
   double *rho = tm_const(m.nnodes, 0), *c = tm_const(m.nnodes, 0), *u = tm_const(nd, 0);
@@ -141,8 +142,9 @@ static double tangent_fd_error(int order, int real_law) {
       for (int r = Ap[i]; r < Ap[i + 1]; r++)
         if (Ai[r] == j) asym = fmax(asym, fabs(Ax[r] - Ax[p]));
     }
-  printf("tangent FD order %d (%s law): max|K - K_fd| / max|K| = %.2e, asymmetry %.2e\n", order,
-         real_law ? "bcs_stress" : "private neo-Hookean", emax / kmax, asym / kmax);
+  printf("tangent FD order %d%s (%s law): max|K - K_fd| / max|K| = %.2e, asymmetry %.2e\n", order,
+         fbar ? " F-bar" : "", real_law ? "bcs_stress" : "private neo-Hookean", emax / kmax,
+         asym / kmax);
   assert_true(asym / kmax < 1e-10);
   free(col);
   free(f);
@@ -159,10 +161,12 @@ static double tangent_fd_error(int order, int real_law) {
 
 static void test_tangent_fd(void **st) {
   (void)st;
-  assert_true(tangent_fd_error(1, 0) < 1e-6);
-  assert_true(tangent_fd_error(2, 0) < 1e-6);
-  assert_true(tangent_fd_error(1, 1) < 1e-6);
-  assert_true(tangent_fd_error(2, 1) < 1e-6);
+  assert_true(tangent_fd_error(1, 0, 0) < 1e-6);
+  assert_true(tangent_fd_error(2, 0, 0) < 1e-6);
+  assert_true(tangent_fd_error(1, 1, 0) < 1e-6);
+  assert_true(tangent_fd_error(2, 1, 0) < 1e-6);
+  assert_true(tangent_fd_error(1, 0, 1) < 1e-6);
+  assert_true(tangent_fd_error(1, 1, 1) < 1e-6);
 }
 
 static bcs_newton_opts tight_opts(void) {
@@ -178,7 +182,7 @@ static bcs_newton_opts tight_opts(void) {
 /* Patch test: u = (F0 - I) X on every boundary node of a box with a homogeneous but
  * anisotropic, plastically deformed, actively contracting material; the interior must follow to
  * round-off (1e-10 mm on a unit box; Newton is run to 1e-12). */
-static void patch(int order) {
+static void patch(int order, int fbar) {
   bcs_err err;
   bcs_err_clear(&err);
   bcs_mesh m;
@@ -189,6 +193,7 @@ static void patch(int order) {
   tm_params3(par);
   bcs_mech *M;
   TM_CHECK(bcs_mech_create(&M, &m, par, 2, &err));
+  if (fbar) TM_CHECK(bcs_mech_set_fbar(M, 1, &err));
   bcs_ipstate *q = tm_states(&m, 4);
   double Qf[9], ax[3] = {1, 2, 3};
   tm_rotation(ax, 0.4, Qf);
@@ -227,8 +232,8 @@ static void patch(int order) {
   TM_CHECK(bcs_mech_solve(M, q, rho, c, u, &o, &s, &err));
   double emax = 0;
   for (int i = 0; i < nd; i++) emax = fmax(emax, fabs(u[i] - val[i]));
-  printf("patch test order %d: %d interior nodes, %d Newton iterations, max |u - (F0-I)X| = %.2e "
-         "mm\n", order, nint, s.iterations, emax);
+  printf("patch test order %d%s: %d interior nodes, %d Newton iterations, max |u - (F0-I)X| = %.2e "
+         "mm\n", order, fbar ? " F-bar" : "", nint, s.iterations, emax);
   assert_true(s.converged);
   assert_true(emax < 1e-10);
   free(fix);
@@ -243,11 +248,12 @@ static void patch(int order) {
 
 static void test_patch_tet4(void **st) {
   (void)st;
-  patch(1);
+  patch(1, 0);
+  patch(1, 1);
 }
 static void test_patch_tet10(void **st) {
   (void)st;
-  patch(2);
+  patch(2, 0);
 }
 
 /* Objectivity: solve a non-homogeneous problem (bottom clamped, top sheared and compressed,
@@ -350,7 +356,7 @@ static void test_objectivity(void **st) {
 /* Uniform prescribed Fp (rotated frame), rho = 0, only the six rigid-body DOFs fixed: the
  * solution is stress free, C = Fp^T Fp everywhere and x = R Fp X + t (checked as
  * x_a - x_0 = F (X_a - X_0) with F from one point).  Tolerances 1e-10 (Newton to 1e-12). */
-static void plastic(int order) {
+static void plastic(int order, int fbar) {
   bcs_err err;
   bcs_err_clear(&err);
   bcs_mesh m;
@@ -361,6 +367,7 @@ static void plastic(int order) {
   tm_params3(par);
   bcs_mech *M;
   TM_CHECK(bcs_mech_create(&M, &m, par, 2, &err));
+  if (fbar) TM_CHECK(bcs_mech_set_fbar(M, 1, &err));
   int nd = 3 * (int)m.nnodes;
   bcs_ipstate *q = tm_states(&m, 4);
   double Qf[9], ax[3] = {1, -1, 2};
@@ -430,8 +437,9 @@ static void plastic(int order) {
     for (int i = 0; i < 3; i++)
       ex = fmax(ex, fabs(m.x[3 * a + i] + u[3 * a + i] - m.x[3 * a0 + i] - u[3 * a0 + i] - Fd[i]));
   }
-  printf("plastic stress-free, order %d: %d iterations, max|C - Fp^T Fp| = %.2e, max|S| = %.2e "
-         "MPa, max|x - x0 - F (X - X0)| = %.2e mm\n", order, s.iterations, eC, eS, ex);
+  printf("plastic stress-free, order %d%s: %d iterations, max|C - Fp^T Fp| = %.2e, max|S| = %.2e "
+         "MPa, max|x - x0 - F (X - X0)| = %.2e mm\n", order, fbar ? " F-bar" : "", s.iterations,
+         eC, eS, ex);
   assert_true(eC < 1e-10);
   assert_true(eS < 1e-12);
   assert_true(ex < 1e-10);
@@ -448,11 +456,12 @@ static void plastic(int order) {
 
 static void test_plastic_tet4(void **st) {
   (void)st;
-  plastic(1);
+  plastic(1, 0);
+  plastic(1, 1);
 }
 static void test_plastic_tet10(void **st) {
   (void)st;
-  plastic(2);
+  plastic(2, 0);
 }
 
 /* ---------------------------------------------------------------- active contraction */

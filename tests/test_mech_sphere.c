@@ -230,7 +230,7 @@ typedef struct sphere_res {
   double t;
 } sphere_res;
 
-static sphere_res run(int n, int order) {
+static sphere_res run(int n, int order, int fbar) {
   sphere_res res = {n, order, 0, 1.0 / n, 0, 0, 0, 0, 0, 0};
   bcs_err err;
   bcs_err_clear(&err);
@@ -245,6 +245,7 @@ static sphere_res run(int n, int order) {
   bcs_mech *M;
   double t0 = bcs_wtime();
   TM_CHECK(bcs_mech_create(&M, &m, par, 2, &err));
+  if (fbar) TM_CHECK(bcs_mech_set_fbar(M, 1, &err));
   double t1 = bcs_wtime();
   int nd = 3 * (int)m.nnodes;
   bcs_ipstate *q = tm_states(&m, 4);
@@ -359,11 +360,13 @@ static double rate(const sphere_res *a, const sphere_res *b, double sa, double s
   return log(sa / sb) / log(a->h / b->h);
 }
 
+static sphere_res plain4[3]; /* filled by test_sphere_tet4 (runs first) */
+
 static void test_sphere_tet4(void **st) {
   (void)st;
-  sphere_res r[3];
+  sphere_res *r = plain4;
   int ns[3] = {4, 8, 16};
-  for (int i = 0; i < 3; i++) r[i] = run(ns[i], 1);
+  for (int i = 0; i < 3; i++) r[i] = run(ns[i], 1, 0);
   table("tet4 ", r, 3);
   /* Asymptotically L2 ~ h^2, H1 ~ h, energy ~ h^2.  Measured (n 8 -> 16): 1.64, 1.35, 1.76:
    * tet4 is still pre-asymptotic because of volumetric locking (lambda/mu = k1/(2 k0) = 25):
@@ -378,7 +381,7 @@ static void test_sphere_tet10(void **st) {
   (void)st;
   sphere_res r[3];
   int ns[3] = {2, 4, 8};
-  for (int i = 0; i < 3; i++) r[i] = run(ns[i], 2);
+  for (int i = 0; i < 3; i++) r[i] = run(ns[i], 2, 0);
   table("tet10", r, 3);
   /* Expected L2 ~ h^3, H1 ~ h^2; measured (n 4 -> 8) 3.00, 2.01, energy 3.22 (the energy
    * error of curved isoparametric P2 with the O(h^3) boundary approximation; h^4 only for exact
@@ -388,9 +391,28 @@ static void test_sphere_tet10(void **st) {
   assert_true(rate(&r[1], &r[2], r[1].eE, r[2].eE) > 2.9);
 }
 
+static void test_sphere_tet4_fbar(void **st) {
+  (void)st;
+  sphere_res r[3];
+  int ns[3] = {4, 8, 16};
+  for (int i = 0; i < 3; i++) r[i] = run(ns[i], 1, 1);
+  table("tet4 F-bar", r, 3);
+  /* Measured at n = 16: L2 1.2e-2 vs 3.3e-2 plain, energy 2.8e-2 vs 1.1e-1, u(Ro) 8e-2 vs 2.7e-1;
+   * rates (8 -> 16) L2 1.90, H1 1.23, energy 1.98, i.e. close to the asymptotic 2 / 1 / 2.
+   * (A compressible material, k1 = k0, gives 4e-3 in L2 with plain tet4: some locking remains
+   * with patches of <= 5 tets.)  Require a clear gain and near-asymptotic rates. */
+  if (plain4[2].n == 16) {
+    assert_true(r[2].eL2 < 0.5 * plain4[2].eL2);
+    assert_true(r[2].eE < 0.4 * plain4[2].eE);
+  }
+  assert_true(rate(&r[1], &r[2], r[1].eL2, r[2].eL2) > 1.75);
+  assert_true(rate(&r[1], &r[2], r[1].eE, r[2].eE) > 1.85);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_sphere_tet4),
+      cmocka_unit_test(test_sphere_tet4_fbar),
       cmocka_unit_test(test_sphere_tet10),
   };
   return cmocka_run_group_tests(tests, setup_reference, NULL);
