@@ -131,42 +131,39 @@ void bcs_ipstate_cavity(bcs_ipstate *q) {
 
 int bcs_eig_sym3(const double A[9], double lam[3], double V[9]) {
   double a[3][3], v[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
-  double scale = 0.0;
   for (int i = 0; i < 3; i++)
     for (int j = 0; j < 3; j++) {
       a[i][j] = 0.5 * (A[i * 3 + j] + A[j * 3 + i]);
       if (!isfinite(a[i][j])) return BCS_ENUM;
-      scale += a[i][j] * a[i][j];
     }
-  static const int P[3][2] = {{0, 1}, {0, 2}, {1, 2}};
-  for (int sweep = 0; sweep < 60; sweep++) {
-    double off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
-    if (off <= 1e-36 * scale || off == 0.0) break;
-    for (int r = 0; r < 3; r++) {
-      int pp = P[r][0], qq = P[r][1];
+  /* cyclic Jacobi; a rotation is skipped when |a_pq| <= 1e-17 (|a_pp| + |a_qq|) (below the
+   * round-off of the diagonal), and the iteration ends after a sweep without rotations */
+  static const int P[3][3] = {{0, 1, 2}, {0, 2, 1}, {1, 2, 0}}; /* p, q, remaining index r */
+  for (int sweep = 0; sweep < 30; sweep++) {
+    int rotated = 0;
+    for (int t = 0; t < 3; t++) {
+      int pp = P[t][0], qq = P[t][1], rr = P[t][2];
       double apq = a[pp][qq];
-      if (apq == 0.0) continue;
+      if (fabs(apq) <= 1e-17 * (fabs(a[pp][pp]) + fabs(a[qq][qq])) || apq == 0.0) continue;
+      rotated = 1;
       double th = (a[qq][qq] - a[pp][pp]) / (2.0 * apq);
-      double t = fabs(th) > 1e150 ? 0.5 / th
-                                  : (th >= 0 ? 1.0 : -1.0) / (fabs(th) + sqrt(th * th + 1.0));
-      double cs = 1.0 / sqrt(t * t + 1.0), sn = t * cs;
-      /* a <- G^T a G, v <- v G with G the rotation in the (pp,qq) plane */
-      for (int k = 0; k < 3; k++) {
-        double akp = a[k][pp], akq = a[k][qq];
-        a[k][pp] = cs * akp - sn * akq;
-        a[k][qq] = sn * akp + cs * akq;
-      }
-      for (int k = 0; k < 3; k++) {
-        double apk = a[pp][k], aqk = a[qq][k];
-        a[pp][k] = cs * apk - sn * aqk;
-        a[qq][k] = sn * apk + cs * aqk;
-      }
+      double tn = fabs(th) > 1e150 ? 0.5 / th
+                                   : (th >= 0 ? 1.0 : -1.0) / (fabs(th) + sqrt(th * th + 1.0));
+      double cs = 1.0 / sqrt(tn * tn + 1.0), sn = tn * cs;
+      /* a <- G^T a G in the (pp, qq) plane (standard update with t = tan) */
+      double app = a[pp][pp], aqq = a[qq][qq], arp = a[rr][pp], arq = a[rr][qq];
+      a[pp][pp] = app - tn * apq;
+      a[qq][qq] = aqq + tn * apq;
+      a[pp][qq] = a[qq][pp] = 0.0;
+      a[rr][pp] = a[pp][rr] = cs * arp - sn * arq;
+      a[rr][qq] = a[qq][rr] = sn * arp + cs * arq;
       for (int k = 0; k < 3; k++) {
         double vkp = v[k][pp], vkq = v[k][qq];
         v[k][pp] = cs * vkp - sn * vkq;
         v[k][qq] = sn * vkp + cs * vkq;
       }
     }
+    if (!rotated) break;
   }
   int idx[3] = {0, 1, 2};
   for (int i = 0; i < 3; i++)

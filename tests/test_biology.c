@@ -218,6 +218,46 @@ static void test_healthy_steady_state(void **st) {
   assert_true(q.phi == 0.01 && q.kappa == 1.0 / 3.0 && q.lp[2] == 1.0);
 }
 
+/* Symmetric eigen-solver: residual |A v - l v|, orthonormality, ordering, sign convention,
+ * on random matrices (also with repeated eigenvalues) to 1e-14 relative. */
+static void test_eig_sym3(void **st) {
+  (void)st;
+  double worst = 0;
+  for (int n = 0; n < 500; n++) {
+    double R[9], D[9] = {0}, T[9], A[9], Rt[9], lam[3], V[9];
+    rand_rot(R);
+    for (int i = 0; i < 3; i++) D[i * 4] = uni(-2, 3);
+    if (n % 5 == 0) D[4] = D[0];             /* double eigenvalue */
+    if (n % 25 == 0) D[4] = D[8] = D[0];     /* multiple of I */
+    for (int i = 0; i < 3; i++)
+      for (int j = 0; j < 3; j++) Rt[j * 3 + i] = R[i * 3 + j];
+    matmul(R, D, T);
+    matmul(T, Rt, A);
+    assert_int_equal(bcs_eig_sym3(A, lam, V), BCS_OK);
+    assert_true(lam[0] >= lam[1] && lam[1] >= lam[2]);
+    double sc = fmax(fabs(lam[0]), fabs(lam[2]));
+    for (int k = 0; k < 3; k++) {
+      for (int i = 0; i < 3; i++) {
+        double s = 0;
+        for (int j = 0; j < 3; j++) s += A[i * 3 + j] * V[k * 3 + j];
+        worst = fmax(worst, fabs(s - lam[k] * V[k * 3 + i]) / sc);
+      }
+      for (int l = 0; l < 3; l++) {
+        double d = V[k * 3] * V[l * 3] + V[k * 3 + 1] * V[l * 3 + 1] + V[k * 3 + 2] * V[l * 3 + 2];
+        worst = fmax(worst, fabs(d - (k == l)));
+      }
+      int big = 0;
+      for (int i = 1; i < 3; i++)
+        if (fabs(V[k * 3 + i]) > fabs(V[k * 3 + big]) * (1 + 1e-12)) big = i;
+      assert_true(V[k * 3 + big] > 0);
+    }
+  }
+  printf("eig_sym3: max residual/orthonormality error %.2e\n", worst);
+  assert_true(worst < 1e-14);
+  double Bad[9] = {NAN, 0, 0, 0, 1, 0, 0, 0, 1}, lam[3], V[9];
+  assert_int_equal(bcs_eig_sym3(Bad, lam, V), BCS_ENUM);
+}
+
 /* ------------------------------------------------------------------ local update */
 
 /* random "active wound" conditions: high cells and cytokine so that every rate is on */
@@ -677,6 +717,7 @@ int main(void) {
       cmocka_unit_test(test_H),
       cmocka_unit_test(test_sources_jacobian),
       cmocka_unit_test(test_healthy_steady_state),
+      cmocka_unit_test(test_eig_sym3),
       cmocka_unit_test(test_local_update_tangent),
       cmocka_unit_test(test_local_update_rates),
       cmocka_unit_test(test_local_update_order),
