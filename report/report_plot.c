@@ -194,7 +194,7 @@ static void draw_axes(cairo_t *cr, const frame *f, double xs, double ys, const c
                       int grid) {
   char b[32];
   cairo_set_line_width(cr, 1);
-  for (double v = f->x0; v <= f->x1 + 1e-9 * xs; v += xs) {
+  for (double v = ceil(f->x0 / xs - 1e-9) * xs; v <= f->x1 + 1e-9 * xs; v += xs) {
     double px = floor(FX(f, v)) + 0.5;
     if (grid) {
       cairo_set_source_rgb(cr, 0.9, 0.9, 0.9);
@@ -210,7 +210,7 @@ static void draw_axes(cairo_t *cr, const frame *f, double xs, double ys, const c
     text_at(cr, px, f->py1 + 7, 0.5, 0, b);
   }
   double tw = 0;
-  for (double v = f->y0; v <= f->y1 + 1e-9 * ys; v += ys) {
+  for (double v = ceil(f->y0 / ys - 1e-9) * ys; v <= f->y1 + 1e-9 * ys; v += ys) {
     double py = floor(FY(f, v)) + 0.5;
     {
       cairo_text_extents_t te;
@@ -439,6 +439,7 @@ int rp_plot_surface(rp_png *out, int w, int h, const char *title, const double *
   f.x0 = lo[0], f.x1 = hi[0], f.y0 = lo[1], f.y1 = hi[1];
   f.px0 = 80, f.px1 = 80 + sc * (hi[0] - lo[0]);
   f.py0 = 40, f.py1 = 40 + sc * (hi[1] - lo[1]);
+  xs = fmax(xs, nice_step(hi[0] - lo[0], (int)fmax(2, (f.px1 - f.px0) / 45)));
   title_at(cr, 0.5 * (f.px0 + f.px1), 8, title);
   double vmax = 0.1;
   for (int64_t i = 0; i < nn; i++)
@@ -625,6 +626,7 @@ int rp_plot_section(rp_png *out, int w, int h, const char *title, const bcs_mesh
   f.x0 = lo[0], f.x1 = hi[0], f.y0 = lo[1], f.y1 = hi[1];
   f.px0 = 80, f.px1 = 80 + sc * (hi[0] - lo[0]);
   f.py0 = 40, f.py1 = 40 + sc * (hi[1] - lo[1]);
+  xs = fmax(xs, nice_step(hi[0] - lo[0], (int)fmax(2, (f.px1 - f.px0) / 45)));
   /* crop the picture to the section (the colour bar needs up to 290 px) */
   int hh = (int)ceil(fmax(f.py1 + 56, 40 + 320));
   if (hh < h) h = hh;

@@ -326,6 +326,37 @@ static void test_partial_folders(void **st) {
   }
 }
 
+/* tet10 / tri6 run folder: the same synthetic dent measured on the quadratic mesh (skin
+ * split into 4 triangles per tri6, tet10 volumes from 8 sub-tets): complete report, depth
+ * within the same bounds as on tet4, and close to the tet4 value of the same mesh (the
+ * extra edge nodes sample the Gaussian more finely: depth can only be closer to 4 mm) */
+static void test_quadratic_run(void **st) {
+  (void)st;
+  char d1[2048], d2[2048];
+  if (snprintf(d1, sizeof d1, "%s/report_p1", g_root) >= (int)sizeof d1) fail();
+  if (snprintf(d2, sizeof d2, "%s/report_p2", g_root) >= (int)sizeof d2) fail();
+  assert_int_equal(syn_run_folder_order(d1, 6, 1, 2688), 0);
+  assert_int_equal(syn_run_folder_order(d2, 6, 2, 2688), 0);
+  bcs_err e;
+  assert_int_equal(bcs_report_run(d1, &e), 0);
+  int rc = bcs_report_run(d2, &e);
+  if (rc) print_error("%s\n", e.msg);
+  assert_int_equal(rc, 0);
+  json_object *j1 = load_json(d1, "report.json"), *j2 = load_json(d2, "report.json");
+  assert_false(json_object_get_boolean(get(j2, "partial")));
+  assert_int_equal(json_object_get_int(get(j2, "run.mesh_order")), 2);
+  double a = 4 * (1 - exp(-2688 / 300.0));
+  double p1 = getd(j1, "surface.last.max_inward_displacement_mm"), p2 = getd(j2, "surface.last.max_inward_displacement_mm");
+  print_message("dent depth tet4 %.3f mm, tet10 %.3f mm (amplitude %.3f)\n", p1, p2, a);
+  assert_true(p2 >= p1 - 1e-9 && p2 <= 1.02 * a);
+  /* the same uniform pre-stress contraction: breast volume change vs intact equal within
+   * the dent-volume difference of the two discretisations */
+  double v1 = getd(j1, "surface.last.breast_volume_change_pct"), v2 = getd(j2, "surface.last.breast_volume_change_pct");
+  assert_true(v1 < 0 && v2 < 0 && fabs(v1 - v2) < 0.5 * fabs(v1));
+  json_object_put(j1);
+  json_object_put(j2);
+}
+
 int main(void) {
   const char *b = getenv("BCS_BINARY_DIR");
   snprintf(g_root, sizeof g_root, "%s/tests", b ? b : ".");
@@ -334,6 +365,7 @@ int main(void) {
     fprintf(stderr, "%s\n", e.msg);
     return 1;
   }
-  const struct CMUnitTest tests[] = {cmocka_unit_test(test_complete_run), cmocka_unit_test(test_partial_folders)};
+  const struct CMUnitTest tests[] = {cmocka_unit_test(test_complete_run), cmocka_unit_test(test_partial_folders),
+                                     cmocka_unit_test(test_quadratic_run)};
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -184,13 +184,14 @@ SYN_FN void syn_u(const bcs_mesh *m, double t, double *ui, double *u) {
   }
 }
 
-/* A complete synthetic run folder in dir (created): hemisphere mesh n, saved weeks 1,2,4,8,16. */
-SYN_FN int syn_run_folder(const char *dir, int n, double until_h) {
+/* A complete synthetic run folder in dir (created): hemisphere mesh n of the given order,
+ * saved weeks 1,2,4,8,16 (those before until_h) and until_h. */
+SYN_FN int syn_run_folder_order(const char *dir, int n, int order, double until_h) {
   bcs_err e;
   if (bcs_mkdirs(dir, &e)) return -1;
   bcs_mesh m;
   const double c[3] = {-17.5, 22.5, 35.5};
-  if (syn_hemisphere(&m, SYN_R, n, 1, c, 30.21096)) return -1;
+  if (syn_hemisphere(&m, SYN_R, n, order, c, 30.21096)) return -1;
   char path[4096];
   snprintf(path, sizeof path, "%s/mesh.h5", dir);
   if (bcs_mesh_write_h5(&m, path, &e)) {
@@ -222,5 +223,7 @@ SYN_FN int syn_run_folder(const char *dir, int n, double until_h) {
   if (syn_write_solve(dir, "complete", until_h, until_h)) return -1;
   return syn_write_text(dir, "mesh.json", "{\"nnodes\": 0, \"quality_min\": 0.31, \"t_mesh_s\": 0.5}\n");
 }
+
+SYN_FN int syn_run_folder(const char *dir, int n, double until_h) { return syn_run_folder_order(dir, n, 1, until_h); }
 
 #endif
