@@ -338,9 +338,10 @@ static int surface_metrics(rp_ctx *c, bcs_err *e) {
     int k = which[s];
     if (k < 0) continue;
     /* a step that cannot be read (interrupted write): fall back to the previous one */
+    int tries = 0;
     while (k >= 0 && rp_fields_read(&c->F, k, "u", u, (int64_t)n3, &e2) != BCS_OK) {
       rp_msg(&c->partial, "%s", e2.msg);
-      k = s == 1 ? k - 1 : -1;
+      k = s == 1 && ++tries < 3 ? k - 1 : -1; /* the last step may be a cut write */
     }
     if (k < 0) continue;
     int st = bcs_surface_metrics_compute(m, &c->skin, c->ui, u, R, c->pat.p.side, 0.1, &c->sm[s], &e2);

@@ -327,7 +327,6 @@ int bcs_surface_metrics_compute(const bcs_mesh *m, const bcs_skin *skin, const d
   int64_t nn = skin->nn, nt = skin->nt;
   double *xi = NULL, *xd = NULL, *w = NULL;
   BCS_TRY(rp_skin_state(m, skin, u_intact, u, &xi, &xd, &w, e));
-  double *nrm = NULL;
   /* nipple: skin node nearest (0,0,R) in the reference configuration */
   int64_t nip = 0;
   if (R > 0) {
@@ -407,7 +406,7 @@ int bcs_surface_metrics_compute(const bcs_mesh *m, const bcs_skin *skin, const d
   int st = bcs_projected_area(xi, nn, skin->tri, nt, raster_mm, &pa_i, e);
   if (!st) st = bcs_projected_area(xd, nn, skin->tri, nt, raster_mm, &pa_d, e);
   if (st) {
-    free(xi), free(xd), free(nrm), free(w);
+    free(xi), free(xd), free(w);
     return st;
   }
   out->projected_area_intact_cm2 = pa_i / 100.0;
@@ -431,7 +430,7 @@ int bcs_surface_metrics_compute(const bcs_mesh *m, const bcs_skin *skin, const d
     }
   }
 #endif
-  free(xi), free(xd), free(nrm), free(w);
+  free(xi), free(xd), free(w);
   return BCS_OK;
 }
 
