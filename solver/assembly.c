@@ -139,7 +139,7 @@ int bcs_pattern_build_sets(bcs_pattern *P, int64_t nnodes, int64_t nsets, int np
   }
   P->eoff[ne] = nemap;
   for (int64_t a = 0; a < nn; a++) {
-    int64_t c = 0;
+    int64_t c = 1;
     for (int64_t q = n2e_ptr[a]; q < n2e_ptr[a + 1]; q++) c += bcs_pattern_setlen(P, n2e[q]);
     if (c > maxbuf) maxbuf = c;
   }
@@ -153,6 +153,7 @@ int bcs_pattern_build_sets(bcs_pattern *P, int64_t nnodes, int64_t nsets, int np
   for (int pass = 0; pass < 2; pass++) {
     for (int64_t a = 0; a < nn; a++) {
       int64_t cnt = 0;
+      buf[cnt++] = a; /* the diagonal is always in the pattern (also for unused nodes) */
       for (int64_t q = n2e_ptr[a]; q < n2e_ptr[a + 1]; q++) {
         const int64_t *c = bcs_pattern_setnodes(P, n2e[q]);
         for (int64_t b = 0; b < bcs_pattern_setlen(P, n2e[q]); b++) buf[cnt++] = c[b];

@@ -39,6 +39,8 @@ struct bcs_mech {
   double *Ax;    /* [nnz] raw assembled tangent */
   double *Kd;    /* [nnz] tangent with Dirichlet rows/columns removed (factored copy) */
   unsigned char *fixed; /* [ndof] */
+  unsigned char *unused; /* [nnodes] 1 = node of no element (always fixed at 0) */
+  int64_t nunused;
   double *fixval;       /* [ndof] */
   int nfixed;
   bcs_linsolve *ls;
@@ -85,6 +87,7 @@ void bcs_mech_destroy(bcs_mech *M) {
   free(M->Kd);
   free(M->fixed);
   free(M->fixval);
+  free(M->unused);
   bcs_linsolve_destroy(M->ls);
   free(M->pptr);
   free(M->pelem);
@@ -171,6 +174,20 @@ int bcs_mech_create(bcs_mech **out, const bcs_mesh *m, const bcs_params params[3
     bcs_mech_destroy(M);
     return bcs_fail(e, BCS_ENOMEM, "mech: out of memory for %lld nonzeros", (long long)M->P.nnz);
   }
+  /* nodes used by no element (e.g. geometry points a mesher kept) carry no stiffness: they are
+   * fixed at zero so the matrix stays nonsingular */
+  M->unused = malloc((size_t)M->nn + 1);
+  if (!M->unused) {
+    bcs_mech_destroy(M);
+    return bcs_fail(e, BCS_ENOMEM, "mech: out of memory");
+  }
+  memset(M->unused, 1, (size_t)M->nn);
+  for (int64_t i = 0; i < M->ne * npe; i++) M->unused[m->cells[i]] = 0;
+  for (int64_t a = 0; a < M->nn; a++)
+    if (M->unused[a]) {
+      M->nunused++;
+      for (int i = 0; i < 3; i++) M->fixed[3 * a + i] = 1;
+    }
   /* default Dirichlet set: clamp triangles */
   for (int64_t t = 0; t < m->ntri; t++)
     if (m->tri_tag[t] == BCS_FACE_CLAMP)
@@ -206,10 +223,10 @@ int bcs_mech_set_dirichlet(bcs_mech *M, const unsigned char *fixed, const double
   int changed = 0;
   M->nfixed = 0;
   for (int i = 0; i < M->ndof; i++) {
-    unsigned char f = fixed[i] ? 1 : 0;
+    unsigned char f = (fixed[i] || M->unused[i / 3]) ? 1 : 0;
     if (f != M->fixed[i]) changed = 1;
     M->fixed[i] = f;
-    M->fixval[i] = f ? (values ? values[i] : 0.0) : 0.0;
+    M->fixval[i] = f && !M->unused[i / 3] ? (values ? values[i] : 0.0) : 0.0;
     M->nfixed += f;
   }
   if (changed) M->have_factor = 0; /* the reduced matrix changed */
@@ -304,6 +321,11 @@ static int elem_fn(void *vctx, int64_t k, int tid) {
       if (A->rho) rg += M->N[g][a] * A->rho[cn[a]];
       if (A->c) cg += M->N[g][a] * A->c[cn[a]];
     }
+    /* tet10 shape functions are negative at the corner-opposite points, so non-negative nodal
+     * rho, c can interpolate to small negative values next to a jump (cavity edge); the laws
+     * are defined for rho, c >= 0 only (c -> -K_t_c is singular): clip at the point. */
+    rg = fmax(rg, 0.0);
+    cg = fmax(cg, 0.0);
     const bcs_ipstate *qs = &A->q[k * NQP + g];
     if (A->E_out) {
       Eel += wg * bcs_energy(par, qs, rg, cg, C);
