@@ -12,20 +12,27 @@
  *     zero corner masses);
  *   - sources evaluated at the nodes with the same lumped weights (nodal quadrature), so the
  *     reaction part is a set of decoupled per-node 2x2 problems;
- *   - diffusion integrated with bcs_quad_tet(2) (4 points, the mechanics' rule), reading
- *     C and phi at integration point g of element k from arrays indexed [k*nqp + g]
- *     (C: 9 doubles per point, row-major).
- *   Non-negativity is guaranteed for tet4 on meshes whose stiffness matrix is an M-matrix
- *   (non-obtuse tets, C^-1 not too anisotropic) and for steps with dt * (total proliferation
- *   rate) < 1; tet10 has no discrete maximum principle (positive off-diagonal stiffness), so
- *   callers must check stats.min_rho / stats.min_c.
+ *   - diffusion: C and phi are read at integration point g of element k from arrays indexed
+ *     [k*nqp + g] (C: 9 doubles per point, row-major), nqp = 4 (bcs_quad_tet(2), the
+ *     mechanics' rule).  tet4: Galerkin with that rule.  tet10: by default P1 on the 8
+ *     sub-tets through the 10 nodes (corner sub-tets take D C^-1 of the nearest point, the
+ *     inner octahedron the mean), because P2 Galerkin has positive off-diagonal stiffness
+ *     and undershoots unresolved fronts (measured: rho = -1.5 % rho_phys after one 24 h step
+ *     of pure diffusion across a cavity edge, growing with proliferation); opts.tet10_p2 = 1
+ *     selects P2 Galerkin.  Both are O(h^2) in L2 with the lumped mass (tests).
+ *   Non-negativity then holds when the stiffness is an M-matrix (non-obtuse (sub-)tets and
+ *   C^-1 not too anisotropic; e.g. Kuhn box meshes with diagonal C) and dt * (proliferation
+ *   rate) < 1; on general meshes callers must still check stats.min_rho / stats.min_c.
  *
  * Unknowns are solved in scaled form (rho/rho_phys, c/c_max); all arrays in this API are in
- * physical units (cells/mm^3, g/mm^3).  Linear algebra: UMFPACK (METIS ordering) on the
- * 2-unknowns-per-node pattern of the node graph (node-major DOF 2a + f, f = 0 rho, f = 1 c;
- * cross-field entries only in the nodal diagonal blocks); symbolic analysis once in
- * bcs_transport_create, one numeric factorisation per Newton iteration.  bcs_transport_step
- * itself allocates nothing (UMFPACK's numeric object is reallocated internally).
+ * physical units (cells/mm^3, g/mm^3).  Linear algebra: the coupled Newton system has two
+ * symmetric diagonal blocks on the node graph (rho-rho, c-c) and cross-field terms only at
+ * the nodes (the sources); each block is factored with bcs_linsolve (CHOLMOD + METIS,
+ * symbolic analysis once per mesh, UMFPACK fallback) and the coupled update is solved by
+ * block Gauss-Seidel (exact to 1e-14 in a few sweeps).  Factors are reused across the
+ * Newton iterations of one step while the residual falls >= 10x per iteration; never across
+ * steps (results depend only on the step's inputs).  bcs_transport_step itself allocates
+ * nothing (the factorisation library reallocates its numeric factor internally).
  *
  * Dirichlet (default): every node of a BCS_FACE_CLAMP triangle has rho = rho_phys, c = 0;
  * zero flux elsewhere.  bcs_transport_set_dirichlet replaces that set (per node and field).
@@ -49,10 +56,15 @@ typedef struct bcs_transport_opts {
                     max_a |R_a| dt / m_a (dimensionless: change in the scaled field that the
                     residual represents) <= rtol * max(1, max_a |u_a|); default 1e-10 */
   int verbose;   /* 1: print one line per Newton iteration to stderr */
+  int tet10_p2;  /* tet10 diffusion: 0 (default) P1 on the 8 sub-tets through the 10 nodes
+                    (M-matrix: non-negative rho, c); 1 P2 Galerkin (4-point rule), which
+                    undershoots fronts (no maximum principle).  Ignored for tet4. */
 } bcs_transport_opts;
 
 typedef struct bcs_transport_stats {
-  int iterations;       /* Newton iterations (= numeric factorisations) of the last step */
+  int iterations;       /* Newton iterations (linear solves) of the last step */
+  int factorizations;   /* numeric factorisations of the two blocks (<= iterations) */
+  int gs_sweeps;        /* block Gauss-Seidel sweeps, summed over the iterations */
   int converged;        /* 1 if the last step converged (else the step returned BCS_ENUM) */
   double res[2];        /* final scaled residual (see opts.rtol) for rho, c */
   double du[2];         /* inf-norm of the last Newton update, scaled (rho/rho_phys, c/c_max) */
@@ -70,7 +82,8 @@ typedef struct bcs_transport_stats {
 void bcs_transport_opts_default(bcs_transport_opts *o);
 
 /* Create for a mesh (kept by pointer: must outlive T) and parameters (copied).  Builds the
- * node graph, lumped masses, the default Dirichlet set and the UMFPACK symbolic analysis. */
+ * node graph, lumped masses and the default Dirichlet set (the symbolic analysis of the
+ * blocks is done at the first step). */
 int bcs_transport_create(bcs_transport **T, const bcs_mesh *m, const bcs_params *p,
                          bcs_err *e);
 void bcs_transport_destroy(bcs_transport *T);

@@ -1,7 +1,20 @@
 /* transport.c - FE transport of rho and c: lumped mass, nodal sources, degree-2 diffusion,
- * backward Euler + Newton, UMFPACK (METIS ordering) with one symbolic analysis per mesh.
- * See bcs_transport.h.  (KLU was tried first: without supernodes its factorisation of a 3-D
- * mesh matrix is ~100x slower, 10 s for 10k DOFs.)
+ * backward Euler + Newton.  See bcs_transport.h.
+ *
+ * Linear algebra.  The Newton Jacobian is
+ *     [ J_rr  D_rc ]   J_ff = M/dt + K_f - M diag(ds_ff)   (symmetric: K_f is)
+ *     [ D_cr  J_cc ]   D_fg = -M diag(ds_fg)               (nodal, diagonal)
+ * so each diagonal block lives on the node graph and is symmetric (SPD while
+ * dt * ds_ff < 1).  Each block is factored by bcs_linsolve (CHOLMOD supernodal + METIS,
+ * symbolic analysis once per mesh, UMFPACK fallback if not SPD) and the coupled Newton
+ * system is solved by block Gauss-Seidel sweeps (c first: D_cr = -M ds_c/drho is ~1e-9/h
+ * for the reference constants, so the sweeps converge at a rate ~ dt^2 |ds_rc ds_cr|).
+ * The block factors are reused over the Newton iterations of a step while the residual
+ * falls by at least 10x per iteration (a modified Newton; convergence is always judged on
+ * the true residual), and are refreshed at every step (so results depend only on the step's
+ * inputs: reproducible after a restart).
+ * History: KLU on the interleaved 2-field system took 10 s per factorisation for 10k DOFs
+ * (no supernodes), UMFPACK 0.4-0.9 s; the two CHOLMOD blocks take a few ms.
  *
  * Scaled unknowns u = (rho/rho_phys, c/c_max) at DOF 2a+f.  Residual of field f at node a
  * (equation divided by the field's scale):
@@ -17,10 +30,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include <umfpack.h>
-
 #include "bcs_fem.h"
 #include "bcs_fs.h"
+#include "bcs_linsolve.h"
 
 #define NQP_MAX 4
 
@@ -34,6 +46,7 @@ struct bcs_transport {
   double N[NQP_MAX][10];           /* shape functions at qp */
   double dN[NQP_MAX][10][3];       /* reference gradients at qp */
   double E[10][NQP_MAX];           /* qp -> element node linear extrapolation */
+  int gcorner[4];                  /* qp nearest to each corner (tet10 sub-tet diffusion) */
   double *mass;                    /* [nn] lumped */
   double *melem;                   /* [ne*npe] element lumped masses */
   double *wdet;                    /* [ne*nqp] w * detJ */
@@ -41,24 +54,22 @@ struct bcs_transport {
   int64_t *rp, *ci;
   int64_t nnzn;
   double *K[2];                    /* [nnzn] diffusion per field */
-  /* Jacobian, CSC, ndof = 2 nn */
-  int64_t ndof, nnz;
-  SuiteSparse_long *Ap, *Ai;    /* int64 on LP64 (umfpack_dl_*) */
-  double *Ax;
-  int64_t *map[2];                 /* node-CSR k -> CSC index, field f */
-  int64_t *xmap;                   /* [2nn]: CSC index of (row 2a+1-f, col 2a+f) */
-  int64_t *diag;                   /* [2nn]: CSC index of (2a+f, 2a+f) */
+  int64_t *dk;                     /* [nn] position of the diagonal in row a */
+  /* Jacobian blocks J_ff on the node graph (int copy of the pattern for bcs_linsolve) */
+  int64_t ndof;
+  int *Ap, *Ai;
+  double *J[2];
+  bcs_linsolve *L[2];
   unsigned char *fix;              /* [2nn] */
   double *fixval;                  /* [2nn] scaled */
   /* workspace */
   double *u, *uold, *R, *du, *ut, *Hn, *ds;  /* ds [4nn] */
-  double ctrl[UMFPACK_CONTROL], info[UMFPACK_INFO];
-  void *sym, *num;
-  int64_t nfactor;                 /* numeric factorisations so far */
+  double *b, *x, *xo;              /* [nn] block right-hand side, solution, previous sweep */
 };
 
 void bcs_transport_opts_default(bcs_transport_opts *o) {
   o->max_iter = 20;
+  o->tet10_p2 = 0;
   o->rtol = 1e-10;
   o->verbose = 0;
 }
@@ -148,13 +159,13 @@ static int solve4(double A[4][4], double b[4]) {
 
 void bcs_transport_destroy(bcs_transport *T) {
   if (!T) return;
-  if (T->num) umfpack_dl_free_numeric(&T->num);
-  if (T->sym) umfpack_dl_free_symbolic(&T->sym);
+  bcs_linsolve_destroy(T->L[0]);
+  bcs_linsolve_destroy(T->L[1]);
   free(T->mass); free(T->melem); free(T->wdet);
   free(T->rp); free(T->ci);
   free(T->K[0]); free(T->K[1]);
-  free(T->Ap); free(T->Ai); free(T->Ax);
-  free(T->map[0]); free(T->map[1]); free(T->xmap); free(T->diag);
+  free(T->dk); free(T->Ap); free(T->Ai); free(T->J[0]); free(T->J[1]);
+  free(T->b); free(T->x); free(T->xo);
   free(T->fix); free(T->fixval);
   free(T->u); free(T->uold); free(T->R); free(T->du); free(T->ut); free(T->Hn); free(T->ds);
   free(T);
@@ -226,50 +237,28 @@ static int build_graph(bcs_transport *T, bcs_err *e) {
   return BCS_OK;
 }
 
-/* CSC pattern of the 2-field Jacobian and the maps from node-CSR entries. */
-static int build_csc(bcs_transport *T, bcs_err *e) {
+/* int pattern of the node graph for bcs_linsolve (symmetric: CSR == CSC), diagonal map. */
+static int build_blocks(bcs_transport *T, bcs_err *e) {
   int64_t nn = T->nn;
   T->ndof = 2 * nn;
-  T->nnz = 2 * T->nnzn + 2 * nn;
-  T->Ap = malloc(sizeof *T->Ap * (size_t)(T->ndof + 1));
-  T->Ai = malloc(sizeof *T->Ai * (size_t)T->nnz);
-  T->Ax = calloc((size_t)T->nnz, sizeof *T->Ax);
-  T->map[0] = malloc(sizeof(int64_t) * (size_t)T->nnzn);
-  T->map[1] = malloc(sizeof(int64_t) * (size_t)T->nnzn);
-  T->xmap = malloc(sizeof *T->xmap * (size_t)T->ndof);
-  T->diag = malloc(sizeof *T->diag * (size_t)T->ndof);
-  if (!T->Ap || !T->Ai || !T->Ax || !T->map[0] || !T->map[1] || !T->xmap || !T->diag)
-    return bcs_fail(e, BCS_ENOMEM, "transport: out of memory (Jacobian pattern, %lld entries)",
-                    (long long)T->nnz);
-  int64_t pos = 0;
-  for (int64_t b = 0; b < nn; b++) {
-    for (int f = 0; f < 2; f++) {
-      int64_t col = 2 * b + f;
-      T->Ap[col] = pos;
-      for (int64_t k = T->rp[b]; k < T->rp[b + 1]; k++) {
-        int64_t a = T->ci[k];
-        if (a != b) {
-          T->Ai[pos] = 2 * a + f;
-          T->map[f][k] = pos++;
-        } else {
-          for (int g = 0; g < 2; g++) {
-            T->Ai[pos] = 2 * b + g;
-            if (g == f) {
-              T->map[f][k] = pos;
-              T->diag[col] = pos;
-            } else {
-              T->xmap[col] = pos;
-            }
-            pos++;
-          }
-        }
-      }
-    }
-  }
-  T->Ap[T->ndof] = pos;
-  if (pos != T->nnz)
-    return bcs_fail(e, BCS_ENUM, "transport: internal error, Jacobian pattern has %lld entries, "
-                    "expected %lld", (long long)pos, (long long)T->nnz);
+  if (T->nnzn > 2147483647 || nn > 2147483646)
+    return bcs_fail(e, BCS_EINPUT, "transport: mesh too large for 32-bit sparse indices "
+                    "(%lld graph entries)", (long long)T->nnzn);
+  T->Ap = malloc(sizeof *T->Ap * (size_t)(nn + 1));
+  T->Ai = malloc(sizeof *T->Ai * (size_t)T->nnzn);
+  T->dk = malloc(sizeof *T->dk * (size_t)nn);
+  T->J[0] = calloc((size_t)T->nnzn, sizeof(double));
+  T->J[1] = calloc((size_t)T->nnzn, sizeof(double));
+  T->b = malloc(sizeof(double) * (size_t)nn);
+  T->x = malloc(sizeof(double) * (size_t)nn);
+  T->xo = malloc(sizeof(double) * (size_t)nn);
+  if (!T->Ap || !T->Ai || !T->dk || !T->J[0] || !T->J[1] || !T->b || !T->x || !T->xo)
+    return bcs_fail(e, BCS_ENOMEM, "transport: out of memory (Jacobian blocks, %lld entries)",
+                    (long long)T->nnzn);
+  for (int64_t a = 0; a <= nn; a++) T->Ap[a] = (int)T->rp[a];
+  for (int64_t k = 0; k < T->nnzn; k++) T->Ai[k] = (int)T->ci[k];
+  for (int64_t a = 0; a < nn; a++) T->dk[a] = find_k(T, a, a);
+  for (int f = 0; f < 2; f++) BCS_TRY(bcs_linsolve_create(&T->L[f], (int)nn, T->Ap, T->Ai, e));
   return BCS_OK;
 }
 
@@ -342,6 +331,17 @@ int bcs_transport_create(bcs_transport **Tp, const bcs_mesh *m, const bcs_params
     T->qw[g] = q.w[g];
     bcs_shape_tet(T->npe, q.xi[g], T->N[g], T->dN[g]);
   }
+  for (int i = 0; i < 4; i++) {
+    double best = -1.0;
+    for (int g = 0; g < q.n; g++) {
+      double Lg[4] = {1.0 - q.xi[g][0] - q.xi[g][1] - q.xi[g][2], q.xi[g][0], q.xi[g][1],
+                      q.xi[g][2]};
+      if (Lg[i] > best) {
+        best = Lg[i];
+        T->gcorner[i] = g;
+      }
+    }
+  }
   /* qp -> node extrapolation: linear field through the 4 points, in barycentrics */
   if (q.n == 4) {
     for (int i = 0; i < T->npe; i++) {
@@ -383,7 +383,7 @@ int bcs_transport_create(bcs_transport **Tp, const bcs_mesh *m, const bcs_params
     bcs_transport_destroy(T);
     return bcs_fail(e, BCS_ENOMEM, "transport: out of memory (%lld nodes)", (long long)nn);
   }
-  if ((st = build_mass(T, e)) || (st = build_graph(T, e)) || (st = build_csc(T, e))) {
+  if ((st = build_mass(T, e)) || (st = build_graph(T, e)) || (st = build_blocks(T, e))) {
     bcs_transport_destroy(T);
     return st;
   }
@@ -402,15 +402,6 @@ int bcs_transport_create(bcs_transport **Tp, const bcs_mesh *m, const bcs_params
       T->fixval[2 * a] = 1.0;
       T->fixval[2 * a + 1] = 0.0;
     }
-  }
-  umfpack_dl_defaults(T->ctrl);
-  T->ctrl[UMFPACK_ORDERING] = UMFPACK_ORDERING_METIS;
-  T->ctrl[UMFPACK_STRATEGY] = UMFPACK_STRATEGY_SYMMETRIC; /* structurally symmetric pattern */
-  st = (int)umfpack_dl_symbolic(T->ndof, T->ndof, T->Ap, T->Ai, NULL, &T->sym, T->ctrl, T->info);
-  if (st != UMFPACK_OK) {
-    bcs_transport_destroy(T);
-    return bcs_fail(e, BCS_ELIB, "transport: UMFPACK symbolic analysis failed (status %d, %lld "
-                    "DOFs)", st, (long long)(2 * nn));
   }
   *Tp = T;
   return BCS_OK;
@@ -435,19 +426,52 @@ const double *bcs_transport_lumped_mass(const bcs_transport *T) { return T->mass
 
 /* ---------------------------------------------------------------- assembly */
 
-/* Diffusion matrices K[0] (D_rho(phi) C^-1), K[1] (D_c C^-1) in the node graph. */
+/* Sub-tetrahedra of a tet10 (VTK order) for the P1-on-sub-tets diffusion: 4 corner tets
+ * and the inner octahedron (midpoints 4..9) cut along one of its 3 diagonals (4-9, 5-7,
+ * 6-8: the shortest, first on ties), 4 tets around it. */
+static const int SUB_CORNER[4][4] = {{0, 4, 6, 7}, {4, 1, 5, 8}, {6, 5, 2, 9}, {7, 8, 9, 3}};
+static const int OCT_DIAG[3][2] = {{4, 9}, {5, 7}, {6, 8}};
+static const int OCT_RING[3][4] = {{5, 6, 7, 8}, {4, 6, 9, 8}, {4, 5, 9, 7}};
+
+/* Add the P1 stiffness of sub-tet nodes sub[4] with coefficient tensors A[2][9] into Ke. */
+static int subtet_add(const double X[10][3], const int sub[4], const double A[2][9],
+                      double Ke[2][10][10]) {
+  static const double dL[4][3] = {{-1, -1, -1}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+  double Xs[4][3], G[4][3];
+  for (int i = 0; i < 4; i++)
+    for (int d = 0; d < 3; d++) Xs[i][d] = X[sub[i]][d];
+  double dj = bcs_grad_tet(4, (const double(*)[3])Xs, dL, G);
+  if (!(fabs(dj) > 0.0) || !isfinite(dj)) return -1;
+  double w = fabs(dj) / 6.0;
+  for (int f = 0; f < 2; f++)
+    for (int i = 0; i < 4; i++) {
+      double v[3];
+      for (int r = 0; r < 3; r++)
+        v[r] = A[f][3 * r] * G[i][0] + A[f][3 * r + 1] * G[i][1] + A[f][3 * r + 2] * G[i][2];
+      for (int j = 0; j < 4; j++)
+        Ke[f][sub[i]][sub[j]] += w * (v[0] * G[j][0] + v[1] * G[j][1] + v[2] * G[j][2]);
+    }
+  return 0;
+}
+
+/* Diffusion matrices K[0] (D_rho(phi) C^-1), K[1] (D_c C^-1) in the node graph.
+ * tet4, and tet10 with opts.tet10_p2: Galerkin with the 4-point rule.  tet10 default: P1
+ * on the 8 sub-tets through the 10 nodes (an M-matrix on non-obtuse sub-tets, so rho, c
+ * stay non-negative; P2 Galerkin has positive off-diagonal entries and undershoots
+ * unresolved fronts by several % of rho_phys), with D C^-1 of the nearest integration
+ * point on each corner sub-tet and the weighted mean of the 4 points on the octahedron. */
 static int assemble_K(bcs_transport *T, const double *C_qp, const double *phi_qp, bcs_err *e) {
   const bcs_mesh *m = T->m;
   int npe = T->npe, nqp = T->nqp;
+  int subtet = (npe == 10 && !T->o.tet10_p2);
   memset(T->K[0], 0, sizeof(double) * (size_t)T->nnzn);
   memset(T->K[1], 0, sizeof(double) * (size_t)T->nnzn);
   for (int64_t k = 0; k < T->ne; k++) {
-    double X[10][3], dNdX[10][3], Ke[2][10][10];
+    double X[10][3], dNdX[10][3], Ke[2][10][10], Aq[NQP_MAX][2][9];
     memset(Ke, 0, sizeof Ke);
     elem_coords(m, k, X);
     for (int g = 0; g < nqp; g++) {
       int64_t ig = (int64_t)nqp * k + g;
-      bcs_grad_tet(npe, (const double(*)[3])X, (const double(*)[3])T->dN[g], dNdX);
       double Ci[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
       if (C_qp && inv3(C_qp + 9 * ig, Ci))
         return bcs_fail(e, BCS_ENUM, "transport: C at element %lld point %d (region %d) has "
@@ -455,17 +479,73 @@ static int assemble_K(bcs_transport *T, const double *C_qp, const double *phi_qp
                         m->region[k]);
       double phi = phi_qp ? phi_qp[ig] : 1.0;
       double Dr = bcs_D_rho(&T->p, phi, NULL), Dc = T->p.D_c;
+      if (!isfinite(Dr) || Dr < 0.0)
+        return bcs_fail(e, BCS_ENUM, "transport: D_rho(phi = %g) = %g at element %lld point %d "
+                        "is negative or not finite", phi, Dr, (long long)k, g);
+      for (int r = 0; r < 9; r++) {
+        Aq[g][0][r] = Dr * Ci[r];
+        Aq[g][1][r] = Dc * Ci[r];
+      }
+      if (subtet) continue;
+      bcs_grad_tet(npe, (const double(*)[3])X, (const double(*)[3])T->dN[g], dNdX);
       double w = T->wdet[ig];
-      for (int i = 0; i < npe; i++) {
-        double v[3];
-        for (int r = 0; r < 3; r++)
-          v[r] = Ci[3 * r] * dNdX[i][0] + Ci[3 * r + 1] * dNdX[i][1] + Ci[3 * r + 2] * dNdX[i][2];
-        for (int j = 0; j < npe; j++) {
-          double kij = w * (v[0] * dNdX[j][0] + v[1] * dNdX[j][1] + v[2] * dNdX[j][2]);
-          Ke[0][i][j] += Dr * kij;
-          Ke[1][i][j] += Dc * kij;
+      for (int f = 0; f < 2; f++)
+        for (int i = 0; i < npe; i++) {
+          const double *A = Aq[g][f];
+          double v[3];
+          for (int r = 0; r < 3; r++)
+            v[r] = A[3 * r] * dNdX[i][0] + A[3 * r + 1] * dNdX[i][1] + A[3 * r + 2] * dNdX[i][2];
+          for (int j = 0; j < npe; j++)
+            Ke[f][i][j] += w * (v[0] * dNdX[j][0] + v[1] * dNdX[j][1] + v[2] * dNdX[j][2]);
+        }
+    }
+    if (subtet) {
+      int bad = 0;
+      for (int i = 0; i < 4; i++)
+        bad |= subtet_add((const double(*)[3])X, SUB_CORNER[i],
+                          (const double(*)[9])Aq[T->gcorner[i]], Ke);
+      double Am[2][9] = {{0}}, ws = 0.0;
+      for (int g = 0; g < nqp; g++) ws += T->wdet[(int64_t)nqp * k + g];
+      for (int g = 0; g < nqp; g++) {
+        double wg = T->wdet[(int64_t)nqp * k + g] / ws;
+        for (int f = 0; f < 2; f++)
+          for (int r = 0; r < 9; r++) Am[f][r] += wg * Aq[g][f][r];
+      }
+      /* diagonal: the one whose octahedron stiffness (field rho) has the smallest positive
+       * off-diagonal entry (most M-matrix-like; on Kuhn meshes it restores the congruent
+       * red refinement), then the shortest, then the first */
+      double Ko[3][2][10][10];
+      int dbest = 0;
+      double pbest = INFINITY, lbest = INFINITY;
+      for (int d = 0; d < 3; d++) {
+        memset(Ko[d], 0, sizeof Ko[d]);
+        for (int r = 0; r < 4; r++) {
+          int sub[4] = {OCT_DIAG[d][0], OCT_DIAG[d][1], OCT_RING[d][r], OCT_RING[d][(r + 1) % 4]};
+          bad |= subtet_add((const double(*)[3])X, sub, (const double(*)[9])Am, Ko[d]);
+        }
+        double pos = 0.0, dscale = 0.0, l2 = 0.0;
+        for (int i = 4; i < 10; i++) {
+          if (Ko[d][0][i][i] > dscale) dscale = Ko[d][0][i][i];
+          for (int j = 4; j < 10; j++)
+            if (j != i && Ko[d][0][i][j] > pos) pos = Ko[d][0][i][j];
+        }
+        pos = pos > 1e-12 * dscale ? pos : 0.0;
+        for (int c = 0; c < 3; c++) {
+          double dx = X[OCT_DIAG[d][0]][c] - X[OCT_DIAG[d][1]][c];
+          l2 += dx * dx;
+        }
+        if (pos < pbest || (pos == pbest && l2 < lbest * (1.0 - 1e-12))) {
+          pbest = pos;
+          lbest = l2;
+          dbest = d;
         }
       }
+      for (int f = 0; f < 2; f++)
+        for (int i = 4; i < 10; i++)
+          for (int j = 4; j < 10; j++) Ke[f][i][j] += Ko[dbest][f][i][j];
+      if (bad)
+        return bcs_fail(e, BCS_EMESH, "transport: element %lld (region %d) has a degenerate "
+                        "sub-tetrahedron: fix the mesh", (long long)k, m->region[k]);
     }
     const int64_t *cell = m->cells + (int64_t)npe * k;
     for (int i = 0; i < npe; i++)
@@ -514,45 +594,91 @@ static void residual(bcs_transport *T, double dt, const double *u, double res[2]
   *n2 = s2;
 }
 
+/* Diagonal blocks J_ff = M/dt + K_f - M ds_ff; Dirichlet rows AND columns -> identity
+ * (exact: the Newton update vanishes at fixed DOFs), keeping the blocks symmetric. */
 static void fill_jacobian(bcs_transport *T, double dt) {
-  double *Ax = T->Ax;
-  for (int f = 0; f < 2; f++)
-    for (int64_t k = 0; k < T->nnzn; k++) Ax[T->map[f][k]] = T->K[f][k];
-  for (int64_t a = 0; a < T->nn; a++) {
-    double ma = T->mass[a];
-    /* column 2a (d/d u_rho): rows 2a (rho eq), 2a+1 (c eq) */
-    Ax[T->diag[2 * a]] += ma / dt - ma * T->ds[4 * a + 0];
-    Ax[T->xmap[2 * a]] = -ma * T->ds[4 * a + 2];
-    Ax[T->diag[2 * a + 1]] += ma / dt - ma * T->ds[4 * a + 3];
-    Ax[T->xmap[2 * a + 1]] = -ma * T->ds[4 * a + 1];
+  for (int f = 0; f < 2; f++) {
+    double *J = T->J[f];
+    memcpy(J, T->K[f], sizeof(double) * (size_t)T->nnzn);
+    for (int64_t a = 0; a < T->nn; a++) {
+      double ma = T->mass[a];
+      J[T->dk[a]] += ma / dt - ma * T->ds[4 * a + 3 * f];
+    }
+    for (int64_t a = 0; a < T->nn; a++) {
+      if (T->fix[2 * a + f]) {
+        for (int64_t k = T->rp[a]; k < T->rp[a + 1]; k++) J[k] = 0.0;
+        J[T->dk[a]] = 1.0;
+      } else {
+        for (int64_t k = T->rp[a]; k < T->rp[a + 1]; k++)
+          if (T->fix[2 * T->ci[k] + f]) J[k] = 0.0;
+      }
+    }
   }
-  /* Dirichlet rows -> identity */
-  for (int64_t col = 0; col < T->ndof; col++)
-    for (SuiteSparse_long q = T->Ap[col]; q < T->Ap[col + 1]; q++)
-      if (T->fix[T->Ai[q]]) Ax[q] = (T->Ai[q] == col) ? 1.0 : 0.0;
 }
 
 static int factor(bcs_transport *T, bcs_err *e) {
-  if (T->num) umfpack_dl_free_numeric(&T->num);
-  int st = (int)umfpack_dl_numeric(T->Ap, T->Ai, T->Ax, T->sym, &T->num, T->ctrl, T->info);
-  T->nfactor++;
-  if (st != UMFPACK_OK) {
-    if (T->num) umfpack_dl_free_numeric(&T->num);
-    return bcs_fail(e, BCS_ENUM, "transport: UMFPACK numeric factorisation failed (status %d%s): "
-                    "transport Jacobian singular or not finite; reduce the time step", st,
-                    st == UMFPACK_WARNING_singular_matrix ? ", singular" : "");
+  for (int f = 0; f < 2; f++) {
+    int st = bcs_linsolve_factor(T->L[f], T->J[f], e);
+    if (st)
+      return bcs_err_context(e, "transport: %s Jacobian block (reduce the time step)",
+                             f ? "cytokine" : "fibroblast");
   }
   return BCS_OK;
 }
 
-static int solve(bcs_transport *T, bcs_err *e) {
-  /* b = -R on free rows (ut as right-hand side), x = du */
-  for (int64_t i = 0; i < T->ndof; i++) T->ut[i] = T->fix[i] ? 0.0 : -T->R[i];
-  int st = (int)umfpack_dl_solve(UMFPACK_A, T->Ap, T->Ai, T->Ax, T->du, T->ut, T->num, T->ctrl,
-                                 T->info);
-  if (st != UMFPACK_OK)
-    return bcs_fail(e, BCS_ENUM, "transport: UMFPACK solve failed (status %d)", st);
-  return BCS_OK;
+/* Solve J du = -R by block Gauss-Seidel (c block first).  Returns the number of sweeps, or
+ * -1 with e set on failure. */
+static int solve(bcs_transport *T, double dt, bcs_err *e) {
+  const int64_t nn = T->nn;
+  double *du = T->du, *b = T->b, *x = T->x;
+  for (int64_t i = 0; i < 2 * nn; i++) du[i] = 0.0;
+  int sweep;
+  double chg = INFINITY;
+  for (sweep = 1; sweep <= 30; sweep++) {
+    /* c: J_cc x_c = -R_c - D_cr x_r */
+    for (int64_t a = 0; a < nn; a++)
+      b[a] = T->fix[2 * a + 1] ? 0.0
+                               : -T->R[2 * a + 1] + T->mass[a] * T->ds[4 * a + 2] * du[2 * a];
+    if (bcs_linsolve_solve(T->L[1], b, x, e)) return -1;
+    chg = 0.0;
+    for (int64_t a = 0; a < nn; a++) {
+      double d = fabs(x[a] - du[2 * a + 1]);
+      if (d > chg) chg = d;
+      du[2 * a + 1] = x[a];
+    }
+    /* rho: J_rr x_r = -R_r - D_rc x_c */
+    for (int64_t a = 0; a < nn; a++)
+      b[a] = T->fix[2 * a] ? 0.0 : -T->R[2 * a] + T->mass[a] * T->ds[4 * a + 1] * du[2 * a + 1];
+    if (bcs_linsolve_solve(T->L[0], b, x, e)) return -1;
+    /* The c equation is now violated only by D_cr (x_r - x_r,prev); relative to its mass
+     * diagonal that is delta = max dt |ds_cr| |change of x_r|, which bounds the next c
+     * correction (J_cc = M/dt + K_c - M ds_cc is an M-matrix-like SPD block, ds_cc < 0). */
+    double delta = 0.0, dmax = 0.0;
+    for (int64_t a = 0; a < nn; a++) {
+      double d = fabs(x[a] - du[2 * a]);
+      if (d > chg) chg = d;
+      double dl = dt * fabs(T->ds[4 * a + 2]) * d;
+      if (dl > delta) delta = dl;
+      du[2 * a] = x[a];
+      if (fabs(x[a]) > dmax) dmax = fabs(x[a]);
+      if (fabs(du[2 * a + 1]) > dmax) dmax = fabs(du[2 * a + 1]);
+    }
+    if (!isfinite(chg)) break;
+    /* inexact Newton: the linear solve only needs to be accurate to a small fraction of the
+     * update (the Newton loop judges convergence on the true residual) */
+    if (delta <= 1e-6 * dmax || delta <= 1e-15) {
+      chg = delta;
+      break;
+    }
+    chg = delta;
+  }
+  if (!(chg <= 1e-3)) {
+    bcs_fail(e, BCS_ENUM, "transport: block Gauss-Seidel for the rho-c coupling did not "
+             "converge (last change %.3e): the cross-source Jacobian is too strong for dt; "
+             "reduce the time step", chg);
+    return -1;
+  }
+  return sweep;
 }
 
 static void fill_stats(bcs_transport *T, double dt, bcs_transport_stats *st, int it, int conv,
@@ -612,7 +738,9 @@ int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const
 
   double res[2], n2, dun[2] = {0.0, 0.0};
   residual(T, dt, T->u, res, &n2);
-  int it = 0, conv = 0;
+  int it = 0, conv = 0, nfac = 0, sweeps = 0, need_factor = 1, fresh = 0;
+  bcs_linsolve_reset_mode(T->L[0]);
+  bcs_linsolve_reset_mode(T->L[1]);
   for (;;) {
     double umax[2] = {1.0, 1.0};
     for (int64_t i = 0; i < 2 * nn; i++)
@@ -623,18 +751,29 @@ int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const
       break;
     }
     if (it >= T->o.max_iter) break;
-    /* Newton update */
+    /* Newton update (Jacobian at the current iterate, or the step's last one if the
+     * previous iteration reduced the residual 10x) */
     double t1 = bcs_wtime();
-    fill_jacobian(T, dt);
-    if ((s = factor(T, e))) {
-      fill_stats(T, dt, st, it, 0, res, dun);
-      return bcs_err_context(e, "in transport step (dt = %g h, Newton iteration %d)", dt, it + 1);
+    if (need_factor) {
+      fill_jacobian(T, dt);
+      if ((s = factor(T, e))) {
+        fill_stats(T, dt, st, it, 0, res, dun);
+        return bcs_err_context(e, "in transport step (dt = %g h, Newton iteration %d)", dt,
+                               it + 1);
+      }
+      nfac++;
+      need_factor = 0;
+      fresh = 1;
+    } else {
+      fresh = 0;
     }
     double t2 = bcs_wtime();
-    if ((s = solve(T, e))) {
+    int ns = solve(T, dt, e);
+    if (ns < 0) {
       fill_stats(T, dt, st, it, 0, res, dun);
       return bcs_err_context(e, "in transport step (dt = %g h, Newton iteration %d)", dt, it + 1);
     }
+    sweeps += ns;
     t_sol += bcs_wtime() - t2;
     t_fac += t2 - t1;
     it++;
@@ -653,6 +792,11 @@ int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const
       }
       alpha *= 0.5;
     }
+    if (!ok && !fresh) { /* stale Jacobian: refresh it and retry from the same iterate */
+      residual(T, dt, T->u, res, &n2);
+      need_factor = 1;
+      continue;
+    }
     if (!ok) {
       residual(T, dt, T->u, res, &n2); /* restore R at the last iterate */
       if (T->o.verbose)
@@ -663,6 +807,7 @@ int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const
     memcpy(T->u, T->ut, sizeof(double) * (size_t)(2 * nn));
     res[0] = res_t[0];
     res[1] = res_t[1];
+    if (!(n2t <= 0.01 * n2) || alpha < 1.0) need_factor = 1; /* < 10x in the 2-norm */
     n2 = n2t;
     if (T->o.verbose)
       fprintf(stderr, "transport: Newton %d  res rho %.3e c %.3e  |du| rho %.3e c %.3e  alpha %g\n",
@@ -674,6 +819,8 @@ int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const
   }
   fill_stats(T, dt, st, it, conv, res, dun);
   if (st) {
+    st->factorizations = nfac;
+    st->gs_sweeps = sweeps;
     st->t_assemble = t_asm;
     st->t_factor = t_fac;
     st->t_solve = t_sol;

@@ -44,7 +44,8 @@ typedef struct run_out {
 } run_out;
 
 /* Run nsteps of dt on an N x N/8 x N/8 box of order `order` with C = diag(l^2). */
-static void run_modes(int N, int order, const double l[3], int nsteps, double dt, run_out *o) {
+static void run_modes(int N, int order, int p2, const double l[3], int nsteps, double dt,
+                      run_out *o) {
   bcs_err e;
   bcs_err_clear(&e);
   bcs_mesh m;
@@ -59,6 +60,10 @@ static void run_modes(int N, int order, const double l[3], int nsteps, double dt
   int s = bcs_transport_create(&T, &m, &p, &e);
   if (s) fprintf(stderr, "%s\n", e.msg);
   assert_int_equal(s, 0);
+  bcs_transport_opts to;
+  bcs_transport_opts_default(&to);
+  to.tet10_p2 = p2;
+  bcs_transport_set_opts(T, &to);
   int64_t nn = m.nnodes;
   /* Dirichlet rho = 0 on x = 0 only */
   unsigned char *fix = calloc(2 * nn, 1);
@@ -118,14 +123,14 @@ static void run_modes(int N, int order, const double l[3], int nsteps, double dt
   bcs_mesh_free(&m);
 }
 
-static void convergence(int order, const int *Ns, int nN, double rate_lo, double rate_hi) {
+static void convergence(int order, int p2, const int *Ns, int nN, double rate_lo,
+                        double rate_hi, run_out *o) {
   const double l[3] = {1, 1, 1};
-  run_out o[8];
-  printf("tet%d spatial convergence (10 steps of 4 h, error vs time-discrete exact):\n",
-         order == 1 ? 4 : 10);
+  printf("tet%d%s spatial convergence (10 steps of 4 h, error vs time-discrete exact):\n",
+         order == 1 ? 4 : 10, order == 1 ? "" : (p2 ? " P2 Galerkin" : " P1 sub-tets"));
   printf("   N   nodes        h    err_rho    rate     err_c    rate   Dratio_rho Dratio_c\n");
   for (int i = 0; i < nN; i++) {
-    run_modes(Ns[i], order, l, 10, 4.0, &o[i]);
+    run_modes(Ns[i], order, p2, l, 10, 4.0, &o[i]);
     if (i == 0)
       printf("%4d %7lld %8.4f  %.3e     -   %.3e     -    %.6f  %.6f\n", Ns[i],
              (long long)o[i].nnodes, o[i].h, o[i].err[0], o[i].err[1], o[i].Dratio[0],
@@ -145,24 +150,39 @@ static void convergence(int order, const int *Ns, int nN, double rate_lo, double
   }
 }
 
+static run_out g_tet4[4]; /* kept for the tet10 comparison */
+
 /* tet4 with lumped mass: the L2 error of P1 is O(h^2) (lumping and nodal quadrature keep
  * second order).  Bounds [1.8, 2.3]: asymptotic 2, the finest pair is in the asymptotic
- * range (h/L <= 1/16) and the Kuhn mesh refines self-similarly. */
+ * range (h/L <= 1/16) and the Kuhn mesh refines self-similarly (measured 1.98, 1.98). */
 static void test_space_tet4(void **state) {
   (void)state;
   const int Ns[] = {8, 16, 32, 64};
-  convergence(1, Ns, 4, 1.8, 2.3);
+  convergence(1, 0, Ns, 4, 1.8, 2.3, g_tet4);
 }
 
-/* tet10 with HRZ lumping: HRZ is exact only for linear functions (corner V/32, edge 7V/48;
- * it integrates L_i^2 as 0.14 V instead of 0.1 V), so the mass/time-derivative term has an
- * O(h^2) consistency error and the L2 error is O(h^2) with a much smaller constant than P1,
- * not the O(h^3) of consistent-mass P2.  Assert rate >= 1.8 (at most 3.3, since P2 cannot
- * exceed 3 asymptotically) and that tet10 beats tet4 on the same mesh. */
-static void test_space_tet10(void **state) {
+/* tet10, default P1 on the 8 sub-tets: a P1 method on the tet10 nodes (spacing h/2), so
+ * O(h^2) like tet4; same bounds [1.8, 2.3] (measured 1.99, 2.00).  Its error on N must be
+ * within 3x of tet4 on 2N (same nodes; measured 1.4x and 2.1x): a wrong sub-tet split or
+ * coefficient assignment shows up as a larger constant or a lower rate. */
+static void test_space_tet10_subtet(void **state) {
   (void)state;
   const int Ns[] = {8, 16, 32};
-  convergence(2, Ns, 3, 1.8, 3.3);
+  run_out o[3];
+  convergence(2, 0, Ns, 3, 1.8, 2.3, o);
+  if (g_tet4[3].h > 0.0)
+    for (int f = 0; f < 2; f++) assert_true(o[2].err[f] < 3.0 * g_tet4[3].err[f]);
+}
+
+/* tet10 P2 Galerkin (opts.tet10_p2) with HRZ lumping: HRZ is exact only for linear functions
+ * (corner V/32, edge 7V/48; it integrates L_i^2 as 0.14 V instead of 0.1 V), so the mass
+ * term has an O(h^2) consistency error and the L2 error is O(h^2), not the O(h^3) of
+ * consistent-mass P2 (measured 2.03, 2.04).  Bounds [1.8, 2.3]. */
+static void test_space_tet10_p2(void **state) {
+  (void)state;
+  const int Ns[] = {8, 16, 32};
+  run_out o[3];
+  convergence(2, 1, Ns, 3, 1.8, 2.3, o);
 }
 
 /* C = diag(lx^2, ly^2, lz^2): the x-modes must decay with D / lx^2.  The effective
@@ -174,9 +194,9 @@ static void test_stretch(void **state) {
   const double l[3] = {1.5, 0.8, 1.1};
   for (int order = 1; order <= 2; order++) {
     run_out o, oi;
-    run_modes(32, order, l, 10, 4.0, &o);
+    run_modes(32, order, 0, l, 10, 4.0, &o);
     const double one[3] = {1, 1, 1};
-    run_modes(32, order, one, 10, 4.0, &oi);
+    run_modes(32, order, 0, one, 10, 4.0, &oi);
     printf("tet%d stretch lx=1.5: Dratio rho %.6f c %.6f (identity C: %.6f %.6f); "
            "err rho %.3e c %.3e (identity %.3e %.3e)\n", order == 1 ? 4 : 10, o.Dratio[0],
            o.Dratio[1], oi.Dratio[0], oi.Dratio[1], o.err[0], o.err[1], oi.err[0], oi.err[1]);
@@ -192,7 +212,8 @@ static void test_stretch(void **state) {
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_space_tet4),
-      cmocka_unit_test(test_space_tet10),
+      cmocka_unit_test(test_space_tet10_subtet),
+      cmocka_unit_test(test_space_tet10_p2),
       cmocka_unit_test(test_stretch),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
