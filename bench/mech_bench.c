@@ -2,7 +2,12 @@
  * given mesh fidelity; prints one table row.  Not a test: bench/mech_bench.sh runs it once per
  * fidelity (one process each, so the peak memory column is per fidelity).
  *
- *   mech_bench [--header] [--threads N] [--full-newton] [--box] FIDELITY
+ *   mech_bench [--header] [--threads N] [--full-newton] [--fbar] [--box] FIDELITY
+ *
+ * Columns: setup_s = bcs_mech_create (quadrature data, pattern, colouring); assem_s, factor_s
+ * (numeric + the one symbolic analysis), solve_s = Newton statistics; total_s = wall time of
+ * bcs_mech_solve; cpu_s = its CPU time (user + system, all threads): on a shared machine the
+ * wall times depend on the load, compare cpu_s.
  *
  * FIDELITY: coarse | standard | fine [-p2].  The mesh comes from bcs_mesher_mesh (gmsh); with
  * --box, or if the mesher fails, a box mesh with about as many nodes as the mesher's
@@ -23,19 +28,20 @@
 #include "bcs_patient.h"
 
 static void header(void) {
-  printf("%-12s %-4s %8s %9s %8s %8s %8s %8s %8s %6s %5s %8s %9s %10s %10s %s\n", "fidelity",
+  printf("%-12s %-4s %8s %9s %8s %8s %8s %8s %8s %6s %5s %8s %8s %9s %10s %10s %s\n", "fidelity",
          "mesh", "elements", "DOFs", "nnz/1e6", "setup_s", "assem_s", "factor_s", "solve_s",
-         "newton", "facts", "total_s", "peak_MB", "V_cav/V0", "V_brst/V0", "status");
+         "newton", "facts", "total_s", "cpu_s", "peak_MB", "V_cav/V0", "V_brst/V0", "status");
 }
 
 int main(int argc, char **argv) {
-  int nthreads = 0, full = 0, force_box = 0;
+  int nthreads = 0, full = 0, force_box = 0, fbar = 0;
   const char *fid = NULL;
   for (int i = 1; i < argc; i++) {
     if (!strcmp(argv[i], "--header")) header();
     else if (!strcmp(argv[i], "--threads") && i + 1 < argc) nthreads = atoi(argv[++i]);
     else if (!strcmp(argv[i], "--full-newton")) full = 1;
     else if (!strcmp(argv[i], "--box")) force_box = 1;
+    else if (!strcmp(argv[i], "--fbar")) fbar = 1;
     else fid = argv[i];
   }
   if (!fid) return 0;
@@ -78,6 +84,10 @@ int main(int argc, char **argv) {
     fprintf(stderr, "mech_bench: %s\n", e.msg);
     return 1;
   }
+  if (fbar && bcs_mech_set_fbar(M, 1, &e)) {
+    fprintf(stderr, "mech_bench: %s\n", e.msg);
+    return 1;
+  }
   double t_setup = bcs_wtime() - t0;
   int nqp = bcs_mech_nqp(M);
   bcs_ipstate *q = malloc(sizeof *q * (size_t)(m.nelem * nqp));
@@ -99,17 +109,22 @@ int main(int argc, char **argv) {
   o.reuse_factor = !full;
   o.verbose = getenv("BCS_BENCH_VERBOSE") != NULL;
   bcs_newton_stats st;
+  struct rusage r0, r1;
+  getrusage(RUSAGE_SELF, &r0);
   double t1 = bcs_wtime();
   rc = bcs_mech_solve(M, q, rho, c, u, &o, &st, &e);
   double t_solve_all = bcs_wtime() - t1;
+  getrusage(RUSAGE_SELF, &r1);
+  double cpu = (r1.ru_utime.tv_sec - r0.ru_utime.tv_sec) + 1e-6 * (r1.ru_utime.tv_usec - r0.ru_utime.tv_usec) +
+               (r1.ru_stime.tv_sec - r0.ru_stime.tv_sec) + 1e-6 * (r1.ru_stime.tv_usec - r0.ru_stime.tv_usec);
   double Vc0 = bcs_mech_ref_volume(M, BCS_REGION_CAVITY), Vc = bcs_mech_volume(M, u, BCS_REGION_CAVITY);
   double Vb0 = bcs_mech_ref_volume(M, BCS_REGION_BREAST) + Vc0;
   double Vb = bcs_mech_volume(M, u, BCS_REGION_BREAST) + Vc;
   struct rusage ru;
   getrusage(RUSAGE_SELF, &ru);
-  printf("%-12s %-4s %8lld %9lld %8.2f %8.2f %8.2f %8.2f %8.2f %6d %5d %8.2f %9.0f %10.5f %10.5f %s\n",
+  printf("%-12s %-4s %8lld %9lld %8.2f %8.2f %8.2f %8.2f %8.2f %6d %5d %8.2f %8.2f %9.0f %10.5f %10.5f %s\n",
          fid, kind, (long long)m.nelem, (long long)st.ndof, st.nnz / 1e6, t_setup, st.t_assemble,
-         st.t_factor, st.t_solve, st.iterations, st.factorizations, t_solve_all,
+         st.t_factor, st.t_solve, st.iterations, st.factorizations, t_solve_all, cpu,
          ru.ru_maxrss / 1024.0, Vc0 > 0 ? Vc / Vc0 : 0.0, Vb / Vb0,
          rc ? "FAILED" : (st.lu_fallback ? "ok(LU)" : "ok"));
   if (rc) fprintf(stderr, "mech_bench: %s\n", e.msg);
