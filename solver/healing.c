@@ -51,6 +51,13 @@
 
 #define NQV 14 /* doubles per packed bcs_ipstate */
 #define NSCAL 40
+/* Lazy local update: from the second stagger iteration of a step on, a point whose inputs
+ * (C, rho/rho_phys, c/c_max) changed by at most LAZY_FRAC * stagger_tol since its last
+ * evaluation keeps that result.  The local update is Lipschitz in its inputs with a constant
+ * of order dt * rate <= 1 for accepted steps, so the skipped change is below 0.1 stagger_tol:
+ * the fixed point is still met to the stagger tolerance, and far from the cavity (where
+ * nothing moves between iterations) most points are skipped. */
+#define LAZY_FRAC 0.1
 #define CK_BOUNDARY 5 /* steps between the points where a checkpoint may be taken */
 /* Negative rho or c beyond -NEG_TOL (scaled) cut the step.  Smaller undershoots are clamped
  * to 0 on acceptance: they come from the Newton tolerance (1e-10) and, on Delaunay meshes
@@ -169,6 +176,7 @@ typedef struct hctx {
   double *uk, *rhok, *ck;
   bcs_ipstate *qk;
   double *C, *phi_qp, *Je_qp, *Je_nod, *rho_qp, *c_qp;
+  double *ur; /* previous stagger residual u~ - u (Aitken) */
   double *ephi, *ekap, *eJp, *eJe, *ea0;
   unsigned char *cav_node;
   int64_t centre_node, centre_elem;
@@ -190,6 +198,8 @@ typedef struct hctx {
   /* local update failures (per thread, smallest index) */
   int64_t lu_bad[16];
   bcs_err lu_err[16];
+  double lu_skipped[16], lu_evals; /* lazy-update statistics */
+  double *C_lu, *rho_lu, *c_lu;    /* inputs of the last evaluation per point (this step) */
   /* output */
   char *curves;
   size_t clen, ccap;
@@ -279,11 +289,14 @@ static int curves_append(hctx *H, const char *line) {
 typedef struct {
   hctx *H;
   double dt;
+  double lazy; /* 0 = evaluate every point, else the input-change threshold */
 } lu_ctx;
 
 static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
   lu_ctx *L = vc;
   hctx *H = L->H;
+  const double rs = 1.0 / H->par[0].rho_phys, cs = 1.0 / H->par[0].c_max;
+  int64_t skipped = 0;
   for (int64_t i = lo; i < hi; i++) {
     int64_t k = i / H->nqp;
     int reg = H->m->region[k];
@@ -291,6 +304,20 @@ static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
       H->qt[i] = H->q[i];
       continue;
     }
+    /* Lazy update (see LAZY_FRAC): inputs unchanged since the last evaluation at this point
+     * in this step -> keep its result (qt still holds it). */
+    double *Cl = H->C_lu + 9 * i;
+    if (L->lazy) {
+      double d = fmax(fabs(H->rho_qp[i] - H->rho_lu[i]) * rs, fabs(H->c_qp[i] - H->c_lu[i]) * cs);
+      for (int j = 0; j < 9; j++) d = fmax(d, fabs(H->C[9 * i + j] - Cl[j]));
+      if (d <= L->lazy) {
+        skipped++;
+        continue;
+      }
+    }
+    memcpy(Cl, H->C + 9 * i, 9 * sizeof(double));
+    H->rho_lu[i] = H->rho_qp[i];
+    H->c_lu[i] = H->c_qp[i];
     const bcs_params *par = &H->par[reg >= 1 && reg <= 3 ? reg - 1 : 0];
     bcs_err e;
     bcs_err_clear(&e);
@@ -301,6 +328,7 @@ static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
       H->lu_err[tid] = e;
     }
   }
+  H->lu_skipped[tid] += skipped;
 }
 
 /* Je and phi at the points of (C, qs) into Je_qp, phi_qp. */
@@ -472,6 +500,10 @@ static int write_solve_json(hctx *H, const char *status, bcs_err *e) {
   n += snprintf(buf + n, sizeof buf - n, "  \"cavity_volume_fraction_672h\": %s,\n",
                 JNUM(v672, f3));
   n += snprintf(buf + n, sizeof buf - n, "  \"clamped_max\": %.3g,\n", H->clamped_max);
+  double skipped = 0;
+  for (int i = 0; i < 16; i++) skipped += H->lu_skipped[i];
+  n += snprintf(buf + n, sizeof buf - n, "  \"local_update_skipped_fraction\": %.4f,\n",
+                H->lu_evals > 0 ? skipped / H->lu_evals : 0.0);
   n += snprintf(buf + n, sizeof buf - n, "  \"rho_centre_peak\": %s,\n", JNUM(H->rho_peak, 1));
   n += snprintf(buf + n, sizeof buf - n, "  \"rho_centre_peak_time_h\": %s\n}\n",
                 JNUM(H->rho_peak_t, 1));
@@ -632,6 +664,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
   memcpy(H->ct, H->c, (size_t)N * sizeof(double));
   memcpy(H->qk, H->q, (size_t)nq * sizeof(bcs_ipstate));
   int converged = 0;
+  double hist[4] = {0, 0, 0, 0}, omega = 1.0;
   for (int k = 1; k <= H->tol.stagger_max; k++) {
     si->stagger = k;
     memcpy(H->uk, H->ut, (size_t)(3 * N) * sizeof(double));
@@ -671,7 +704,8 @@ static int try_step(hctx *H, double dt, step_info *si) {
     bcs_transport_nodes_to_qp(H->T, H->rhot, 1, H->rho_qp);
     bcs_transport_nodes_to_qp(H->T, H->ct, 1, H->c_qp);
     for (int i = 0; i < 16; i++) H->lu_bad[i] = -1;
-    lu_ctx L = {H, dt};
+    lu_ctx L = {H, dt, k > 1 ? LAZY_FRAC * H->tol.stagger_tol : 0.0};
+    H->lu_evals += (double)nq;
     double tw = bcs_wtime();
     parfor(H->nthreads, nq, lu_range, &L);
     H->t_local += bcs_wtime() - tw;
@@ -712,7 +746,8 @@ static int try_step(hctx *H, double dt, step_info *si) {
     double ch = fmax(fmax(du, drho), fmax(dc, fmax(dq[0], fmax(dq[1], dq[2]))));
     if (H->o->verbose > 1)
       fprintf(stderr, "  stagger %d: du %.2e drho %.2e dc %.2e dphi %.2e dlp %.2e dkappa %.2e "
-              "(newton %d)\n", k, du, drho, dc, dq[0], dq[1], dq[2], ms.iterations);
+              "(newton %d, omega %.3g)\n", k, du, drho, dc, dq[0], dq[1], dq[2], ms.iterations,
+              omega);
     if (!(ch == ch)) {
       snprintf(si->why, sizeof si->why, "non-finite stagger change at iteration %d", k);
       return BCS_CUT_NAN;
@@ -721,6 +756,33 @@ static int try_step(hctx *H, double dt, step_info *si) {
       converged = 1;
       break;
     }
+    /* Give up early on a stalled iteration (the step is then cut). */
+    hist[k % 4] = ch;
+    if (k >= 8 && ch > 0.3 * hist[(k - 4) % 4]) {
+      snprintf(si->why, sizeof si->why, "staggered coupling stalled: change %.2e at iteration "
+               "%d, %.2e four iterations earlier", ch, k, hist[(k - 4) % 4]);
+      return BCS_CUT_STAGGER;
+    }
+    /* Aitken dynamic relaxation of the fixed point u -> u~ (Irons-Tuck / Kuettler-Wall):
+     * r_k = u~_k - u_k, omega_k = -omega_{k-1} r_{k-1}.(r_k - r_{k-1}) / |r_k - r_{k-1}|^2,
+     * next input u_k + omega_k r_k.  It removes the slowest mode of the coupling (the fibre
+     * rotation / dispersion feedback through the mechanics can contract by only ~0.99 per
+     * iteration at large steps).  omega is bounded to [0.1, 10]; the accepted state is always
+     * an unrelaxed mechanical equilibrium u~ with the point state computed from its input. */
+    double *r = H->ut; /* becomes the next input below */
+    double num = 0, den = 0;
+    for (int64_t i = 0; i < 3 * N; i++) {
+      double ri = r[i] - H->uk[i];
+      if (k > 1) {
+        double d = ri - H->ur[i];
+        num += H->ur[i] * d;
+        den += d * d;
+      }
+      H->ur[i] = ri;
+    }
+    if (k > 1 && den > 0) omega = fmin(10.0, fmax(0.1, -omega * num / den));
+    else omega = 1.0;
+    for (int64_t i = 0; i < 3 * N; i++) H->ut[i] = H->uk[i] + omega * H->ur[i];
   }
   if (!converged) {
     snprintf(si->why, sizeof si->why, "staggered coupling not converged in %d iterations",
@@ -879,6 +941,17 @@ static void set_initial(hctx *H) {
     H->rho[a] = H->cav_node[a] ? 0.0 : rp;
     H->c[a] = H->cav_node[a] ? cm : 0.0;
   }
+  /* the Dirichlet values of the clamp (rho = rho_phys, c = 0) win over the cavity state, so
+   * that the initial fields are consistent with the boundary conditions */
+  const bcs_mesh *m = H->m;
+  for (int64_t t = 0; t < m->ntri; t++) {
+    if (m->tri_tag[t] != BCS_FACE_CLAMP) continue;
+    for (int i = 0; i < m->tri_npe; i++) {
+      int64_t a = m->tris[(int64_t)m->tri_npe * t + i];
+      H->rho[a] = rp;
+      H->c[a] = 0.0;
+    }
+  }
   memset(H->u, 0, (size_t)(3 * H->N) * sizeof(double));
 }
 
@@ -922,7 +995,7 @@ static void hctx_free(hctx *H) {
                   H->q1,     H->ut,     H->rhot,   H->ct,    H->qt,    H->uk,    H->rhok,
                   H->ck,     H->qk,     H->C,      H->phi_qp, H->Je_qp, H->Je_nod, H->rho_qp,
                   H->c_qp,   H->ephi,   H->ekap,   H->eJp,   H->eJe,   H->ea0,   H->cav_node,
-                  H->curves};
+                  H->curves, H->C_lu, H->rho_lu, H->c_lu, H->ur};
   for (size_t i = 0; i < sizeof ptrs / sizeof ptrs[0]; i++) free(ptrs[i]);
   if (H->R) bcs_results_destroy(H->R);
   if (H->M) bcs_mech_destroy(H->M);
@@ -1031,6 +1104,10 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
     H->qt = xcalloc(nq, sizeof(bcs_ipstate), &bad);
     H->qk = xcalloc(nq, sizeof(bcs_ipstate), &bad);
     H->C = xcalloc(9 * nq, sizeof(double), &bad);
+    H->ur = xcalloc(3 * N, sizeof(double), &bad);
+    H->C_lu = xcalloc(9 * nq, sizeof(double), &bad);
+    H->rho_lu = xcalloc(nq, sizeof(double), &bad);
+    H->c_lu = xcalloc(nq, sizeof(double), &bad);
     H->phi_qp = xcalloc(nq, sizeof(double), &bad);
     H->Je_qp = xcalloc(nq, sizeof(double), &bad);
     H->rho_qp = xcalloc(nq, sizeof(double), &bad);

@@ -5,7 +5,59 @@
  */
 #include "test_healing_util.h"
 
+/* Radial profiles of rho, c (nodal) and phi, Jp (cells) around the patient centre at every
+ * saved time: mean over shells of 4 mm of the reference distance. */
+static int probe(const char *dir) {
+  char h5[4200], pj[4200];
+  snprintf(h5, sizeof h5, "%s/fields.h5", dir);
+  snprintf(pj, sizeof pj, "%s/patient.json", dir);
+  bcs_patient p;
+  bcs_err e;
+  if (bcs_patient_read_json(&p, pj, &e)) return fprintf(stderr, "%s\n", e.msg), 1;
+  double *x = NULL, *t = NULL, *cells = NULL;
+  int64_t N = read_h5_doubles(h5, "/mesh/nodes", &x) / 3;
+  int64_t K = read_h5_doubles(h5, "/times", &t);
+  if (N <= 0 || K <= 0) return fprintf(stderr, "cannot read %s\n", h5), 1;
+  double *r = malloc(sizeof(double) * N);
+  for (int64_t a = 0; a < N; a++) {
+    double d = 0;
+    for (int i = 0; i < 3; i++) d += pow(x[3 * a + i] - p.centre_mm[i], 2);
+    r[a] = sqrt(d);
+  }
+  double R = p.semi_axes_mm[0];
+  printf("cavity radius %.2f mm; shells of 4 mm around the centre (rho/rho_phys, c/c_max)\n", R);
+  for (int64_t k = 0; k < K; k++) {
+    char nm[64];
+    double *rho = NULL, *c = NULL;
+    snprintf(nm, sizeof nm, "/step_%06d/rho", (int)k);
+    read_h5_doubles(h5, nm, &rho);
+    snprintf(nm, sizeof nm, "/step_%06d/c", (int)k);
+    read_h5_doubles(h5, nm, &c);
+    printf("t = %6.0f h:", t[k]);
+    for (double s = 0; s < R + 16; s += 4) {
+      double sr = 0, sc = 0;
+      int n = 0;
+      for (int64_t a = 0; a < N; a++)
+        if (r[a] >= s && r[a] < s + 4) {
+          sr += rho[a];
+          sc += c[a];
+          n++;
+        }
+      if (n) printf(" [%2.0f,%2.0f) %.3f/%.3f", s, s + 4, sr / n / 55051.26, sc / n / 1e-4);
+    }
+    printf("\n");
+    free(rho);
+    free(c);
+  }
+  (void)cells;
+  free(x);
+  free(t);
+  free(r);
+  return 0;
+}
+
 int main(int argc, char **argv) {
+  if (argc > 2 && !strcmp(argv[1], "--probe")) return probe(argv[2]);
   if (argc < 2) {
     fprintf(stderr, "usage: healing_box DIR [until_h] [nx ny nz] [order] [max_dt] [fidelity] [verbose]\n");
     return 2;

@@ -1,6 +1,7 @@
-/* test_healing_util.h - run folders for the healing tests: a box "breast" clamped at z = 0
- * with a spherical (or ellipsoidal) cavity made of the elements whose centroid lies inside,
- * plus reading back curves.csv and fields.h5. */
+/* test_healing_util.h - run folders for the healing tests: a box "breast" (z >= 0) on a
+ * "chest-wall slab" (region 3, z < 0) clamped at its bottom face, with a spherical (or
+ * ellipsoidal) cavity made of the elements whose centroid lies inside, plus reading back
+ * curves.csv and fields.h5. */
 #ifndef TEST_HEALING_UTIL_H
 #define TEST_HEALING_UTIL_H
 
@@ -27,9 +28,9 @@ typedef struct box_case {
 
 static inline void box_case_default(box_case *b) {
   memset(b, 0, sizeof *b);
-  b->lo[0] = -20; b->lo[1] = -20; b->lo[2] = 0;
+  b->lo[0] = -20; b->lo[1] = -20; b->lo[2] = -10;
   b->hi[0] = 20;  b->hi[1] = 20;  b->hi[2] = 30;
-  b->n[0] = 6; b->n[1] = 6; b->n[2] = 5;
+  b->n[0] = 6; b->n[1] = 6; b->n[2] = 6;
   b->order = 1;
   b->centre[0] = 0; b->centre[1] = 0; b->centre[2] = 15;
   b->semi[0] = b->semi[1] = b->semi[2] = 8;
@@ -61,6 +62,11 @@ static inline int box_run_folder(const char *dir, const box_case *b) {
         ncav++;
       }
     }
+  }
+  for (int64_t k = 0; k < m.nelem; k++) {
+    double z = 0;
+    for (int a = 0; a < 4; a++) z += 0.25 * m.x[3 * m.cells[k * m.npe + a] + 2];
+    if (z < 0) m.region[k] = BCS_REGION_CHEST;
   }
   bcs_path(path, sizeof path, dir, "mesh.h5");
   int rc = bcs_mesh_write_h5(&m, path, &e);
