@@ -7,6 +7,23 @@
  *
  * Fields: the caller owns per-integration-point state q[nelem*nqp] (bcs_ipstate) and nodal
  * rho[nnodes], c[nnodes]; displacement u[3*nnodes] (node-major: u[3*a + i]).
+ * rho and c are interpolated to the points with the element shape functions and clipped at 0
+ * (tet10 shape functions undershoot next to the cavity's jump in c).
+ *
+ * Newton (bcs_mech_solve):
+ *  - converged when no Dirichlet change is pending and either |R_free| <= atol, or
+ *    |R_free| <= rtol * (largest |R_free| seen in this call) and the last max|du| <= utol;
+ *  - a change of the prescribed values is applied through the tangent (lifting), so the first
+ *    iteration spreads it over the interior; if the full change cannot be reached (inversion,
+ *    no convergence) it is retried from the initial guess in 2, 4, 8, 16 increments;
+ *  - backtracking line search (halving, up to 12 times) on |R_free| (Armijo-like 1e-4), and on
+ *    det F > 0 at every point;
+ *  - unconverged or inverted: BCS_ENUM, message names the element, region, point and position;
+ *  - linear solves: CHOLMOD supernodal LL^T (METIS), UMFPACK LU if a tangent is not SPD;
+ *    symbolic analysis once per pattern (i.e. once per mesh);
+ *  - assembly: elements coloured so that no two of a colour share a node, colours processed in
+ *    turn by nthreads threads: no locks, and bitwise the same result for any thread count.
+ * Prints nothing unless opts.verbose (then one line per iteration on stderr).
  */
 #ifndef BCS_MECH_H
 #define BCS_MECH_H
@@ -21,7 +38,7 @@ typedef struct bcs_mech bcs_mech;
 
 typedef struct bcs_newton_opts {
   int max_iter;      /* default 25 */
-  double rtol;       /* residual norm relative to the first, default 1e-8 */
+  double rtol;       /* residual norm relative to the largest seen, default 1e-8 */
   double atol;       /* absolute residual (N), default 1e-10 */
   double utol;       /* max |du| (mm), default 1e-8 */
   int line_search;   /* 1 = backtracking on the residual norm (default 1) */

@@ -666,6 +666,53 @@ static void test_threads_bitwise(void **st) {
   bcs_mesh_free(&m);
 }
 
+
+/* Modified Newton: with factor reuse the converged answer equals the full-Newton one (both to
+ * 1e-12 relative residual: agreement 1e-9 mm), uses fewer factorisations, and a second call
+ * after a small change of the fields (a "next time step") reuses the kept factor. */
+static void test_factor_reuse(void **st) {
+  (void)st;
+  bcs_err err;
+  bcs_err_clear(&err);
+  bcs_mesh m;
+  double lo[3] = {0, 0, 0}, hi[3] = {1, 1, 1};
+  int n[3] = {3, 3, 3};
+  TM_CHECK(bcs_mesh_box(&m, lo, hi, n, 1, &err));
+  bcs_params par[3];
+  tm_params3(par);
+  bcs_mech *M;
+  TM_CHECK(bcs_mech_create(&M, &m, par, 2, &err)); /* default Dirichlet: clamp face z = 0 */
+  int nd = 3 * (int)m.nnodes;
+  bcs_ipstate *q = tm_states(&m, 4);
+  double *rho = tm_const(m.nnodes, par[0].rho_phys), *c = tm_const(m.nnodes, 0);
+  for (int64_t a = 0; a < m.nnodes; a++) c[a] = par[0].c_max * m.x[3 * a];
+  double *u1 = tm_const(nd, 0), *u2 = tm_const(nd, 0);
+  bcs_newton_opts o = tight_opts();
+  bcs_newton_stats s1, s2, s3;
+  TM_CHECK(bcs_mech_solve(M, q, rho, c, u1, &o, &s1, &err));
+  o.reuse_factor = 1;
+  bcs_mech_forget_factor(M);
+  TM_CHECK(bcs_mech_solve(M, q, rho, c, u2, &o, &s2, &err));
+  double d = 0;
+  for (int i = 0; i < nd; i++) d = fmax(d, fabs(u1[i] - u2[i]));
+  for (int64_t a = 0; a < m.nnodes; a++) rho[a] *= 1.02;
+  TM_CHECK(bcs_mech_solve(M, q, rho, c, u2, &o, &s3, &err));
+  printf("factor reuse: full Newton %d it / %d factorisations; modified %d it / %d; next step %d "
+         "it / %d factorisations; max|u_full - u_mod| = %.2e mm\n", s1.iterations,
+         s1.factorizations, s2.iterations, s2.factorizations, s3.iterations, s3.factorizations, d);
+  assert_true(s1.converged && s2.converged && s3.converged);
+  assert_true(d < 1e-9);
+  assert_true(s2.factorizations < s1.factorizations);
+  assert_true(s3.factorizations <= 1);
+  free(u1);
+  free(u2);
+  free(rho);
+  free(c);
+  free(q);
+  bcs_mech_destroy(M);
+  bcs_mesh_free(&m);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_tangent_fd),        cmocka_unit_test(test_patch_tet4),
@@ -673,6 +720,7 @@ int main(void) {
       cmocka_unit_test(test_plastic_tet4),      cmocka_unit_test(test_plastic_tet10),
       cmocka_unit_test(test_active_block_tet4), cmocka_unit_test(test_active_block_tet10),
       cmocka_unit_test(test_failures),          cmocka_unit_test(test_threads_bitwise),
+      cmocka_unit_test(test_factor_reuse),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
