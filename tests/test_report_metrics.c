@@ -209,11 +209,17 @@ static void test_rigid_shift(void **st) {
   assert_true(fabs(sm.breast_volume_change_pct) < 1e-10);
   assert_true(fabs(sm.lower_contour_shift_mm - t[1]) < 1e-12);
   /* translation by whole pixels (32 and 45 pixels): the raster is shifted exactly */
-  assert_true(fabs(sm.projected_area_diff_cm2) < 1e-9);
+  /* up to a few pixels that an edge passing exactly through a pixel centre can flip
+   * (100 pixels = 0.01 cm^2, against 5400 boundary pixels) */
+  assert_true(fabs(sm.projected_area_diff_cm2) < 0.01);
   /* projected area of the 8x8 polygonal hemisphere: between the inscribed polygon and the
    * disc (pi R^2 = 231.4 cm^2); the rim is a 32-gon inscribed in the circle (area of the
    * regular 32-gon 229.9 cm^2, the squircle-like node spacing makes it smaller) */
   assert_true(sm.projected_area_intact_cm2 < M_PI * SYN_R * SYN_R / 100 && sm.projected_area_intact_cm2 > 215);
+  /* a left breast: lateral is +x */
+  bcs_surface_metrics sl;
+  assert_int_equal(bcs_surface_metrics_compute(&m, &sk, ui, u, SYN_R, 1 /* left */, 0.1, &sl, &e), 0);
+  assert_true(fabs(sl.frontal_nipple_lateral_mm + 3.2) < 1e-12);
   /* the nipple moves by t, so the dent at the nipple is -t . n = -t_z = 1.5 mm */
   assert_true(sm.max_inward_mm >= 1.5 - 1e-9);
   free(ui), free(u);
