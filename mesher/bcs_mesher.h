@@ -42,6 +42,8 @@ typedef struct bcs_mesh_info {
                                   sees them (tet10: quadrature of the curved map) */
   double h_cavity_mm, h_skin_mm, h_far_mm;                  /* target element sizes */
   long long n_straightened;       /* tet10: curved elements straightened (invalid Jacobian) */
+  int remeshed;                   /* 1: first mesh had a sliver (quality < 0.1), remeshed with
+                                     MeshAdapt on the cavity surface; 2: retry was not better */
   char fidelity[24];              /* level used */
   unsigned long long geometry_key; /* cache key (geometry hash + fidelity + version) */
 } bcs_mesh_info;

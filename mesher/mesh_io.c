@@ -455,6 +455,7 @@ int bcs_mesh_info_write_json(const bcs_mesh_info *in, const char *path, bcs_err 
   json_object_object_add(o, "t_mesh_s", json_object_new_double(in->t_mesh_s));
   json_object_object_add(o, "cached", json_object_new_boolean(in->cached));
   json_object_object_add(o, "quality_measure", json_object_new_string("gamma = 3 r_in / r_circ"));
+  json_object_object_add(o, "remeshed", json_object_new_int(in->remeshed));
   json_object_object_add(o, "tet10_straightened", json_object_new_int64(in->n_straightened));
   json_object_object_add(o, "quality_min", json_object_new_double(in->quality_min));
   json_object_object_add(o, "quality_mean", json_object_new_double(in->quality_mean));

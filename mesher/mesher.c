@@ -398,7 +398,7 @@ static int set_options(int verbose, double hmin, double hmax, bcs_err *e) {
   BCS_TRY(opt("Mesh.MaxNumThreads1D", 1, e));
   BCS_TRY(opt("Mesh.MaxNumThreads2D", 1, e));
   BCS_TRY(opt("Mesh.MaxNumThreads3D", 1, e));
-  BCS_TRY(opt("Mesh.Algorithm", 6, e));    /* Frontal-Delaunay */
+  BCS_TRY(opt("Mesh.Algorithm", 6, e)); /* Frontal-Delaunay (cavity: see mesh_once) */
   /* Delaunay 3-D: HXT (10) is not reproducible here even with one thread (node counts vary
    * run to run); Netgen's optimiser is not compiled into Debian's gmsh 4.8. */
   BCS_TRY(opt("Mesh.Algorithm3D", 1, e));
@@ -623,20 +623,13 @@ static int validate(const bcs_patient *p, bcs_err *e) {
   return BCS_OK;
 }
 
-int bcs_mesher_mesh(const bcs_patient *p, int verbose, const char *msh_path, bcs_mesh *m,
-                    bcs_mesh_info *info, bcs_err *e) {
-  bcs_mesh_info local;
-  if (!info) info = &local;
-  memset(info, 0, sizeof *info);
+/* One meshing attempt; cavity_meshadapt selects gmsh's MeshAdapt 2-D algorithm on the cavity
+ * surface instead of Frontal-Delaunay. */
+static int mesh_once(const bcs_patient *p, int verbose, const char *msh_path, int order,
+                     double hc, double hs, double hf, int cavity_meshadapt, bcs_mesh *m,
+                     bcs_mesh_info *info, bcs_err *e) {
   memset(m, 0, sizeof *m);
-  double hc, hs, hf;
-  int order;
-  BCS_TRY(bcs_mesher_sizes(p, p->fidelity, &hc, &hs, &hf, &order, e));
-  snprintf(info->fidelity, sizeof info->fidelity, "%s", p->fidelity[0] ? p->fidelity : "standard");
-  info->h_cavity_mm = hc;
-  info->h_skin_mm = hs;
-  info->h_far_mm = hf;
-  BCS_TRY(validate(p, e));
+  memset(info, 0, sizeof *info);
   double t0 = bcs_wtime();
   int ierr = 0;
   gmshInitialize(0, NULL, 0, &ierr);
@@ -651,6 +644,10 @@ int bcs_mesher_mesh(const bcs_patient *p, int verbose, const char *msh_path, bcs
   if (rc == BCS_OK) rc = build_geometry(p, &me, e);
   size_ctx sz = {p->breast_radius_mm, !p->intact, {p->centre_mm[0], p->centre_mm[1], p->centre_mm[2]},
                  {p->semi_axes_mm[0], p->semi_axes_mm[1], p->semi_axes_mm[2]}, hc, hs, hf};
+  for (int i = 0; rc == BCS_OK && cavity_meshadapt && i < me.cavity.n; i++) {
+    gmshModelMeshSetAlgorithm(2, me.cavity.v[i], 1, &ierr); /* MeshAdapt */
+    if (ierr) rc = gmsh_fail(e, "selecting the cavity surface algorithm");
+  }
   if (rc == BCS_OK) {
     gmshModelMeshSetSizeCallback(size_callback, &sz, &ierr);
     if (ierr) rc = gmsh_fail(e, "setting the mesh size callback");
@@ -691,6 +688,55 @@ int bcs_mesher_mesh(const bcs_patient *p, int verbose, const char *msh_path, bcs
   if (rc == BCS_OK) rc = bcs_mesh_orient_tris(m, e);
   if (rc == BCS_OK) rc = mesh_checks(p, m, info, e);
   if (rc) bcs_mesh_free(m);
+  return rc;
+}
+
+/* Frontal-Delaunay surfaces are fast, but on the cavity sphere they occasionally leave a
+ * non-convex edge that the 3-D Delaunay fills with a flat sliver whose four nodes all lie on
+ * the sphere (gamma ~ 0.002), which no optimiser can move.  Such meshes are remeshed once
+ * with MeshAdapt on the cavity surface (2-3x slower, no slivers seen); the choice depends
+ * only on the first mesh, so the result stays deterministic. */
+#define QUALITY_RETRY 0.1
+
+int bcs_mesher_mesh(const bcs_patient *p, int verbose, const char *msh_path, bcs_mesh *m,
+                    bcs_mesh_info *info, bcs_err *e) {
+  bcs_mesh_info local;
+  if (!info) info = &local;
+  memset(info, 0, sizeof *info);
+  memset(m, 0, sizeof *m);
+  double hc, hs, hf;
+  int order;
+  BCS_TRY(bcs_mesher_sizes(p, p->fidelity, &hc, &hs, &hf, &order, e));
+  BCS_TRY(validate(p, e));
+  double t0 = bcs_wtime();
+  int rc = mesh_once(p, verbose, msh_path, order, hc, hs, hf, 0, m, info, e);
+  if (rc == BCS_OK && !p->intact && info->quality_min < QUALITY_RETRY) {
+    bcs_mesh m2;
+    bcs_mesh_info i2;
+    bcs_err e2;
+    bcs_err_clear(&e2);
+    if (verbose)
+      printf("bcsplan: min quality %.3f < %.2f: remeshing the cavity surface with MeshAdapt\n",
+             info->quality_min, QUALITY_RETRY);
+    if (mesh_once(p, verbose, msh_path, order, hc, hs, hf, 1, &m2, &i2, &e2) == BCS_OK &&
+        i2.quality_min > info->quality_min) {
+      bcs_mesh_free(m);
+      *m = m2;
+      *info = i2;
+      info->remeshed = 1;
+    } else {
+      if (e2.code == BCS_OK) bcs_mesh_free(&m2);
+      /* keep the first mesh; rewrite its .msh (the retry overwrote it) */
+      bcs_mesh_free(m);
+      rc = mesh_once(p, verbose, msh_path, order, hc, hs, hf, 0, m, info, e);
+      info->remeshed = 2;
+    }
+  }
+  info->t_mesh_s = bcs_wtime() - t0;
+  snprintf(info->fidelity, sizeof info->fidelity, "%s", p->fidelity[0] ? p->fidelity : "standard");
+  info->h_cavity_mm = hc;
+  info->h_skin_mm = hs;
+  info->h_far_mm = hf;
   return rc;
 }
 

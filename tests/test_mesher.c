@@ -279,6 +279,9 @@ static void test_cbvp_locations_coarse(void **st) {
                     100 * (in.breast_volume_mesh_mm3 / in.breast_volume_target_mm3 - 1),
                     in.quality_min, in.t_mesh_s);
       check_mesh(&p, &m, &in, t);
+      /* no slivers: Frontal-Delaunay's gamma ~ 0.002 slivers on the cavity trigger the
+       * MeshAdapt remesh (measured minimum over this sweep: 0.106) */
+      assert_true(in.quality_min > 0.05);
       bcs_mesh_free(&m);
     }
 }
