@@ -664,7 +664,7 @@ static int eval_at_a(const ctx *X, const double C[9], const double a[3], double 
  * a: in = start, out = solution.  Returns 1 when converged. */
 static int solve_frame(const ctx *X, const double C[9], double a[3], double fr[3][3],
                        double out[5], double *kap, double *mres, int *iters) {
-  double m, anew[3];
+  double m, anew[3], a_start[3] = {a[0], a[1], a[2]};
   dl Cd[9], R[8];
   for (int i = 0; i < 9; i++) Cd[i] = K(C[i]);
   int conv = 0, it;
@@ -771,8 +771,42 @@ static int solve_frame(const ctx *X, const double C[9], double a[3], double fr[3
     *kap = kapt;
     m = mt;
   }
-  *mres = m;
   *iters += it;
+  /* Newton stalled (steep landscape where lmax ~ lmed, or the largest eigenvector of Ce
+   * swapping as the frame turns): damped fixed-point (Krasnoselskii-Mann) iteration
+   * a <- normalise(a + alpha (M(a) - a)) from the start point, alpha = 1, 1/2, 1/4, without
+   * requiring a monotone residual; accepted only when it converges.  alpha = 1/2 cures the
+   * oscillating case (map Jacobian eigenvalue below -1). */
+  for (double alpha = 1.0; !conv && alpha > 0.2; alpha *= 0.5) {
+    double a0s[3] = {a_start[0], a_start[1], a_start[2]};
+    double frs[3][3], outs[5], kaps, ms, anews[3];
+    if (eval_at_a(X, C, a0s, frs, outs, &kaps, &ms, anews)) break;
+    for (int pk = 0; pk < 400; pk++) {
+      double da = fabs(anews[0] - a0s[0]) + fabs(anews[1] - a0s[1]) + fabs(anews[2] - a0s[2]);
+      if (ms <= 1e-13 || (alpha == 1.0 && da <= 1e-14)) {
+        conv = 1;
+        break;
+      }
+      if (!(ms < 1e3)) break;
+      double n = 0.0;
+      for (int i = 0; i < 3; i++) {
+        a0s[i] += alpha * (anews[i] - a0s[i]);
+        n += a0s[i] * a0s[i];
+      }
+      n = sqrt(n);
+      for (int i = 0; i < 3; i++) a0s[i] /= n;
+      if (eval_at_a(X, C, a0s, frs, outs, &kaps, &ms, anews)) break;
+      (*iters)++;
+    }
+    if (conv) {
+      memcpy(a, a0s, 3 * sizeof(double));
+      memcpy(fr, frs, 9 * sizeof(double));
+      memcpy(out, outs, 5 * sizeof(double));
+      *kap = kaps;
+      m = ms;
+    }
+  }
+  *mres = m;
   return conv;
 }
 
