@@ -781,7 +781,7 @@ static int solve_frame(const ctx *X, const double C[9], double a[3], double fr[3
     double a0s[3] = {a_start[0], a_start[1], a_start[2]};
     double frs[3][3], outs[5], kaps, ms, anews[3];
     if (eval_at_a(X, C, a0s, frs, outs, &kaps, &ms, anews)) break;
-    for (int pk = 0; pk < 400; pk++) {
+    for (int pk = 0; pk < (alpha == 1.0 ? 300 : 1500); pk++) {
       double da = fabs(anews[0] - a0s[0]) + fabs(anews[1] - a0s[1]) + fabs(anews[2] - a0s[2]);
       if (ms <= 1e-13 || (alpha == 1.0 && da <= 1e-14)) {
         conv = 1;
