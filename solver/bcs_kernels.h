@@ -102,10 +102,12 @@ void bcs_ipstate_cavity(bcs_ipstate *q);
  *   rotation rate carries two documented regularisations (biology.c header): the eigen-gap
  *   weight w = g^2/(g^2 + 1e-6), g = (lmax - lmed)/lmax, and f(cos theta) which switches the
  *   rotation off continuously when a0 is perpendicular to e_max (f >= 0.985 below 60 deg).
- *   Cost (CPU, this machine): ~5 us per call at a healthy point, ~11 us at an active point with
- *   anisotropic Fp, ~25 us with dq_dC.  With strongly anisotropic Fp and large dt r the
- *   backward-Euler frame equations can have more than one root; the one returned is
- *   deterministic (same inputs, same bits) but may switch under tiny changes of C. */
+ *   Cost (CPU, this machine, test_local_update_cost): ~2 us per call at a healthy point,
+ *   ~6 us at an active point with anisotropic Fp, ~9-13 us with dq_dC; rare hard points
+ *   (largest eigenvector of Ce swapping as the frame turns) take up to a few ms.  With
+ *   anisotropic Fp and large dt r the backward-Euler frame equations can have more than one
+ *   root; the one returned is deterministic (same inputs, same bits) but may switch under
+ *   tiny changes of C (seen in ~0.1 % of cavity-like random states). */
 
 /* Rows of dq_dC / dSdq: the internal variables of one integration point. Rows 5..7 are the
  * infinitesimal rotation omega of the whole frame: d a0 = omega x a0, d s0 = omega x s0,
