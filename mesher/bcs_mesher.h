@@ -49,7 +49,8 @@ typedef struct bcs_mesh_info {
 } bcs_mesh_info;
 
 /* Run the mesh stage for patient p into directory dir (created if missing).
- * verbose: 1 lets gmsh print to stdout and prints a summary; 0 is silent.
+ * verbose: 1 lets gmsh print its progress to stdout (and cache warnings to stderr); 0 is
+ * silent.  The caller prints the summary (bcs_mesh_info_line).
  * info (may be NULL) receives the figures above.  Returns BCS_OK or a status with e filled:
  * BCS_EINPUT (unknown fidelity, geometry that cannot be built), BCS_ELIB (gmsh failure),
  * BCS_EMESH (inverted/degenerate element, open cavity or breast surface), BCS_EIO. */

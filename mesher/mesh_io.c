@@ -425,7 +425,7 @@ int bcs_mesh_write_xdmf(const bcs_mesh *m, const char *h5_name, const char *xdmf
 
 char *bcs_mesh_info_line(const bcs_mesh_info *in, char *buf, unsigned long n) {
   snprintf(buf, n,
-           "mesh %s: %lld nodes, %lld tet%d, %lld boundary tris, %s %.2f s; quality min %.3f "
+           "%s: %lld nodes, %lld tet%d, %lld boundary tris, %s %.2f s; quality min %.3f "
            "mean %.3f; cavity %.1f/%.1f mm^3 (%+.2f %%), breast %.0f/%.0f mm^3 (%+.2f %%)",
            in->fidelity, in->nnodes, in->nelem, in->order == 2 ? 10 : 4, in->ntri,
            in->cached ? "cached," : "meshed in", in->t_mesh_s, in->quality_min,

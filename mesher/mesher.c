@@ -27,6 +27,7 @@
  */
 #include <errno.h>
 #include <gmshc.h>
+#include <json-c/json.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -790,7 +791,8 @@ static int copy_file(const char *from, const char *to, bcs_err *e) {
   return bcs_atomic_commit(&a, e);
 }
 
-static const char *CACHED_FILES[] = {"mesh.msh", "mesh.h5"};
+static const char *CACHED_FILES[] = {"mesh.msh", "mesh.h5", "mesh.json"};
+#define N_CACHED 3
 
 /* Store dir's mesh files under cache/<key>: copy into a private temp folder, then rename it
  * into place (concurrent writers: the first rename wins, the others discard their copy). */
@@ -801,7 +803,7 @@ static void cache_store(const char *cdir, const char *key, const char *dir, int 
   snprintf(fin, sizeof fin, "%s/%s", cdir, key);
   snprintf(tmp, sizeof tmp, "%s/.%s.tmp%ld", cdir, key, (long)getpid());
   if (bcs_mkdirs(tmp, &e)) goto fail;
-  for (size_t i = 0; i < 2; i++) {
+  for (size_t i = 0; i < N_CACHED; i++) {
     bcs_path(a, sizeof a, dir, CACHED_FILES[i]);
     bcs_path(b, sizeof b, tmp, CACHED_FILES[i]);
     if (copy_file(a, b, &e)) goto fail;
@@ -811,7 +813,7 @@ static void cache_store(const char *cdir, const char *key, const char *dir, int 
 fail:
   if (verbose) fprintf(stderr, "bcsplan: warning: mesh cache not updated: %s\n", e.msg);
 cleanup:
-  for (size_t i = 0; i < 2; i++) {
+  for (size_t i = 0; i < N_CACHED; i++) {
     bcs_path(b, sizeof b, tmp, CACHED_FILES[i]);
     remove(b);
   }
@@ -859,6 +861,14 @@ int bcs_mesher_run(const bcs_patient *p, const char *dir, int verbose, bcs_mesh_
           crc = bcs_fail(&ce, BCS_ESTATE, "cached mesh has order %d, %d expected", m.order, order);
         if (!crc) crc = mesh_checks(p, &m, info, &ce);
         snprintf(info->fidelity, sizeof info->fidelity, "%s", fid);
+        char c3[4096 + 64];
+        snprintf(c3, sizeof c3, "%s/%s/mesh.json", cdir, key);
+        json_object *j = json_object_from_file(c3), *v;
+        if (j && json_object_object_get_ex(j, "remeshed", &v))
+          info->remeshed = json_object_get_int(v);
+        if (j && json_object_object_get_ex(j, "tet10_straightened", &v))
+          info->n_straightened = json_object_get_int64(v);
+        if (j) json_object_put(j);
       }
       if (!crc) {
         hit = 1;
@@ -897,10 +907,6 @@ int bcs_mesher_run(const bcs_patient *p, const char *dir, int verbose, bcs_mesh_
       cache_store(cdir, key, dir, verbose);
     else if (verbose)
       fprintf(stderr, "bcsplan: warning: mesh cache disabled: %s\n", ce.msg);
-  }
-  if (verbose) {
-    char line[512];
-    printf("%s\n", bcs_mesh_info_line(info, line, sizeof line));
   }
   return BCS_OK;
 }
