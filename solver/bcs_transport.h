@@ -29,9 +29,9 @@
  * symmetric diagonal blocks on the node graph (rho-rho, c-c) and cross-field terms only at
  * the nodes (the sources); each block is factored with bcs_linsolve (CHOLMOD + METIS,
  * symbolic analysis once per mesh, UMFPACK fallback) and the coupled update is solved by
- * block Gauss-Seidel (exact to 1e-14 in a few sweeps).  Factors are reused across the
- * Newton iterations of one step while the residual falls >= 10x per iteration; never across
- * steps (results depend only on the step's inputs).  bcs_transport_step itself allocates
+ * block Gauss-Seidel (inexact-Newton accuracy, usually one sweep).  Factors are reused across
+ * the Newton iterations of one step while the residual falls >= 10x per iteration, and
+ * across calls only with opts.reuse_factor.  bcs_transport_step itself allocates
  * nothing (the factorisation library reallocates its numeric factor internally).
  *
  * Dirichlet (default): every node of a BCS_FACE_CLAMP triangle has rho = rho_phys, c = 0;
@@ -59,6 +59,13 @@ typedef struct bcs_transport_opts {
   int tet10_p2;  /* tet10 diffusion: 0 (default) P1 on the 8 sub-tets through the 10 nodes
                     (M-matrix: non-negative rho, c); 1 P2 Galerkin (4-point rule), which
                     undershoots fronts (no maximum principle).  Ignored for tet4. */
+  int reuse_factor; /* 0 (default): factors refreshed at every call (results depend only on
+                    the call's inputs).  1: keep the block factors across calls with the same
+                    dt (e.g. the stagger iterations of one step, or steps of equal size),
+                    refreshed when an iteration reduces the residual < 10x; results then
+                    depend on the history within the tolerance, so call
+                    bcs_transport_drop_factor where a restart must reproduce the run (e.g. at
+                    every checkpoint boundary). */
 } bcs_transport_opts;
 
 typedef struct bcs_transport_stats {
@@ -91,6 +98,9 @@ void bcs_transport_destroy(bcs_transport *T);
 /* Replace parameters (same mesh; e.g. a cohort sample) / Newton options. */
 void bcs_transport_set_params(bcs_transport *T, const bcs_params *p);
 void bcs_transport_set_opts(bcs_transport *T, const bcs_transport_opts *o);
+/* Forget the kept factors (opts.reuse_factor): the next step refactors. set_params,
+ * set_opts and set_dirichlet also do this. */
+void bcs_transport_drop_factor(bcs_transport *T);
 
 /* Replace the Dirichlet set.  fixed[2*nnodes]: flag per (node a, field f) at 2a+f;
  * values[2*nnodes] in physical units (may be NULL: rho_phys for rho, 0 for c).

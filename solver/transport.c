@@ -47,6 +47,10 @@ struct bcs_transport {
   double dN[NQP_MAX][10][3];       /* reference gradients at qp */
   double E[10][NQP_MAX];           /* qp -> element node linear extrapolation */
   int gcorner[4];                  /* qp nearest to each corner (tet10 sub-tet diffusion) */
+  int have_factor;                 /* block factors valid for dt_factor (opts.reuse_factor) */
+  double dt_factor;
+  int pattern_full;                /* graph couples all element nodes (tet4, tet10 P2); 0:
+                                      tet10 sub-tet couplings only (sparser factors) */
   double *mass;                    /* [nn] lumped */
   double *melem;                   /* [ne*npe] element lumped masses */
   double *wdet;                    /* [ne*nqp] w * detJ */
@@ -70,6 +74,7 @@ struct bcs_transport {
 void bcs_transport_opts_default(bcs_transport_opts *o) {
   o->max_iter = 20;
   o->tet10_p2 = 0;
+  o->reuse_factor = 0;
   o->rtol = 1e-10;
   o->verbose = 0;
 }
@@ -157,21 +162,32 @@ static int solve4(double A[4][4], double b[4]) {
 
 /* ---------------------------------------------------------------- create / destroy */
 
+static void free_pattern(bcs_transport *T);
+
 void bcs_transport_destroy(bcs_transport *T) {
   if (!T) return;
-  bcs_linsolve_destroy(T->L[0]);
-  bcs_linsolve_destroy(T->L[1]);
+  free_pattern(T);
   free(T->mass); free(T->melem); free(T->wdet);
-  free(T->rp); free(T->ci);
-  free(T->K[0]); free(T->K[1]);
-  free(T->dk); free(T->Ap); free(T->Ai); free(T->J[0]); free(T->J[1]);
   free(T->b); free(T->x); free(T->xo);
   free(T->fix); free(T->fixval);
   free(T->u); free(T->uold); free(T->R); free(T->du); free(T->ut); free(T->Hn); free(T->ds);
   free(T);
 }
 
-/* Node graph: nodes sharing an element, sorted rows, diagonal included. */
+/* Local couplings of the tet10 sub-tet diffusion: a corner with itself and its 3 edge nodes,
+ * every pair of edge nodes (the octahedron, all 3 diagonals so the pattern does not depend
+ * on the diagonal chosen from the data). */
+static int subtet_coupled(int i, int j) {
+  static const int edge[6][2] = {{0, 1}, {1, 2}, {0, 2}, {0, 3}, {1, 3}, {2, 3}};
+  if (i == j || (i >= 4 && j >= 4)) return 1;
+  if (i >= 4) {
+    int t = i; i = j; j = t;
+  }
+  if (j < 4) return 0; /* corner-corner */
+  return edge[j - 4][0] == i || edge[j - 4][1] == i;
+}
+
+/* Node graph: nodes sharing an element (coupled in it), sorted rows, diagonal included. */
 static int build_graph(bcs_transport *T, bcs_err *e) {
   const bcs_mesh *m = T->m;
   int64_t nn = T->nn, ne = T->ne;
@@ -205,8 +221,11 @@ static int build_graph(bcs_transport *T, bcs_err *e) {
       int64_t cnt = 0, base = pass ? T->rp[a] : 0;
       for (int64_t q = ep[a]; q < ep[a + 1]; q++) {
         const int64_t *cell = m->cells + npe * el[q];
+        int ia = 0;
+        while (ia < npe - 1 && cell[ia] != a) ia++;
         for (int j = 0; j < npe; j++) {
           int64_t b = cell[j];
+          if (!T->pattern_full && !subtet_coupled(ia, j)) continue;
           if (mark[b] != a) {
             mark[b] = a;
             if (pass) T->ci[base + cnt] = b;
@@ -260,6 +279,37 @@ static int build_blocks(bcs_transport *T, bcs_err *e) {
   for (int64_t a = 0; a < nn; a++) T->dk[a] = find_k(T, a, a);
   for (int f = 0; f < 2; f++) BCS_TRY(bcs_linsolve_create(&T->L[f], (int)nn, T->Ap, T->Ai, e));
   return BCS_OK;
+}
+
+static void free_pattern(bcs_transport *T) {
+  bcs_linsolve_destroy(T->L[0]);
+  bcs_linsolve_destroy(T->L[1]);
+  T->L[0] = T->L[1] = NULL;
+  T->have_factor = 0;
+  free(T->rp); free(T->ci); free(T->K[0]); free(T->K[1]);
+  free(T->dk); free(T->Ap); free(T->Ai); free(T->J[0]); free(T->J[1]);
+  T->rp = T->ci = T->dk = NULL;
+  T->K[0] = T->K[1] = T->J[0] = T->J[1] = NULL;
+  T->Ap = T->Ai = NULL;
+}
+
+/* (Re)build graph, diffusion arrays and block solvers for the current diffusion mode. */
+static int setup_pattern(bcs_transport *T, bcs_err *e) {
+  free_pattern(T);
+  T->pattern_full = (T->npe == 4 || T->o.tet10_p2);
+  BCS_TRY(build_graph(T, e));
+  BCS_TRY(build_blocks(T, e));
+  T->K[0] = calloc((size_t)T->nnzn, sizeof(double));
+  T->K[1] = calloc((size_t)T->nnzn, sizeof(double));
+  if (!T->K[0] || !T->K[1])
+    return bcs_fail(e, BCS_ENOMEM, "transport: out of memory (diffusion matrices)");
+  return BCS_OK;
+}
+
+static int ensure_pattern(bcs_transport *T, bcs_err *e) {
+  int want = (T->npe == 4 || T->o.tet10_p2);
+  if (T->rp && want == T->pattern_full) return BCS_OK;
+  return setup_pattern(T, e);
 }
 
 /* Lumped masses (row-sum tet4, HRZ tet10), w*detJ at the diffusion points. */
@@ -383,15 +433,9 @@ int bcs_transport_create(bcs_transport **Tp, const bcs_mesh *m, const bcs_params
     bcs_transport_destroy(T);
     return bcs_fail(e, BCS_ENOMEM, "transport: out of memory (%lld nodes)", (long long)nn);
   }
-  if ((st = build_mass(T, e)) || (st = build_graph(T, e)) || (st = build_blocks(T, e))) {
+  if ((st = build_mass(T, e)) || (st = setup_pattern(T, e))) {
     bcs_transport_destroy(T);
     return st;
-  }
-  T->K[0] = calloc((size_t)T->nnzn, sizeof(double));
-  T->K[1] = calloc((size_t)T->nnzn, sizeof(double));
-  if (!T->K[0] || !T->K[1]) {
-    bcs_transport_destroy(T);
-    return bcs_fail(e, BCS_ENOMEM, "transport: out of memory (diffusion matrices)");
   }
   /* default Dirichlet: clamp nodes, rho = rho_phys, c = 0 */
   for (int64_t t = 0; t < m->ntri; t++) {
@@ -407,13 +451,21 @@ int bcs_transport_create(bcs_transport **Tp, const bcs_mesh *m, const bcs_params
   return BCS_OK;
 }
 
-void bcs_transport_set_params(bcs_transport *T, const bcs_params *p) { T->p = *p; }
-void bcs_transport_set_opts(bcs_transport *T, const bcs_transport_opts *o) { T->o = *o; }
+void bcs_transport_set_params(bcs_transport *T, const bcs_params *p) {
+  T->p = *p;
+  T->have_factor = 0;
+}
+void bcs_transport_set_opts(bcs_transport *T, const bcs_transport_opts *o) {
+  T->o = *o;
+  T->have_factor = 0;
+}
+void bcs_transport_drop_factor(bcs_transport *T) { T->have_factor = 0; }
 
 int bcs_transport_set_dirichlet(bcs_transport *T, const unsigned char *fixed,
                                 const double *values, bcs_err *e) {
   (void)e;
   double sc[2] = {T->p.rho_phys, T->p.c_max};
+  T->have_factor = 0;
   for (int64_t i = 0; i < 2 * T->nn; i++) {
     T->fix[i] = fixed ? (fixed[i] != 0) : 0;
     T->fixval[i] = values ? values[i] / sc[i & 1] : ((i & 1) ? 0.0 : 1.0);
@@ -550,6 +602,7 @@ static int assemble_K(bcs_transport *T, const double *C_qp, const double *phi_qp
     const int64_t *cell = m->cells + (int64_t)npe * k;
     for (int i = 0; i < npe; i++)
       for (int j = 0; j < npe; j++) {
+        if (!T->pattern_full && !subtet_coupled(i, j)) continue; /* Ke is 0 there */
         int64_t kk = find_k(T, cell[i], cell[j]);
         T->K[0][kk] += Ke[0][i][j];
         T->K[1][kk] += Ke[1][i][j];
@@ -731,16 +784,20 @@ int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const
   }
   for (int64_t i = 0; i < 2 * nn; i++)
     if (T->fix[i]) T->u[i] = T->fixval[i];
-  int s = assemble_K(T, C_qp, phi_qp, e);
+  int s = ensure_pattern(T, e);
+  if (!s) s = assemble_K(T, C_qp, phi_qp, e);
   if (s) return bcs_err_context(e, "in transport step (dt = %g h)", dt);
   nodal_H(T, Je_nodal);
   double t_asm = bcs_wtime() - t0;
 
   double res[2], n2, dun[2] = {0.0, 0.0};
   residual(T, dt, T->u, res, &n2);
-  int it = 0, conv = 0, nfac = 0, sweeps = 0, need_factor = 1, fresh = 0;
-  bcs_linsolve_reset_mode(T->L[0]);
-  bcs_linsolve_reset_mode(T->L[1]);
+  int it = 0, conv = 0, nfac = 0, sweeps = 0, fresh = 0;
+  int need_factor = !(T->o.reuse_factor && T->have_factor && T->dt_factor == dt);
+  if (need_factor) {
+    bcs_linsolve_reset_mode(T->L[0]);
+    bcs_linsolve_reset_mode(T->L[1]);
+  }
   for (;;) {
     double umax[2] = {1.0, 1.0};
     for (int64_t i = 0; i < 2 * nn; i++)
@@ -756,12 +813,15 @@ int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const
     double t1 = bcs_wtime();
     if (need_factor) {
       fill_jacobian(T, dt);
+      T->have_factor = 0;
       if ((s = factor(T, e))) {
         fill_stats(T, dt, st, it, 0, res, dun);
         return bcs_err_context(e, "in transport step (dt = %g h, Newton iteration %d)", dt,
                                it + 1);
       }
       nfac++;
+      T->have_factor = 1;
+      T->dt_factor = dt;
       need_factor = 0;
       fresh = 1;
     } else {
@@ -845,6 +905,7 @@ int bcs_transport_boundary_flux(bcs_transport *T, double dt, const double *rho_o
     T->u[2 * a] = rho[a] / sr;
     T->u[2 * a + 1] = c[a] / sc;
   }
+  BCS_TRY(ensure_pattern(T, e));
   BCS_TRY(assemble_K(T, C_qp, phi_qp, e));
   nodal_H(T, Je_nodal);
   double res[2], n2;

@@ -427,6 +427,48 @@ static void test_failure_and_dirichlet(void **state) {
   cavity_free(&cv);
 }
 
+/* opts.reuse_factor: repeated calls with the same dt (like the stagger iterations of one
+ * step, with slightly changed C) reuse the factors (0 factorisations after the first call)
+ * and give the same fields as fresh factorisations to the Newton tolerance: |diff| <=
+ * 1e-8 relative (both runs are within rtol = 1e-10 scaled residual of the same solution;
+ * the solution error is amplified at most by ||J^-1 M/dt|| ~ 1 and the nodal growth factor,
+ * bounded here by 100). */
+static void test_reuse_factor(void **state) {
+  (void)state;
+  cavity a, b;
+  cavity_setup(&a, 4, 2);
+  cavity_setup(&b, 4, 2);
+  bcs_transport_opts o;
+  bcs_transport_opts_default(&o);
+  o.reuse_factor = 1;
+  bcs_transport_set_opts(b.T, &o);
+  bcs_err e;
+  for (int k = 0; k < 4; k++) {
+    for (int64_t i = 0; i < a.nq; i++) { /* C changes a little between calls */
+      a.C[9 * i] *= 1.0 + 0.002 * k;
+      b.C[9 * i] = a.C[9 * i];
+    }
+    bcs_transport_stats sa, sb;
+    assert_int_equal(cavity_step(&a, 24.0, &sa, &e), 0);
+    assert_int_equal(cavity_step(&b, 24.0, &sb, &e), 0);
+    double d = 0.0;
+    for (int64_t n = 0; n < a.nn; n++) {
+      d = fmax(d, fabs(a.rho1[n] - b.rho1[n]) / a.p.rho_phys);
+      d = fmax(d, fabs(a.c1[n] - b.c1[n]) / a.p.c_max);
+    }
+    printf("call %d: fresh %d its / %d facs, reuse %d its / %d facs, max scaled diff %.2e\n",
+           k, sa.iterations, sa.factorizations, sb.iterations, sb.factorizations, d);
+    assert_true(d < 1e-8);
+    if (k > 0) assert_true(sb.factorizations <= sa.factorizations);
+  }
+  bcs_transport_drop_factor(b.T);
+  bcs_transport_stats sb;
+  assert_int_equal(cavity_step(&b, 24.0, &sb, &e), 0);
+  assert_true(sb.factorizations >= 1);
+  cavity_free(&a);
+  cavity_free(&b);
+}
+
 /* ------------------------------------------------------------------ projections */
 
 /* qp -> nodes with extrapolation is exact for fields linear in space on straight elements
@@ -480,6 +522,7 @@ int main(void) {
       cmocka_unit_test(test_balance),
       cmocka_unit_test(test_nonnegative),
       cmocka_unit_test(test_failure_and_dirichlet),
+      cmocka_unit_test(test_reuse_factor),
       cmocka_unit_test(test_projections),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
