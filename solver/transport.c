@@ -76,7 +76,7 @@ void bcs_transport_opts_default(bcs_transport_opts *o) {
   o->tet10_p2 = 0;
   o->reuse_factor = 0;
   o->rtol = 1e-10;
-  o->verbose = 0;
+  o->verbose = getenv("BCS_TRANSPORT_VERBOSE") ? 1 : 0;
 }
 
 /* ---------------------------------------------------------------- small helpers */
