@@ -32,6 +32,8 @@ typedef struct bcs_healing_tols {
   double bound[5];     /* max change per step: rho/rho_phys, c/c_max, phi, lp, kappa */
   double stagger_tol;  /* scaled change between stagger iterations */
   int stagger_max;
+  double mech_atol;    /* mechanics Newton: absolute residual (N) */
+  double mech_utol;    /* and last update (mm) */
 } bcs_healing_tols;
 int bcs_healing_tols_for(const char *fidelity, bcs_healing_tols *t, bcs_err *e);
 

@@ -84,14 +84,20 @@ int bcs_healing_tols_for(const char *fidelity, bcs_healing_tols *t, bcs_err *e) 
     t->dt_max_h = 96.0;
     t->err_tol = 1e-2;
     t->stagger_tol = 1e-4;
+    t->mech_atol = 1e-6;
+    t->mech_utol = 1e-5;
   } else if (!strncmp(f, "standard", 8)) {
     t->dt_max_h = 72.0;
     t->err_tol = 5e-3;
     t->stagger_tol = 3e-5;
+    t->mech_atol = 3e-7;
+    t->mech_utol = 3e-6;
   } else if (!strncmp(f, "fine", 4)) {
     t->dt_max_h = 48.0;
     t->err_tol = 2e-3;
     t->stagger_tol = 1e-5;
+    t->mech_atol = 1e-7;
+    t->mech_utol = 1e-6;
   } else {
     return bcs_fail(e, BCS_EINPUT, "unknown fidelity '%s': use coarse, standard or fine "
                     "(optionally with -p2)", f);
@@ -1073,6 +1079,13 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
    * deterministically at every checkpoint boundary (steps % checkpoint_every == 0), the only
    * places a checkpoint can be written, so that a resumed run repeats the same solves. */
   H->nopt.reuse_factor = 1;
+  /* Mechanics tolerances: inside a step the first residual of a stagger iteration is already
+   * small, so the relative test alone would ask for ever tighter absolute accuracy.  Absolute
+   * residual atol (N) and update utol (mm) per fidelity keep the displacement error (~ res /
+   * stiffness, stiffness ~ E h ~ 0.1 N/mm) two orders below the stagger tolerance on u. */
+  H->nopt.atol = H->tol.mech_atol;
+  H->nopt.utol = H->tol.mech_utol;
+  H->nopt.verbose = o->verbose > 2;
   H->nqp = bcs_mech_nqp(H->M);
   if (H->nqp != bcs_transport_nqp(H->T)) {
     rc = bcs_fail(e, BCS_ESTATE, "mechanics (%d) and transport (%d) use different integration "
