@@ -627,7 +627,7 @@ static void test_failures(void **st) {
   bcs_mesh_free(&m);
 }
 
-/* Assembly with 1 and 2 threads must agree bitwise (colour-ordered sums). */
+/* Assembly and solves with 1 and 2 threads must agree bitwise (colour-ordered sums). */
 static void test_threads_bitwise(void **st) {
   (void)st;
   bcs_err err;
@@ -655,6 +655,17 @@ static void test_threads_bitwise(void **st) {
   printf("threads: %d colours for %lld tet10\n", bcs_mech_ncolors(M1), (long long)m.nelem);
   assert_memory_equal(f1, f2, sizeof(double) * (size_t)nd);
   assert_memory_equal(A1, A2, sizeof(double) * (size_t)Ap[nd]);
+  /* whole solves (pre-stressed, clamped at z = 0) agree bitwise as well */
+  for (int64_t i = 0; i < m.nelem * 4; i++) bcs_ipstate_healthy(&q[i]);
+  memset(f1, 0, sizeof(double) * (size_t)nd);
+  memset(f2, 0, sizeof(double) * (size_t)nd);
+  bcs_newton_opts o;
+  bcs_newton_opts_default(&o);
+  bcs_newton_stats s1, s2;
+  TM_CHECK(bcs_mech_solve(M1, q, rho, c, f1, &o, &s1, &err));
+  TM_CHECK(bcs_mech_solve(M2, q, rho, c, f2, &o, &s2, &err));
+  assert_int_equal(s1.iterations, s2.iterations);
+  assert_memory_equal(f1, f2, sizeof(double) * (size_t)nd);
   free(f1);
   free(f2);
   free(u);
