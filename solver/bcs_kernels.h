@@ -123,6 +123,15 @@ int bcs_stress_dq(const bcs_params *p, const bcs_ipstate *q, double rho, double 
 /* Derivatives of the sources with respect to H: ds_dH[0] = ds_rho/dH, ds_dH[1] = ds_c/dH. */
 void bcs_sources_dH(const bcs_params *p, double rho, double c, double H, double ds_dH[2]);
 
+/* bcs_local_update with a starting guess for the new fibre direction (qguess->a0; qguess may
+ * be NULL: then identical to bcs_local_update).  Where the backward-Euler frame equations have
+ * several roots (see the note above), passing the previous iterate's result of the same step
+ * keeps the root selection continuous across the caller's iterations.  The result is still a
+ * converged root of the same equations; it depends on the guess only through which root. */
+int bcs_local_update_guess(const bcs_params *p, double dt, double rho, double c,
+                           const double C[9], const bcs_ipstate *qold, const bcs_ipstate *qguess,
+                           bcs_ipstate *qnew, double *dq_dC, bcs_err *e);
+
 /* Symmetric 3x3 eigen-decomposition (cyclic Jacobi, deterministic): lam[0] >= lam[1] >=
  * lam[2], row i of V is the unit eigenvector of lam[i], signed so that its largest-magnitude
  * component is positive.  Returns BCS_ENUM on non-finite input. */

@@ -812,6 +812,22 @@ static int solve_frame(const ctx *X, const double C[9], double a[3], double fr[3
 
 int bcs_local_update(const bcs_params *p, double dt, double rho, double c, const double C[9],
                      const bcs_ipstate *qold, bcs_ipstate *qnew, double *dq_dC, bcs_err *e) {
+  return bcs_local_update_guess(p, dt, rho, c, C, qold, NULL, qnew, dq_dC, e);
+}
+
+int bcs_local_update_guess(const bcs_params *p, double dt, double rho, double c,
+                           const double C[9], const bcs_ipstate *qold, const bcs_ipstate *qguess,
+                           bcs_ipstate *qnew, double *dq_dC, bcs_err *e) {
+  double a_guess[3] = {0, 0, 0};
+  int use_guess = 0;
+  if (qguess) {
+    double n = sqrt(qguess->a0[0] * qguess->a0[0] + qguess->a0[1] * qguess->a0[1] +
+                    qguess->a0[2] * qguess->a0[2]);
+    if (n > 0.0 && isfinite(n)) {
+      for (int i = 0; i < 3; i++) a_guess[i] = qguess->a0[i] / n;
+      use_guess = 1;
+    }
+  }
   /* orthonormalise the incoming frame (Gram-Schmidt, n0 = a0 x s0): the rotation formulas
    * preserve norms only for unit input, and without this round-off would grow step by step */
   bcs_ipstate qo = *qold;
@@ -847,6 +863,15 @@ int bcs_local_update(const bcs_params *p, double dt, double rho, double c, const
   int conv = 0, iters = 0, K_used = 0;
   dl Cd[9], R[8];
   for (int i = 0; i < 9; i++) Cd[i] = K(C[i]);
+  /* first attempt from the guess (if any, and in the hemisphere around a0_n, where the
+   * frame map lives) */
+  if (use_guess) {
+    double d = a_guess[0] * qold->a0[0] + a_guess[1] * qold->a0[1] + a_guess[2] * qold->a0[2];
+    if (d > 0.0) {
+      memcpy(a, a_guess, sizeof a);
+      conv = solve_frame(&X, C, a, fr, out, &kap, &m, &iters);
+    }
+  }
   for (int Kh = 1; Kh <= 64 && !conv; Kh *= 4) {
     K_used = Kh;
     memcpy(a, qold->a0, sizeof a);

@@ -643,6 +643,80 @@ static void test_local_update_cavity_like(void **st) {
   assert_int_equal(fails, 0);
 }
 
+/* Warm start: bcs_local_update_guess(NULL) is bcs_local_update bit for bit; a guess at the
+ * solution returns that solution (to the 1e-13 solve tolerance); and along a path of C
+ * (10 steps of 1e-4 in a random direction, cavity-like states, dt = 12 h) passing the previous
+ * result as the guess keeps the root continuous: measured while developing 0.5 % of paths
+ * jump with the guess against 4 % without; asserted: at most 1.5 % with, and fewer than
+ * without. */
+static void test_local_update_guess(void **st) {
+  (void)st;
+  bcs_params p;
+  bcs_params_reference(&p);
+  rng_s = 4242;
+  int jg = 0, jn = 0, npath = 300;
+  for (int n = 0; n < npath; n++) {
+    bcs_ipstate q0;
+    rand_q(&q0);
+    for (int i = 0; i < 3; i++) q0.lp[i] = uni(0.7, 1.3);
+    double Q[9], D[9] = {0}, T[9], Ce[9], Qt[9], Fp[9] = {0}, C[9];
+    rand_rot(Q);
+    for (int i = 0; i < 3; i++) D[i * 4] = uni(0.9, 1.1);
+    for (int i = 0; i < 3; i++)
+      for (int j = 0; j < 3; j++) Qt[j * 3 + i] = Q[i * 3 + j];
+    matmul(Q, D, T);
+    matmul(T, Qt, Ce);
+    const double *e[3] = {q0.a0, q0.s0, q0.n0};
+    for (int m = 0; m < 3; m++)
+      for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++) Fp[i * 3 + j] += q0.lp[m] * e[m][i] * e[m][j];
+    matmul(Fp, Ce, T);
+    matmul(T, Fp, C);
+    for (int i = 0; i < 3; i++)
+      for (int j = 0; j < i; j++) C[i * 3 + j] = C[j * 3 + i];
+    double dir[6];
+    for (int k = 0; k < 6; k++) dir[k] = uni(-1, 1);
+    double rho = uni(1e5, 4e5), c = uni(0, 1e-4), dt = 12.0, h = 1e-4;
+    bcs_err err;
+    bcs_ipstate qg, qn, pg, pn;
+    int jumpg = 0, jumpn = 0;
+    static const int id[6][2] = {{0, 0}, {1, 1}, {2, 2}, {0, 1}, {0, 2}, {1, 2}};
+    for (int s = 0; s < 10; s++) {
+      double Cs[9];
+      memcpy(Cs, C, sizeof Cs);
+      for (int k = 0; k < 6; k++) {
+        Cs[id[k][0] * 3 + id[k][1]] += s * h * dir[k];
+        if (k >= 3) Cs[id[k][1] * 3 + id[k][0]] += s * h * dir[k];
+      }
+      assert_int_equal(bcs_local_update_guess(&p, dt, rho, c, Cs, &q0, s ? &pg : NULL, &qg, NULL, &err), BCS_OK);
+      assert_int_equal(bcs_local_update(&p, dt, rho, c, Cs, &q0, &qn, NULL, &err), BCS_OK);
+      if (s == 0) {
+        bcs_ipstate q2;
+        assert_memory_equal(&qg, &qn, sizeof qg); /* NULL guess = plain update */
+        assert_int_equal(bcs_local_update_guess(&p, dt, rho, c, Cs, &q0, &qn, &q2, NULL, &err), BCS_OK);
+        assert_true(state_dist(&q2, &qn) < 1e-11); /* guess at the root: same root */
+      } else {
+        double dg = 0, dn = 0;
+        for (int i = 0; i < 3; i++) {
+          dg += fabs(qg.a0[i] - pg.a0[i]);
+          dn += fabs(qn.a0[i] - pn.a0[i]);
+        }
+        /* linear response to a 1e-4 step is far below 3e-2 */
+        if (dg > 3e-2) jumpg = 1;
+        if (dn > 3e-2) jumpn = 1;
+      }
+      pg = qg;
+      pn = qn;
+    }
+    jg += jumpg;
+    jn += jumpn;
+  }
+  printf("root continuity along C paths: %d/%d paths jump with the guess, %d without\n", jg,
+         npath, jn);
+  assert_true(jg <= npath * 15 / 1000);
+  assert_true(jg <= jn);
+}
+
 /* Determinism where e_max is undefined: Ce = I (C = Fp^2) gives lmax = lmed = lmin; the
  * update must not rotate the frame (w = 0), must set the kappa target to 1/3 and be
  * bit-identical when repeated; a 1e-10 perturbation of C changes the frame by < 1e-6. */
@@ -769,6 +843,7 @@ int main(void) {
       cmocka_unit_test(test_local_update_order),
       cmocka_unit_test(test_local_update_large_dt),
       cmocka_unit_test(test_local_update_cavity_like),
+      cmocka_unit_test(test_local_update_guess),
       cmocka_unit_test(test_local_update_isotropic),
       cmocka_unit_test(test_local_update_healthy),
       cmocka_unit_test(test_local_update_errors),
