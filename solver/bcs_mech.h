@@ -96,9 +96,11 @@ double bcs_mech_volume(const bcs_mech *M, const double *u, int region);
 
 /* ---- additions (mech engineer) ---------------------------------------------------------
  * Quadrature: every element uses the degree-2, 4-point rule bcs_quad_tet(2) (tet4 and
- * tet10), so integration-point arrays are [elem*4 + g] for every consumer.  For tet10 this
- * integrates the (quadratic) mass-like terms exactly and the stiffness of straight elements
- * at fixed material exactly; it is the rule the transport and healing code share.
+ * tet10), so integration-point arrays are [elem*4 + g] for every consumer.  For straight tet10
+ * it integrates the small-strain stiffness (degree 2) exactly, so no spurious modes, and the
+ * hollow-sphere test shows the optimal rates (L2 3, H1 2); it does NOT integrate tet10
+ * mass-like products N_a N_b (degree 4) exactly.  For tet4 the 4 points carry the pointwise
+ * internal variables (F is constant per tet4).
  * The mesh passed to bcs_mech_create must stay alive (and unchanged) while M exists. */
 
 /* Reference volume of the elements of a region (0 = all): sum of quadrature weights*detJ. */
