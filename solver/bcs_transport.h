@@ -55,7 +55,8 @@ typedef struct bcs_transport_opts {
   double rtol;   /* converged when, for both fields, the scaled residual
                     max_a |R_a| dt / m_a (dimensionless: change in the scaled field that the
                     residual represents) <= rtol * max(1, max_a |u_a|); default 1e-10 */
-  int verbose;   /* 1: print one line per Newton iteration to stderr */
+  int verbose;   /* 1: print one line per Newton iteration to stderr (default: 1 if the
+                    environment variable BCS_TRANSPORT_VERBOSE is set) */
   int tet10_p2;  /* tet10 diffusion: 0 (default) P1 on the 8 sub-tets through the 10 nodes
                     (M-matrix: non-negative rho, c); 1 P2 Galerkin (4-point rule), which
                     undershoots fronts (no maximum principle).  Ignored for tet4. */
@@ -70,7 +71,7 @@ typedef struct bcs_transport_opts {
 
 typedef struct bcs_transport_stats {
   int iterations;       /* Newton iterations (linear solves) of the last step */
-  int factorizations;   /* numeric factorisations of the two blocks (<= iterations) */
+  int factorizations;   /* numeric factorisations of the block pair (usually < iterations) */
   int gs_sweeps;        /* block Gauss-Seidel sweeps, summed over the iterations */
   int converged;        /* 1 if the last step converged (else the step returned BCS_ENUM) */
   double res[2];        /* final scaled residual (see opts.rtol) for rho, c */
