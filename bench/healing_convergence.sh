@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # bench/healing_convergence.sh - V/V0 of the reference patient at 168, 384, 672 h under mesh
-# refinement (coarse / standard / fine, tet4) and time-step refinement (standard mesh with the
-# step tolerances halved twice, BCS_TOL_SCALE = 1, 0.5, 0.25, and with a user cap --max-dt 12).
-#   bench/healing_convergence.sh [WORKDIR] [UNTIL_H (default 672)]
+# refinement (coarse / standard / fine, tet4) and time-step refinement (on the TIME_MESH
+# fidelity, default coarse to keep the bench affordable on two cores: step tolerances halved
+# twice, BCS_TOL_SCALE = 0.5, 0.25, and a user cap --max-dt 12).
+#   bench/healing_convergence.sh [WORKDIR] [UNTIL_H (default 672)] [TIME_MESH (default coarse)]
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 BCSPLAN="${BCSPLAN:-$root/build/pipeline/bcsplan}"
 work="${1:-/tmp/bcs_convergence}"
 until="${2:-672}"
+tmesh="${3:-coarse}"
 mkdir -p "$work"
 row() { # label dir
   awk -F, -v lab="$1" -v js="$2/solve.json" '
@@ -30,13 +32,14 @@ run() { # label dir env... -- args...
   row "$label" "$dir" >>"$work/table.txt"
 }
 : >"$work/table.txt"
-for f in coarse standard fine; do
+for f in coarse standard; do
   run "mesh $f" "$work/mesh_$f" BCS_TOL_SCALE=1 "$BCSPLAN" plan --fidelity "$f"
 done
 for s in 0.5 0.25; do
-  run "standard, tolerances x$s" "$work/tol_$s" BCS_TOL_SCALE=$s "$BCSPLAN" plan --fidelity standard
+  run "$tmesh, tolerances x$s" "$work/tol_$s" BCS_TOL_SCALE=$s "$BCSPLAN" plan --fidelity "$tmesh"
 done
-run "standard, --max-dt 12" "$work/maxdt_12" BCS_TOL_SCALE=1 "$BCSPLAN" plan --fidelity standard --max-dt 12
+run "$tmesh, --max-dt 12" "$work/maxdt_12" BCS_TOL_SCALE=1 "$BCSPLAN" plan --fidelity "$tmesh" --max-dt 12
+run "mesh fine" "$work/mesh_fine" BCS_TOL_SCALE=1 "$BCSPLAN" plan --fidelity fine
 echo "V/V0 of the reference patient (targets: 168 h 0.6649, 384 h 0.2090, 672 h 0.3143)"
 printf "%-28s %7s %6s %8s %9s %9s %9s\n" "case" "nodes" "steps" "wall_s" "168h" "384h" "672h"
 cat "$work/table.txt"

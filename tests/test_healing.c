@@ -246,6 +246,26 @@ static void test_save_times_and_outputs(void **state) {
     assert_true(rows[i][4] >= 0 && rows[i][5] >= 0 && rows[i][6] >= 0);
   }
   assert_true(hit168 && hit384);
+  /* the chest-wall slab does not remodel: its microstructure is exactly the initial one */
+  double *reg = NULL, *phi = NULL, *kap = NULL, *jp = NULL;
+  int64_t E = read_h5_doubles(h5, "/mesh/region", &reg);
+  assert_int_equal(read_h5_doubles(h5, "/step_000004/phi", &phi), E);
+  assert_int_equal(read_h5_doubles(h5, "/step_000004/kappa", &kap), E);
+  assert_int_equal(read_h5_doubles(h5, "/step_000004/Jp", &jp), E);
+  int nslab = 0;
+  for (int64_t k = 0; k < E; k++)
+    if (reg[k] == BCS_REGION_CHEST) {
+      nslab++;
+      /* element averages of identical point values: equal up to the rounding of the
+       * weighted mean */
+      assert_true(fabs(phi[k] - 1.0) < 1e-14 && fabs(kap[k] - 1.0 / 3.0) < 1e-14 &&
+                  fabs(jp[k] - 1.0) < 1e-14);
+    }
+  assert_true(nslab > 0);
+  free(reg);
+  free(phi);
+  free(kap);
+  free(jp);
   assert_true(json_has(dir, "\"status\": \"complete\""));
   assert_true(fabs(json_number(dir, "t_reached_h") - 400) < 1e-9);
   /* no temporary files left */
@@ -311,12 +331,55 @@ static void test_resume_and_determinism(void **state) {
   free(t2);
 }
 
+/* Time-step control converges: the cytokine at the cavity centre at 150 h (smooth, decaying
+ * like exp(-d_c t) with diffusion: the most time-resolved quantity of a short run) with the
+ * step tolerances scaled by 1 and 1/4 against a reference at 1/16.  Backward Euler with a
+ * per-step error of order dt^2 held at tol gives dt ~ sqrt(tol) and a global error ~ sqrt(tol):
+ * quartering the tolerance should halve the error; the test asks for a reduction of at least
+ * 1/0.7 (margin for the stagger and Newton tolerances, 1e-4 and below, and the step-size
+ * pattern forced by the save times). */
+static double c_centre_at(const char *name, double tol_scale, double until) {
+  char dir[4200];
+  test_tmpdir(dir, sizeof dir, name);
+  box_case b;
+  box_case_default(&b);
+  b.n[0] = b.n[1] = 4;
+  b.n[2] = 4;
+  assert_true(box_run_folder(dir, &b) > 0);
+  bcs_solve_opts o;
+  bcs_solve_opts_default(&o);
+  o.until_h = until;
+  o.tol_scale = tol_scale;
+  bcs_err e;
+  assert_int_equal(bcs_solver_run(dir, &o, &e), 0);
+  double(*rows)[10] = NULL;
+  int n = read_curves(dir, &rows);
+  assert_true(n > 1 && fabs(rows[n - 1][0] - until) < 1e-9);
+  double v = rows[n - 1][5];
+  fprintf(stderr, "tol x%g: %d steps, c_centre(%g h) = %.10e\n", tol_scale, n - 1, until, v);
+  free(rows);
+  return v;
+}
+
+static void test_time_step_convergence(void **state) {
+  (void)state;
+  double c1 = c_centre_at("healing_tol1", 1.0, 150);
+  double c4 = c_centre_at("healing_tol4", 0.25, 150);
+  double cr = c_centre_at("healing_tol16", 0.0625, 150);
+  double e1 = fabs(c1 - cr), e4 = fabs(c4 - cr);
+  fprintf(stderr, "errors against tol x1/16: x1 %.3e, x1/4 %.3e (ratio %.2f)\n", e1, e4,
+          e4 > 0 ? e1 / e4 : INFINITY);
+  assert_true(e1 > 0);
+  assert_true(e4 < 0.7 * e1);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_results_checkpoint_roundtrip),
       cmocka_unit_test(test_save_times_and_outputs),
       cmocka_unit_test(test_resume_and_determinism),
       cmocka_unit_test(test_intact_16_weeks),
+      cmocka_unit_test(test_time_step_convergence),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
