@@ -724,6 +724,68 @@ static void test_factor_reuse(void **st) {
   bcs_mesh_free(&m);
 }
 
+
+/* A law with a negative-definite tangent (minus the private neo-Hookean): CHOLMOD must report
+ * "not positive definite" and UMFPACK take over; Newton still finds the (stationary) patch-test
+ * solution. */
+static int neg_stress(void *ctx, const bcs_params *p, const bcs_ipstate *q, double rho, double c,
+                      const double C[9], double S[9], double dSdC[81]) {
+  int s = nh_stress(ctx, p, q, rho, c, C, S, dSdC);
+  for (int i = 0; i < 9; i++) S[i] = -S[i];
+  if (dSdC)
+    for (int i = 0; i < 81; i++) dSdC[i] = -dSdC[i];
+  return s;
+}
+
+static void test_lu_fallback(void **st) {
+  (void)st;
+  bcs_err err;
+  bcs_err_clear(&err);
+  bcs_mesh m;
+  double lo[3] = {0, 0, 0}, hi[3] = {1, 1, 1};
+  int n[3] = {3, 3, 3};
+  TM_CHECK(bcs_mesh_box(&m, lo, hi, n, 1, &err));
+  bcs_params par[3];
+  tm_params3(par);
+  bcs_mech *M;
+  TM_CHECK(bcs_mech_create(&M, &m, par, 2, &err));
+  bcs_mech_set_stress(M, neg_stress, NULL);
+  int nd = 3 * (int)m.nnodes;
+  bcs_ipstate *q = tm_states(&m, 4);
+  double *rho = tm_const(m.nnodes, 0), *c = tm_const(m.nnodes, 0), *u = tm_const(nd, 0);
+  double *val = tm_const(nd, 0);
+  unsigned char *fix = calloc((size_t)nd, 1);
+  const double F0[9] = {1.05, 0.02, 0, 0, 0.97, 0.03, 0.01, 0, 1.02};
+  for (int64_t a = 0; a < m.nnodes; a++) {
+    double x[3];
+    tm_matvec(F0, m.x + 3 * a, x);
+    for (int i = 0; i < 3; i++) {
+      fix[3 * a + i] = (unsigned char)tm_on_box_boundary(m.x + 3 * a, lo, hi);
+      val[3 * a + i] = x[i] - m.x[3 * a + i];
+    }
+  }
+  TM_CHECK(bcs_mech_set_dirichlet(M, fix, val, &err));
+  bcs_newton_opts o = tight_opts();
+  o.line_search = 0; /* a maximum, not a minimum: no descent in |R| is guaranteed */
+  bcs_newton_stats s;
+  TM_CHECK(bcs_mech_solve(M, q, rho, c, u, &o, &s, &err));
+  double e = 0;
+  for (int i = 0; i < nd; i++) e = fmax(e, fabs(u[i] - val[i]));
+  printf("LU fallback: %d iterations, lu_fallback = %d, max|u - (F0-I)X| = %.2e\n", s.iterations,
+         s.lu_fallback, e);
+  assert_true(s.converged);
+  assert_int_equal(s.lu_fallback, 1);
+  assert_true(e < 1e-10);
+  free(fix);
+  free(val);
+  free(u);
+  free(rho);
+  free(c);
+  free(q);
+  bcs_mech_destroy(M);
+  bcs_mesh_free(&m);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_tangent_fd),        cmocka_unit_test(test_patch_tet4),
@@ -731,7 +793,7 @@ int main(void) {
       cmocka_unit_test(test_plastic_tet4),      cmocka_unit_test(test_plastic_tet10),
       cmocka_unit_test(test_active_block_tet4), cmocka_unit_test(test_active_block_tet10),
       cmocka_unit_test(test_failures),          cmocka_unit_test(test_threads_bitwise),
-      cmocka_unit_test(test_factor_reuse),
+      cmocka_unit_test(test_factor_reuse),      cmocka_unit_test(test_lu_fallback),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
