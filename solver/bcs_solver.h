@@ -9,7 +9,17 @@
  * fields.h5 layout:
  *   /times float64[K]; /step_000000 ... each with u[N,3] rho[N] c[N] phi[E] kappa[E] Jp[E]
  *   Je[E] a0[E,3] and attribute time_h; /intact/u[N,3]: the equilibrated intact breast (same
- *   mesh, cavity elements given healthy tissue) for surface metrics (MODEL.md section 7).
+ *   mesh, cavity elements given healthy tissue) for surface metrics (MODEL.md section 7);
+ *   /mesh/nodes, /mesh/cells, /mesh/region: copy of the mesh (fields.xdmf refers to it, so
+ *   fields.h5 + fields.xdmf open in ParaView on their own; u_intact is shown at every time).
+ *   Saved times: 0 (after the t = 0+ equilibrium), every save_every_h, 384 h, and until_h.
+ * curves.csv has one row at t = 0 (after the t = 0+ equilibrium) and one per accepted step;
+ *   volume fractions are deformed / reference (undeformed mesh) volumes; "nan" where
+ *   undefined (no cavity: cavity_volume_fraction, jp_cavity_mean).
+ * solve.json also has: transport_iterations, wall_s_local_update / _transport / _mechanics,
+ *   cavity_volume_fraction_168h / _384h / _672h, rho_centre_peak (+ _time_h), clamped_max
+ *   (largest clamped negative undershoot of rho/rho_phys or c/c_max),
+ *   local_update_skipped_fraction.
  * curves.csv columns (first row is the header):
  *   time_h,dt_h,cavity_volume_fraction,breast_volume_fraction,rho_centre,c_centre,phi_centre,
  *   jp_cavity_mean,newton_iterations,stagger_iterations
