@@ -71,14 +71,52 @@ static const level LEVELS[] = {
 #define GROWTH 0.3         /* size increase per mm of distance from a refined surface */
 #define H_CAV_MIN 0.8      /* mm: floor for very small cavities */
 
-static double cavity_min_curvature_radius(const bcs_patient *p) {
-  double a = p->semi_axes_mm[0], b = p->semi_axes_mm[1], c = p->semi_axes_mm[2];
-  double mx = fmax(a, fmax(b, c)), mn = fmin(a, fmin(b, c));
-  return mn * mn / mx;
+/* Mean curvature of the ellipsoid with semi-axes s at its surface point ps:
+ * H = |(|ps|^2 - a^2 - b^2 - c^2)| / (2 a^2 b^2 c^2 |n|^3), n = (x/a^2, y/b^2, z/c^2);
+ * also the Gaussian curvature K = 1/(a^2 b^2 c^2 |n|^4). */
+static void ellipsoid_curvatures(const double *s, const double *ps, double *H, double *K) {
+  double n2 = 0.0, p2 = 0.0, abc2 = 1.0, sum2 = 0.0;
+  for (int i = 0; i < 3; i++) {
+    double s2 = s[i] * s[i];
+    n2 += ps[i] * ps[i] / (s2 * s2);
+    p2 += ps[i] * ps[i];
+    abc2 *= s2;
+    sum2 += s2;
+  }
+  *K = 1.0 / (abc2 * n2 * n2);
+  *H = fabs(p2 - sum2) / (2.0 * abc2 * n2 * sqrt(n2));
 }
 
-int bcs_mesher_sizes(const bcs_patient *p, const char *fidelity, double *h_cavity,
-                     double *h_skin, double *h_far, int *order, bcs_err *e) {
+/* Cavity length scale rho with the same polyhedral volume deficit as a sphere of radius rho
+ * meshed with edge k rho: a triangulation of edge h inscribed in a surface of mean curvature
+ * H loses about h^2 H / 8 of volume per unit area (sphere: 3 h^2 / (8 r^2) of its volume),
+ * so a uniform h = k rho with rho = sqrt(3 V / int H dA) gives the sphere's relative deficit
+ * 3 k^2 / 8.  Sphere: rho = r exactly; ellipsoid: midpoint rule in (theta, phi). */
+static double cavity_length_scale(const bcs_patient *p) {
+  const double *s = p->semi_axes_mm;
+  if (s[0] == s[1] && s[1] == s[2]) return s[0];
+  const int nt = 90, np = 180;
+  double iH = 0.0;
+  for (int i = 0; i < nt; i++) {
+    double th = M_PI * (i + 0.5) / nt, st = sin(th), ct = cos(th);
+    for (int j = 0; j < np; j++) {
+      double ph = 2.0 * M_PI * (j + 0.5) / np, sp = sin(ph), cp = cos(ph);
+      double x[3] = {s[0] * st * cp, s[1] * st * sp, s[2] * ct};
+      double xt[3] = {s[0] * ct * cp, s[1] * ct * sp, -s[2] * st};
+      double xp[3] = {-s[0] * st * sp, s[1] * st * cp, 0.0};
+      double n[3] = {xt[1] * xp[2] - xt[2] * xp[1], xt[2] * xp[0] - xt[0] * xp[2],
+                     xt[0] * xp[1] - xt[1] * xp[0]};
+      double H, K;
+      ellipsoid_curvatures(s, x, &H, &K);
+      iH += H * sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]) * (M_PI / nt) * (2.0 * M_PI / np);
+    }
+  }
+  double V = 4.0 / 3.0 * M_PI * s[0] * s[1] * s[2];
+  return sqrt(3.0 * V / iH);
+}
+
+static int level_sizes(const bcs_patient *p, const char *fidelity, double *k_cavity,
+                       double *h_cavity, double *h_skin, double *h_far, int *order, bcs_err *e) {
   char base[24];
   const char *f = (fidelity && fidelity[0]) ? fidelity : "standard";
   snprintf(base, sizeof base, "%s", f);
@@ -100,15 +138,22 @@ int bcs_mesher_sizes(const bcs_patient *p, const char *fidelity, double *h_cavit
   double hs = lv->h_skin * fac, hf = lv->h_far * fac;
   double hc = hs;
   if (!p->intact) {
-    hc = lv->k_cav * cavity_min_curvature_radius(p) * fac;
+    hc = lv->k_cav * cavity_length_scale(p) * fac;
     if (hc < H_CAV_MIN) hc = H_CAV_MIN;
     if (hc > hs) hc = hs;
   }
+  *k_cavity = lv->k_cav * fac;
   *h_cavity = hc;
   *h_skin = hs;
   *h_far = hf;
   *order = ord;
   return BCS_OK;
+}
+
+int bcs_mesher_sizes(const bcs_patient *p, const char *fidelity, double *h_cavity,
+                     double *h_skin, double *h_far, int *order, bcs_err *e) {
+  double k;
+  return level_sizes(p, fidelity, &k, h_cavity, h_skin, h_far, order, e);
 }
 
 /* ---------- gmsh helpers ---------- */
@@ -380,13 +425,30 @@ static double dist_cavity(const size_ctx *z, double x, double y, double w) {
   return fabs(k - 1.0) * k / sqrt(g2);
 }
 
+/* Cavity size near (x,y,w): the uniform cavity size hc, but at most half the smallest
+ * principal radius of curvature of the ellipsoid at the radial projection of the point
+ * (kmax = H + sqrt(H^2 - K)), so the pointed ends of an elongated cavity keep about 12 edges
+ * per turn.  For a sphere hc < r/2 always holds, so the size is hc everywhere. */
+static double cavity_size(const size_ctx *z, double x, double y, double w) {
+  double q[3] = {x - z->c[0], y - z->c[1], w - z->c[2]}, k2 = 0.0;
+  for (int i = 0; i < 3; i++) k2 += q[i] * q[i] / (z->s[i] * z->s[i]);
+  if (k2 <= 1e-24) return z->hc;
+  double kk = sqrt(k2), ps[3] = {q[0] / kk, q[1] / kk, q[2] / kk}, H, K;
+  ellipsoid_curvatures(z->s, ps, &H, &K);
+  double kmax = H + sqrt(fmax(H * H - K, 0.0));
+  double h = 0.5 / kmax;
+  if (h > z->hc) h = z->hc;
+  if (h < H_CAV_MIN) h = H_CAV_MIN;
+  return h;
+}
+
 static double size_callback(int dim, int tag, double x, double y, double w, void *data) {
   (void)dim;
   (void)tag;
   const size_ctx *z = data;
   double h = threshold(dist_skin(z, x, y, w), z->hs, z->hf);
   if (z->cavity) {
-    double hc = threshold(dist_cavity(z, x, y, w), z->hc, z->hf);
+    double hc = threshold(dist_cavity(z, x, y, w), cavity_size(z, x, y, w), z->hf);
     if (hc < h) h = hc;
   }
   return h;
