@@ -286,19 +286,29 @@ static void test_cbvp_locations_coarse(void **st) {
     }
 }
 
-/* Ellipsoidal cavity 1.5:1:0.75 at 5 %: sized by its smallest radius of curvature c^2/a, so
- * the same coarse bound holds. */
+/* Ellipsoidal cavities (1.5:1:0.75 at 5 %, elongated 2:1:0.6 at 10 %): sized from the
+ * mean-curvature integral so the polyhedral deficit matches a sphere's, hence the same
+ * coarse bound; the elongated one must also stay within the coarse node budget (its pointed
+ * ends must not drive the whole surface to the finest size). */
 static void test_ellipsoid_coarse(void **st) {
   (void)st;
-  const double ax[3] = {1.5, 1.0, 0.75};
-  bcs_patient p;
-  assert_true(make_patient(&p, 5.0, "UOQ", ax, "coarse"));
-  bcs_mesh m;
-  bcs_mesh_info in;
-  assert_int_equal(mesh_mem(&p, &m, &in), BCS_OK);
-  tol t = {0.03, 0.015};
-  check_mesh(&p, &m, &in, t);
-  bcs_mesh_free(&m);
+  const double ax[2][3] = {{1.5, 1.0, 0.75}, {2.0, 1.0, 0.6}};
+  const double cb[2] = {5.0, 10.0};
+  const char *loc[2] = {"UOQ", "UIQ"};
+  for (int i = 0; i < 2; i++) {
+    bcs_patient p;
+    assert_true(make_patient(&p, cb[i], loc[i], ax[i], "coarse"));
+    bcs_mesh m;
+    bcs_mesh_info in;
+    assert_int_equal(mesh_mem(&p, &m, &in), BCS_OK);
+    print_message("ellipsoid %.1f:%.1f:%.2f CBVP %.0f: %lld nodes, cavity %+.2f %%\n", ax[i][0],
+                  ax[i][1], ax[i][2], cb[i], in.nnodes,
+                  100 * (in.cavity_volume_mesh_mm3 / in.cavity_volume_target_mm3 - 1));
+    tol t = {0.03, 0.015};
+    check_mesh(&p, &m, &in, t);
+    assert_true(in.nnodes < 3500);
+    bcs_mesh_free(&m);
+  }
 }
 
 static void test_intact_coarse(void **st) {
