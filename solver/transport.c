@@ -770,6 +770,7 @@ static void fill_stats(bcs_transport *T, double dt, bcs_transport_stats *st, int
 int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const double *c_old,
                        const double *C_qp, const double *phi_qp, const double *Je_nodal,
                        double *rho, double *c, bcs_transport_stats *st, bcs_err *e) {
+  if (st) memset(st, 0, sizeof *st); /* defined even when failing before the iteration */
   if (!(dt > 0.0) || !isfinite(dt))
     return bcs_fail(e, BCS_EINPUT, "transport: time step must be positive (dt = %g h)", dt);
   const double sr = T->p.rho_phys, sc = T->p.c_max;
