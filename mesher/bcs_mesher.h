@@ -1,24 +1,34 @@
 /* bcs_mesher.h - the mesh stage: patient geometry -> tagged, validated tetrahedral mesh.
  *
- * bcs_mesher_run builds the geometry of MODEL.md section 2 with gmsh's OpenCASCADE kernel
- * (hemisphere breast of radius p->breast_radius_mm on z = 0, chest-wall slab
- * 180 x 180 x 20 mm with z in [-20, 0] (widened to 2(R + 15) mm square when R > 75 mm), cavity sphere/ellipsoid with semi-axes
- * p->semi_axes_mm along the global x, y, z axes at p->centre_mm; no cavity if p->intact),
- * fragments it into one conforming mesh, meshes it with a graded size field at the level
- * p->fidelity ("coarse" | "standard" | "fine", optional suffix "-p2" for tet10), checks the
- * element quality and the enclosed volumes (CGAL), and writes to dir:
- *   mesh.msh   gmsh MSH 4.1 (physical groups: volumes breast 1, cavity 2, chest wall 3;
- *              surfaces skin 1, cavity surface 2, clamp 3, slab top 4)
- *   mesh.h5    canonical bcs_mesh (common/bcs_mesh.h layout)
- *   mesh.xdmf  XDMF 3 sidecar on mesh.h5 (grid "mesh": tets with cell attribute region;
- *              grid "boundary": triangles with cell attribute tri_tag); opens in ParaView
+ * bcs_mesher_run builds the geometry of MODEL.md section 2 with gmsh's OpenCASCADE kernel:
+ * hemisphere breast of radius p->breast_radius_mm on z = 0, chest-wall slab 180 x 180 x 20 mm
+ * with z in [-20, 0] (widened to a 2(R + 15) mm square when R > 75 mm so the base never
+ * reaches the clamped sides), cavity sphere/ellipsoid with semi-axes p->semi_axes_mm along
+ * the global x, y, z axes at p->centre_mm (no cavity if p->intact).  The three solids are
+ * fragmented into one conforming model and meshed with a graded size (fine at the cavity and
+ * the skin, coarse far away) at the level p->fidelity:
+ *   coarse | standard | fine       tet4; reference patient about 1.9k / 6.3k / 25k nodes
+ *   coarse-p2 | standard-p2 | ...  tet10 (gmsh SetOrder 2), element size x 1.3, CURVED edges:
+ *                                  edge nodes on the sphere/ellipsoid/skin; any element the
+ *                                  curving folds is straightened (info.n_straightened)
+ * Cavity size h = k rho (k = 0.22 / 0.115 / 0.06, rho = r for a sphere): the polyhedral
+ * cavity volume is below the exact one by about 3 k^2 / 8 (1.8 % / 0.5 % / 0.13 %).
+ * The mesh is checked (element quality, every group non-empty, closed cavity and breast
+ * surfaces via CGAL) and written to dir:
+ *   mesh.msh   gmsh MSH 4.1 ASCII (physical groups: volumes breast 1, cavity 2, chest_wall 3;
+ *              surfaces skin 1, cavity_surface 2, clamp 3, slab_top 4); gmsh node order
+ *   mesh.h5    canonical bcs_mesh (common/bcs_mesh.h layout, VTK node order)
+ *   mesh.xdmf  XDMF 3 sidecar on mesh.h5 (grid "mesh": Tetrahedron / Tetrahedron_10 with cell
+ *              attribute region; grid "boundary": Triangle / Triangle_6 with cell attribute
+ *              tri_tag); open it in ParaView (Xdmf3 reader)
  *   mesh.json  the bcs_mesh_info below
- * Every file is written to "<name>.tmp" and renamed into place.
+ * Every file is written under a temporary name and renamed into place.
  *
- * Identical geometry + fidelity + mesher version reuse a cached mesh: the cache folder is
+ * Identical geometry + fidelity + mesher version reuse a cached mesh (mesh.msh, mesh.h5 and
+ * mesh.json copied; quality and volumes recomputed from the cached mesh.h5).  Cache folder:
  * $BCS_CACHE_DIR, else $XDG_CACHE_HOME/bcsplan, else ~/.cache/bcsplan; BCS_CACHE_DIR=off
- * disables the cache.  The stage is deterministic: same inputs -> byte-identical mesh.msh
- * and mesh.h5.
+ * disables it.  Deterministic: the same inputs give byte-identical mesh.msh and mesh.h5
+ * (one thread, 3-D Delaunay; gmsh's HXT is not reproducible here).
  */
 #ifndef BCS_MESHER_H
 #define BCS_MESHER_H
@@ -32,7 +42,7 @@
 typedef struct bcs_mesh_info {
   int order;                      /* 1 (tet4) or 2 (tet10) */
   long long nnodes, nelem, ntri;  /* nodes, tetrahedra, tagged boundary triangles */
-  double t_mesh_s;                /* meshing wall time (0 if cached) */
+  double t_mesh_s;                /* meshing wall time, s (0 if cached) */
   int cached;                     /* 1 if reused from the cache */
   double quality_min, quality_mean;
   long long quality_hist[10];     /* gamma = 3 r_in / r_circ in bins of 0.1 over (0, 1] */
@@ -40,7 +50,8 @@ typedef struct bcs_mesh_info {
   double breast_volume_mesh_mm3, breast_volume_target_mm3;  /* skin + base (incl. cavity) */
   double cavity_volume_fe_mm3, breast_volume_fe_mm3; /* sum of element volumes as the solver
                                   sees them (tet10: quadrature of the curved map) */
-  double h_cavity_mm, h_skin_mm, h_far_mm;                  /* target element sizes */
+  double h_cavity_mm, h_skin_mm, h_far_mm; /* target edge lengths at the cavity surface, the
+                                  skin and far away (mm); growth 0.3 mm per mm in between */
   long long n_straightened;       /* tet10: curved elements straightened (invalid Jacobian) */
   int remeshed;                   /* 1: first mesh had a sliver (quality < 0.1), remeshed with
                                      MeshAdapt on the cavity surface; 2: retry was not better */
