@@ -373,6 +373,32 @@ static void test_time_step_convergence(void **state) {
   assert_true(e4 < 0.7 * e1);
 }
 
+/* tet10 meshes run through the same loop (4-point rule shared by mechanics and transport),
+ * and fields.xdmf declares the quadratic topology. */
+static void test_tet10(void **state) {
+  (void)state;
+  char dir[4200], path[4200];
+  test_tmpdir(dir, sizeof dir, "healing_tet10");
+  box_case b;
+  box_case_default(&b);
+  b.n[0] = b.n[1] = b.n[2] = 3;
+  b.order = 2;
+  assert_true(box_run_folder(dir, &b) > 0);
+  assert_int_equal(run(dir, 200, 0, 0, 0), 0);
+  assert_true(json_has(dir, "\"status\": \"complete\""));
+  assert_true(json_has(dir, "\"order\": 2"));
+  char *xd = NULL;
+  bcs_err e;
+  assert_int_equal(bcs_read_text(bcs_path(path, sizeof path, dir, "fields.xdmf"), &xd, NULL, &e), 0);
+  assert_non_null(strstr(xd, "Tetrahedron_10"));
+  free(xd);
+  double(*rows)[10] = NULL;
+  int n = read_curves(dir, &rows);
+  assert_true(n > 2);
+  for (int i = 0; i < n; i++) assert_true(rows[i][2] > 0.5 && rows[i][2] < 1.5);
+  free(rows);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_results_checkpoint_roundtrip),
@@ -380,6 +406,7 @@ int main(void) {
       cmocka_unit_test(test_resume_and_determinism),
       cmocka_unit_test(test_intact_16_weeks),
       cmocka_unit_test(test_time_step_convergence),
+      cmocka_unit_test(test_tet10),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
