@@ -1,11 +1,11 @@
-/* Timing of bcs_transport_step on a cube (not a test): test_transport_bench N order [tet10_p2] */
+/* Timing of bcs_transport_step on a cube (not a test): test_transport_bench N order [tet10_p2 [reuse_factor]] */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include "bcs_transport.h"
 #include "bcs_fs.h"
 int main(int argc, char **argv) {
-  if (argc < 3) { fprintf(stderr, "usage: test_transport_bench N order [tet10_p2]\n"); return 2; }
+  if (argc < 3) { fprintf(stderr, "usage: test_transport_bench N order [tet10_p2 [reuse_factor]]\n"); return 2; }
   int N = atoi(argv[1]), order = atoi(argv[2]);
   bcs_err e; bcs_mesh m; memset(&m, 0, sizeof m);
   double lo[3] = {0,0,0}, hi[3] = {8,8,8}; int n[3] = {N,N,N};
@@ -13,7 +13,7 @@ int main(int argc, char **argv) {
   bcs_params p; bcs_params_reference(&p);
   double t0 = bcs_wtime();
   bcs_transport *T; if (bcs_transport_create(&T, &m, &p, &e)) { printf("%s\n", e.msg); return 1; }
-  if (argc > 3) { bcs_transport_opts o; bcs_transport_opts_default(&o); o.tet10_p2 = atoi(argv[3]); bcs_transport_set_opts(T, &o); }
+  if (argc > 3) { bcs_transport_opts o; bcs_transport_opts_default(&o); o.tet10_p2 = atoi(argv[3]); if (argc > 4) o.reuse_factor = atoi(argv[4]); bcs_transport_set_opts(T, &o); }
   double t1 = bcs_wtime();
   int64_t nn = m.nnodes;
   double *r0 = malloc(8*nn), *c0 = malloc(8*nn), *r = malloc(8*nn), *c = malloc(8*nn);
@@ -23,7 +23,7 @@ int main(int argc, char **argv) {
   for (int s = 0; s < 5; s++) {
     double t2 = bcs_wtime();
     if (bcs_transport_step(T, 24, r0, c0, NULL, NULL, NULL, r, c, &st, &e)) { printf("%s\n", e.msg); return 1; }
-    printf("step %d: %.3f s (asm %.3f fac %.3f sol %.3f) it %d min %g %g\n", s, bcs_wtime()-t2, st.t_assemble, st.t_factor, st.t_solve, st.iterations, st.min_rho, st.min_c);
+    printf("step %d: %.3f s (asm %.3f fac %.3f sol %.3f) it %d facs %d min %g %g\n", s, bcs_wtime()-t2, st.t_assemble, st.t_factor, st.t_solve, st.iterations, st.factorizations, st.min_rho, st.min_c);
     memcpy(r0, r, 8*nn); memcpy(c0, c, 8*nn);
   }
   printf("nodes %lld create %.3f s\n", (long long)nn, t1-t0);
