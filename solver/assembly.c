@@ -231,28 +231,49 @@ done:
 /* ---------------------------------------------------------------- threaded loop */
 
 /* One colour is one parallel region: its elements share no node, so the threads write
- * disjoint entries.  Threads are created per colour and joined (a few tens of microseconds per
- * colour, negligible against the element work); if a thread cannot be created the caller runs
- * its share, so the result never depends on how many threads actually ran. */
-typedef struct run_arg {
+ * disjoint entries.  The worker threads are created once per call and step through the colours
+ * with the caller, separated by a barrier.  The barrier is set up only after the workers exist
+ * (they wait for a start signal first), so if some thread cannot be created the others simply
+ * share the work: the result never depends on how many threads actually ran. */
+typedef struct run_ctx {
   const bcs_pattern *P;
   bcs_elem_fn fn;
   void *ctx;
-  int64_t i0, i1;
+  int nt; /* threads that take part (known at the start signal) */
+  int go;
+  pthread_mutex_t mu;
+  pthread_cond_t cv;
+  pthread_barrier_t bar;
+} run_ctx;
+
+typedef struct run_arg {
+  run_ctx *R;
   int tid;
   int64_t bad;
   int status;
 } run_arg;
 
-static void *run_share(void *arg) {
+static void *run_thread(void *arg) {
   run_arg *A = arg;
-  for (int64_t i = A->i0; i < A->i1; i++) {
-    int64_t k = A->P->celem[i];
-    int s = A->fn(A->ctx, k, A->tid);
-    if (s && (A->bad < 0 || k < A->bad)) {
-      A->bad = k;
-      A->status = s;
+  run_ctx *R = A->R;
+  const bcs_pattern *P = R->P;
+  if (A->tid > 0) {
+    pthread_mutex_lock(&R->mu);
+    while (!R->go) pthread_cond_wait(&R->cv, &R->mu);
+    pthread_mutex_unlock(&R->mu);
+  }
+  const int nt = R->nt, t = A->tid;
+  for (int c = 0; c < P->ncolor; c++) {
+    int64_t c0 = P->cptr[c], len = P->cptr[c + 1] - c0;
+    for (int64_t i = c0 + len * t / nt; i < c0 + len * (t + 1) / nt; i++) {
+      int64_t k = P->celem[i];
+      int s = R->fn(R->ctx, k, t);
+      if (s && (A->bad < 0 || k < A->bad)) {
+        A->bad = k;
+        A->status = s;
+      }
     }
+    if (nt > 1) pthread_barrier_wait(&R->bar);
   }
   return NULL;
 }
@@ -262,36 +283,52 @@ int bcs_assembly_run(const bcs_pattern *P, int nthreads, bcs_elem_fn fn, void *c
   (void)e;
   if (nthreads < 1) nthreads = 1;
   if (nthreads > 64) nthreads = 64;
+  if (P->nelem < 256) nthreads = 1; /* tiny meshes: not worth a thread */
+  run_ctx R;
+  memset(&R, 0, sizeof R);
+  R.P = P;
+  R.fn = fn;
+  R.ctx = ctx;
   run_arg A[64];
   pthread_t th[64];
+  int created = 0;
+  if (nthreads > 1) {
+    pthread_mutex_init(&R.mu, NULL);
+    pthread_cond_init(&R.cv, NULL);
+    for (int t = 1; t < nthreads; t++) {
+      A[created + 1].R = &R;
+      A[created + 1].tid = created + 1;
+      A[created + 1].bad = -1;
+      A[created + 1].status = 0;
+      if (pthread_create(&th[created + 1], NULL, run_thread, &A[created + 1]) == 0) created++;
+    }
+  }
+  R.nt = created + 1;
+  if (R.nt > 1) pthread_barrier_init(&R.bar, NULL, (unsigned)R.nt);
+  if (nthreads > 1) {
+    pthread_mutex_lock(&R.mu);
+    R.go = 1;
+    pthread_cond_broadcast(&R.cv);
+    pthread_mutex_unlock(&R.mu);
+  }
+  A[0].R = &R;
+  A[0].tid = 0;
+  A[0].bad = -1;
+  A[0].status = 0;
+  run_thread(&A[0]);
+  for (int t = 1; t <= created; t++) pthread_join(th[t], NULL);
+  if (R.nt > 1) pthread_barrier_destroy(&R.bar);
+  if (nthreads > 1) {
+    pthread_mutex_destroy(&R.mu);
+    pthread_cond_destroy(&R.cv);
+  }
   int64_t kb = -1;
   int st = 0;
-  for (int c = 0; c < P->ncolor; c++) {
-    int64_t c0 = P->cptr[c], len = P->cptr[c + 1] - c0;
-    int nt = len < 64 ? 1 : nthreads; /* tiny colours: not worth a thread */
-    int created[64] = {0};
-    for (int t = 0; t < nt; t++) {
-      A[t].P = P;
-      A[t].fn = fn;
-      A[t].ctx = ctx;
-      A[t].i0 = c0 + len * t / nt;
-      A[t].i1 = c0 + len * (t + 1) / nt;
-      A[t].tid = t;
-      A[t].bad = -1;
-      A[t].status = 0;
+  for (int t = 0; t < R.nt; t++)
+    if (A[t].bad >= 0 && (kb < 0 || A[t].bad < kb)) {
+      kb = A[t].bad;
+      st = A[t].status;
     }
-    for (int t = 1; t < nt; t++) created[t] = pthread_create(&th[t], NULL, run_share, &A[t]) == 0;
-    run_share(&A[0]);
-    for (int t = 1; t < nt; t++) {
-      if (created[t]) pthread_join(th[t], NULL);
-      else run_share(&A[t]);
-    }
-    for (int t = 0; t < nt; t++)
-      if (A[t].bad >= 0 && (kb < 0 || A[t].bad < kb)) {
-        kb = A[t].bad;
-        st = A[t].status;
-      }
-  }
   if (bad) *bad = kb;
   return st;
 }
