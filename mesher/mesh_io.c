@@ -423,20 +423,23 @@ int bcs_mesh_write_xdmf(const bcs_mesh *m, const char *h5_name, const char *xdmf
 
 /* ---------- info ---------- */
 
+static double pct(double v, double t) { return t > 0 ? 100.0 * (v / t - 1.0) : 0.0; }
+
 char *bcs_mesh_info_line(const bcs_mesh_info *in, char *buf, unsigned long n) {
+  char curved[96] = "";
+  if (in->order == 2) /* tet10: also the volumes of the curved elements */
+    snprintf(curved, sizeof curved, "; curved elements: cavity %+.2f %%, breast %+.2f %%",
+             pct(in->cavity_volume_fe_mm3, in->cavity_volume_target_mm3),
+             pct(in->breast_volume_fe_mm3, in->breast_volume_target_mm3));
   snprintf(buf, n,
            "%s: %lld nodes, %lld tet%d, %lld boundary tris, %s %.2f s; quality min %.3f "
-           "mean %.3f; cavity %.1f/%.1f mm^3 (%+.2f %%), breast %.0f/%.0f mm^3 (%+.2f %%)",
+           "mean %.3f; cavity %.1f/%.1f mm^3 (%+.2f %%), breast %.0f/%.0f mm^3 (%+.2f %%)%s",
            in->fidelity, in->nnodes, in->nelem, in->order == 2 ? 10 : 4, in->ntri,
            in->cached ? "cached," : "meshed in", in->t_mesh_s, in->quality_min,
            in->quality_mean, in->cavity_volume_mesh_mm3, in->cavity_volume_target_mm3,
-           in->cavity_volume_target_mm3 > 0
-               ? 100.0 * (in->cavity_volume_mesh_mm3 / in->cavity_volume_target_mm3 - 1.0)
-               : 0.0,
+           pct(in->cavity_volume_mesh_mm3, in->cavity_volume_target_mm3),
            in->breast_volume_mesh_mm3, in->breast_volume_target_mm3,
-           in->breast_volume_target_mm3 > 0
-               ? 100.0 * (in->breast_volume_mesh_mm3 / in->breast_volume_target_mm3 - 1.0)
-               : 0.0);
+           pct(in->breast_volume_mesh_mm3, in->breast_volume_target_mm3), curved);
   return buf;
 }
 
