@@ -10,4 +10,5 @@ if [ ! -x "$EXE" ] || [ "$(dirname "$0")/infiltration_1d.c" -nt "$EXE" ]; then
   cmake -S "$(dirname "$0")/.." -B "$B" >/dev/null
   cmake --build "$B" --target infiltration_1d >/dev/null
 fi
-exec "$EXE" "$@"
+# tiny banded solves: OpenBLAS threads only add overhead
+OPENBLAS_NUM_THREADS=1 exec "$EXE" "$@"

@@ -8,10 +8,12 @@
  *   Dirichlet rho = rho_phys, c = 0 at R_o; symmetry (natural) at r = 0.
  * Weak form with the r^2 weight:  int N rho_dot r^2 + int D_rho(phi) N' rho' r^2 = int N s r^2.
  * P1 elements in r; each of [0, R_c] and [R_c, R_o] is split into round(len/h) equal elements
- * so that R_c is a node.  Backward Euler; at every step an outer Picard loop over phi (phi
- * only enters through D_rho(phi)) around a Newton solve of the coupled (rho, c) system
- * (banded LAPACKE_dgbsv, scaled unknowns rho/rho_phys and c/c_max), both to 1e-10; the
- * local phi update is a scalar backward-Euler Newton solve.  A step whose Newton does not
+ * so that R_c is a node.  Backward Euler; at every step a Picard loop over phi (phi only
+ * enters through D_rho(phi)) merged with the Newton iterations of the coupled (rho, c)
+ * system (banded LAPACKE_dgbsv, scaled unknowns rho/rho_phys and c/c_max): each iteration is
+ * one Newton update at the current phi followed by the local phi update, until the (rho, c)
+ * correction and the phi change are both below 1e-10; the local phi update is a scalar
+ * backward-Euler Newton solve to round-off.  A step whose Newton does not
  * converge in 40 iterations is split in halves (counted as "cuts"; none occur in the
  * standard set).
  *
@@ -30,6 +32,19 @@
  *             is rank-deficient by at most one mode before the Dirichlet row is removed; the
  *             global system M + dt K - dt J is regular through the diffusion term alone, no
  *             extra regularisation is added.
+ *   consist   control: consistent mass and reaction with 2 Gauss points per element (exact
+ *             mass), phi at the Gauss points; not positivity preserving either.
+ * Why the one-point rule misbehaves in 1-D: for an alternating nodal vector z (+1, -1, ...)
+ * every element average vanishes, so z is in the null space of every element's one-point
+ * mass and reaction matrices; only the Dirichlet row pins it.  That mode is therefore
+ * slaved to the diffusion operator (no inertia) and appears from the first step as a
+ * zero-mean nodal checkerboard (rho < 0 at every other node).  The tet4 centroid rule has the
+ * same exact null mode on Kuhn-type structured tet meshes; on unstructured meshes it has no
+ * exact null mode (not measured here).
+ *
+ * Reported per run: centre-node rho (threshold times, peak), rho and phi at the innermost
+ * phi point, "fronts" where rho = rho_phys/2 and rho = 1e3 on phi-point values inside the
+ * cavity, the mean rho over the cavity, minima of rho, c, phi, Newton iterations per step.
  *
  * Usage:
  *   infiltration_1d                 the standard study set (table + Fisher-KPP estimate)
@@ -52,10 +67,10 @@
 #define T_END 2688.0
 #define TOL 1e-10
 #define MAX_NEWTON 40
-#define MAX_PICARD 60
 #define MAX_PROF 16
 
-enum { DISC_LUMPED = 0, DISC_ONEPOINT = 1 };
+enum { DISC_LUMPED = 0, DISC_ONEPOINT = 1, DISC_CONSISTENT = 2 };
+static const char *const DISC_NAME[3] = {"lumped", "onepoint", "consist"};
 
 typedef struct run_cfg {
   int disc;
@@ -68,9 +83,12 @@ typedef struct run_res {
   double t_1e3, t_1e5;        /* first time rho(0) > 1e3, 1e5 (interpolated), -1 if never */
   double peak, t_peak;        /* max over t of rho(0) */
   double rho0_756;            /* rho(0) at 756 h = 4.5 weeks */
+  double peak_q, t_peak_q, rhoq_756; /* the same for rho at the innermost phi point */
   double phi0_672, phi0_2688; /* phi at the innermost phi point */
   double r_phi0;              /* radius of that point */
-  double front[3];            /* at 168, 384, 672 h */
+  double front[3];            /* rho = rho_phys/2 at 168, 384, 672 h */
+  double edge[3];             /* rho = 1e3 (leading edge) at the same times */
+  double mean[3];             /* mean rho over the cavity at the same times (cells/mm^3) */
   double min_rho, min_c, min_phi;
   int cuts, newton_its, steps;
   double cpu;
@@ -113,7 +131,7 @@ static int model_init(model *m, int disc, double h, bcs_err *e) {
   bcs_params_reference(&m->p);
   m->H = bcs_H(&m->p, 1.0, NULL);
   m->disc = disc;
-  m->nq = disc == DISC_LUMPED ? 2 : 1;
+  m->nq = disc == DISC_ONEPOINT ? 1 : 2;
   int nc = (int)lround(R_CAV / h), nt = (int)lround((R_OUT - R_CAV) / h);
   if (nc < 1) nc = 1;
   if (nt < 1) nt = 1;
@@ -235,23 +253,27 @@ static void assemble(model *m, double dt, double *rmax) {
         ab_add(m, 2 * ni + 1, 2 * ni + 1, M - dt * M * ds[3]);
       }
     } else {
-      /* one midpoint point: N = 1/2, 1/2; weight h r_m^2 */
-      double rm = 0.5 * (ra + rb), wm = h * rm * rm;
-      double um = 0.5 * (m->u[a] + m->u[b]), wmv = 0.5 * (m->w[a] + m->w[b]);
-      double um0 = 0.5 * (m->u0[a] + m->u0[b]), wm0 = 0.5 * (m->w0[a] + m->w0[b]);
-      double s[2], ds[4];
-      bcs_sources(p, um * RS, wmv * CS, m->H, s, ds);
-      for (int i = 0; i < 2; i++) {
-        int ni = nd[i];
-        m->res[2 * ni] += 0.5 * wm * (um - um0) - dt * 0.5 * wm * s[0] / RS;
-        m->res[2 * ni + 1] += 0.5 * wm * (wmv - wm0) - dt * 0.5 * wm * s[1] / CS;
-        for (int j = 0; j < 2; j++) {
-          int nj = nd[j];
-          /* d(value at midpoint)/d(node j) = 1/2 */
-          ab_add(m, 2 * ni, 2 * nj, 0.25 * wm * (1.0 - dt * ds[0]));
-          ab_add(m, 2 * ni, 2 * nj + 1, -0.25 * wm * dt * ds[1] * CS / RS);
-          ab_add(m, 2 * ni + 1, 2 * nj, -0.25 * wm * dt * ds[2] * RS / CS);
-          ab_add(m, 2 * ni + 1, 2 * nj + 1, 0.25 * wm * (1.0 - dt * ds[3]));
+      /* consistent mass and reaction by quadrature: onepoint = the midpoint (N = 1/2, 1/2,
+       * weight h r_m^2), consist = 2-point Gauss (exact mass) */
+      for (int q = 0; q < m->nq; q++) {
+        double xi = xi_of(m, q), N[2] = {1.0 - xi, xi};
+        double rq = ra + h * xi, wq = (m->nq == 1 ? 1.0 : 0.5) * h * rq * rq;
+        double uq = N[0] * m->u[a] + N[1] * m->u[b], wv = N[0] * m->w[a] + N[1] * m->w[b];
+        double uq0 = N[0] * m->u0[a] + N[1] * m->u0[b], wq0 = N[0] * m->w0[a] + N[1] * m->w0[b];
+        double s[2], ds[4];
+        bcs_sources(p, uq * RS, wv * CS, m->H, s, ds);
+        for (int i = 0; i < 2; i++) {
+          int ni = nd[i];
+          m->res[2 * ni] += wq * N[i] * ((uq - uq0) - dt * s[0] / RS);
+          m->res[2 * ni + 1] += wq * N[i] * ((wv - wq0) - dt * s[1] / CS);
+          for (int j = 0; j < 2; j++) {
+            int nj = nd[j];
+            double f = wq * N[i] * N[j];
+            ab_add(m, 2 * ni, 2 * nj, f * (1.0 - dt * ds[0]));
+            ab_add(m, 2 * ni, 2 * nj + 1, -f * dt * ds[1] * CS / RS);
+            ab_add(m, 2 * ni + 1, 2 * nj, -f * dt * ds[2] * RS / CS);
+            ab_add(m, 2 * ni + 1, 2 * nj + 1, f * (1.0 - dt * ds[3]));
+          }
         }
       }
     }
@@ -273,30 +295,6 @@ static void assemble(model *m, double dt, double *rmax) {
   *rmax = mx;
 }
 
-/* Newton solve of (u, w) at fixed phi for one step of size dt. */
-static int newton(model *m, double dt, int *its, bcs_err *e) {
-  int n = 2 * m->nn;
-  for (int it = 0; it < MAX_NEWTON; it++) {
-    double rmax;
-    assemble(m, dt, &rmax);
-    for (int i = 0; i < n; i++) m->du[i] = -m->res[i];
-    lapack_int info = LAPACKE_dgbsv(LAPACK_COL_MAJOR, n, KL, KU, 1, m->ab, LDAB, m->ipiv, m->du, n);
-    if (info != 0)
-      return bcs_fail(e, BCS_ENUM, "infiltration: dgbsv info %d (singular step matrix)", (int)info);
-    double dmax = 0.0;
-    for (int i = 0; i < m->nn; i++) {
-      m->u[i] += m->du[2 * i];
-      m->w[i] += m->du[2 * i + 1];
-      dmax = fmax(dmax, fmax(fabs(m->du[2 * i]), fabs(m->du[2 * i + 1])));
-    }
-    (*its)++;
-    if (!isfinite(dmax)) break;
-    if (dmax < TOL) return BCS_OK;
-  }
-  return bcs_fail(e, BCS_ENUM, "infiltration: Newton did not converge in %d iterations",
-                  MAX_NEWTON);
-}
-
 /* Local phi update at every phi point from the current (u, w); returns max change. */
 static int update_phi(model *m, double dt, double *chg, bcs_err *e) {
   const bcs_params *p = &m->p;
@@ -316,19 +314,33 @@ static int update_phi(model *m, double dt, double *chg, bcs_err *e) {
   return BCS_OK;
 }
 
-/* One backward-Euler step from (u0, w0, phi0) (already saved) of size dt. */
+/* One backward-Euler step from (u0, w0, phi0) (already saved) of size dt: Newton iterations
+ * on (u, w) at the current phi, each followed by the local phi update (phi enters (u, w) only
+ * through D_rho(phi), so the lagged coupling converges fast).  Converged when the (u, w)
+ * correction (scaled units) and the phi change of the same iteration are both below 1e-10. */
 static int be_step(model *m, double dt, int *its, bcs_err *e) {
-  for (int k = 0; k < MAX_PICARD; k++) {
-    BCS_TRY(newton(m, dt, its, e));
+  int n = 2 * m->nn;
+  for (int it = 0; it < MAX_NEWTON; it++) {
+    double rmax;
+    assemble(m, dt, &rmax);
+    for (int i = 0; i < n; i++) m->du[i] = -m->res[i];
+    lapack_int info = LAPACKE_dgbsv(LAPACK_COL_MAJOR, n, KL, KU, 1, m->ab, LDAB, m->ipiv, m->du, n);
+    if (info != 0)
+      return bcs_fail(e, BCS_ENUM, "infiltration: dgbsv info %d (singular step matrix)", (int)info);
+    double dmax = 0.0;
+    for (int i = 0; i < m->nn; i++) {
+      m->u[i] += m->du[2 * i];
+      m->w[i] += m->du[2 * i + 1];
+      dmax = fmax(dmax, fmax(fabs(m->du[2 * i]), fabs(m->du[2 * i + 1])));
+    }
+    (*its)++;
+    if (!isfinite(dmax)) break;
     double chg;
     BCS_TRY(update_phi(m, dt, &chg, e));
-    if (chg < TOL) {
-      /* phi moved by < 1e-10 in this pass: one more Newton pass so (u, w) match the final phi */
-      return newton(m, dt, its, e);
-    }
+    if (dmax < TOL && chg < TOL) return BCS_OK;
   }
-  return bcs_fail(e, BCS_ENUM, "infiltration: phi Picard loop did not converge in %d passes",
-                  MAX_PICARD);
+  return bcs_fail(e, BCS_ENUM, "infiltration: Newton/phi iteration did not converge in %d "
+                  "iterations", MAX_NEWTON);
 }
 
 static void save_old(model *m) {
@@ -358,16 +370,51 @@ static int step_adaptive(model *m, double dt, int depth, run_res *rr, bcs_err *e
   return step_adaptive(m, 0.5 * dt, depth + 1, rr, e);
 }
 
-/* Radius inside the cavity where rho = rho_phys/2: scanning inwards from the outer
- * boundary, the first crossing below rho_phys/2 (linear interpolation). 0 when rho stays
- * above rho_phys/2 down to the centre. */
-static double front_radius(const model *m) {
-  for (int i = m->nn - 2; i >= 0; i--)
-    if (m->u[i] < 0.5 && m->u[i + 1] >= 0.5) {
-      double t = (0.5 - m->u[i]) / (m->u[i + 1] - m->u[i]);
-      return m->r[i] + t * (m->r[i + 1] - m->r[i]);
+/* rho/rho_phys interpolated at phi point j (points are numbered in increasing r). */
+static double u_at_point(const model *m, int j) {
+  int k = j / m->nq;
+  double xi = xi_of(m, j % m->nq);
+  return (1.0 - xi) * m->u[k] + xi * m->u[k + 1];
+}
+
+static double r_at_point(const model *m, int j) {
+  int k = j / m->nq;
+  return m->r[k] + xi_of(m, j % m->nq) * (m->r[k + 1] - m->r[k]);
+}
+
+/* Radius inside the cavity where rho = thr (cells/mm^3), measured on the values at the phi
+ * points (element midpoints for onepoint, Gauss points otherwise: the values that drive phi
+ * and the active stress, and immune to the nodal checkerboard of the one-point scheme).
+ * Scanning inwards from the first tissue point (just outside R_c), the first crossing below
+ * thr (linear interpolation between points); 0 when rho stays above thr down to the centre.
+ * Only cavity points are scanned, so oscillations in the tissue do not count. */
+static double front_radius(const model *m, double thr) {
+  double ut = thr / m->p.rho_phys;
+  int jt = m->ne_cav * m->nq; /* first tissue point */
+  for (int j = jt - 1; j >= 0; j--) {
+    double ua = u_at_point(m, j), ub = u_at_point(m, j + 1);
+    if (ua < ut && ub >= ut) {
+      double ra = r_at_point(m, j), rb = r_at_point(m, j + 1);
+      return ra + (ut - ua) / (ub - ua) * (rb - ra);
     }
-  return 0.0;
+  }
+  return u_at_point(m, 0) >= ut ? 0.0 : r_at_point(m, jt);
+}
+
+/* Mean rho over the cavity, integrated with the discretisation's own quadrature (onepoint:
+ * midpoint rule, the content its mass matrix carries; otherwise 2-point Gauss = exact for P1,
+ * equal to the lumped total). */
+static double cavity_mean_rho(const model *m) {
+  double s = 0.0;
+  for (int k = 0; k < m->ne_cav; k++) {
+    double h = m->r[k + 1] - m->r[k];
+    for (int q = 0; q < m->nq; q++) {
+      double rq = r_at_point(m, k * m->nq + q);
+      s += (m->nq == 1 ? 1.0 : 0.5) * h * rq * rq * u_at_point(m, k * m->nq + q);
+    }
+  }
+  double rc = m->r[m->ne_cav];
+  return s / (rc * rc * rc / 3.0) * m->p.rho_phys;
 }
 
 static void print_profile(const model *m, double t) {
@@ -410,7 +457,7 @@ static int run_one(const run_cfg *cfg, run_res *rr, bcs_err *e) {
     double t = n * cfg->dt, tp = (n - 1) * cfg->dt;
     s = step_adaptive(&m, cfg->dt, 0, rr, e);
     if (s) {
-      bcs_err_context(e, "%s h %g dt %g at t = %g h", cfg->disc ? "onepoint" : "lumped", cfg->h,
+      bcs_err_context(e, "%s h %g dt %g at t = %g h", DISC_NAME[cfg->disc], cfg->h,
                       cfg->dt, t);
       break;
     }
@@ -423,13 +470,23 @@ static int run_one(const run_cfg *cfg, run_res *rr, bcs_err *e) {
       rr->t_peak = t;
     }
     rho_prev = rho0;
+    double rhoq = u_at_point(&m, 0) * RS;
+    if (rhoq > rr->peak_q) {
+      rr->peak_q = rhoq;
+      rr->t_peak_q = t;
+    }
+    if (fabs(t - 756.0) < 1e-9) rr->rhoq_756 = rhoq;
     for (int i = 0; i < m.nn; i++) {
       rr->min_rho = fmin(rr->min_rho, m.u[i] * RS);
       rr->min_c = fmin(rr->min_c, m.w[i] * m.p.c_max);
     }
     for (int k = 0; k < m.ne * m.nq; k++) rr->min_phi = fmin(rr->min_phi, m.phi[k]);
     for (int j = 0; j < 3; j++)
-      if (fabs(t - tfront[j]) < 1e-9) rr->front[j] = front_radius(&m);
+      if (fabs(t - tfront[j]) < 1e-9) {
+        rr->front[j] = front_radius(&m, 0.5 * RS);
+        rr->edge[j] = front_radius(&m, 1e3);
+        rr->mean[j] = cavity_mean_rho(&m);
+      }
     if (fabs(t - 756.0) < 1e-9) rr->rho0_756 = rho0;
     if (fabs(t - 672.0) < 1e-9) rr->phi0_672 = m.phi[0];
     if (fabs(t - T_END) < 1e-9) rr->phi0_2688 = m.phi[0];
@@ -444,11 +501,12 @@ static int run_one(const run_cfg *cfg, run_res *rr, bcs_err *e) {
 /* ------------------------------------------------------------------ output */
 
 static void print_header(void) {
-  printf("%-8s %5s %4s %4s | %8s %8s | %9s %7s | %9s | %8s %8s | %6s %6s %6s | %10s %10s %9s |"
-         " %4s %5s\n",
+  printf("%-8s %5s %4s %4s | %8s %8s | %9s %7s | %10s | %9s %7s %10s | %8s %8s | %6s %6s %6s | %6s %6s %6s | %9s %9s %9s |"
+         " %10s %10s %9s | %4s %5s %5s\n",
          "disc", "h_mm", "dt_h", "r_q0", "t>1e3", "t>1e5", "rho0_peak", "t_peak", "rho0@756",
-         "phi0@672", "phi0@2688", "fr168", "fr384", "fr672", "min_rho", "min_c", "min_phi",
-         "cuts", "cpu_s");
+         "rhoq0_peak", "t_peak", "rhoq0@756",
+         "phi0@672", "phi0@2688", "fr168", "fr384", "fr672", "ed168", "ed384", "ed672", "mean168", "mean384", "mean672", "min_rho", "min_c", "min_phi",
+         "cuts", "nw/st", "cpu_s");
 }
 
 static void fmt_t(char *b, size_t n, double t) {
@@ -460,11 +518,13 @@ static void print_row(const run_cfg *c, const run_res *r) {
   char a[32], b[32];
   fmt_t(a, sizeof a, r->t_1e3);
   fmt_t(b, sizeof b, r->t_1e5);
-  printf("%-8s %5.2f %4.1f %4.2f | %8s %8s | %9.3e %7.1f | %9.3e | %8.5f %8.5f | %6.2f %6.2f %6.2f"
-         " | %10.3e %10.3e %9.2e | %4d %5.2f\n",
-         c->disc ? "onepoint" : "lumped", c->h, c->dt, r->r_phi0, a, b, r->peak, r->t_peak,
-         r->rho0_756, r->phi0_672, r->phi0_2688, r->front[0], r->front[1], r->front[2],
-         r->min_rho, r->min_c, r->min_phi, r->cuts, r->cpu);
+  printf("%-8s %5.2f %4.1f %4.2f | %8s %8s | %9.3e %7.1f | %10.3e | %9.3e %7.1f %10.3e |"
+         " %8.5f %8.5f | %6.2f %6.2f %6.2f | %6.2f %6.2f %6.2f | %9.2e %9.2e %9.2e | %10.3e %10.3e %9.2e | %4d %5.1f %5.2f\n",
+         DISC_NAME[c->disc], c->h, c->dt, r->r_phi0, a, b, r->peak, r->t_peak, r->rho0_756,
+         r->peak_q, r->t_peak_q, r->rhoq_756, r->phi0_672, r->phi0_2688, r->front[0], r->front[1], r->front[2],
+         r->edge[0], r->edge[1], r->edge[2], r->mean[0], r->mean[1], r->mean[2],
+         r->min_rho, r->min_c, r->min_phi, r->cuts,
+         (double)r->newton_its / (r->steps > 0 ? r->steps : 1), r->cpu);
   fflush(stdout);
 }
 
@@ -519,8 +579,9 @@ int main(int argc, char **argv) {
     memset(&c, 0, sizeof c);
     if (!strcmp(argv[1], "lumped")) c.disc = DISC_LUMPED;
     else if (!strcmp(argv[1], "onepoint")) c.disc = DISC_ONEPOINT;
+    else if (!strcmp(argv[1], "consist")) c.disc = DISC_CONSISTENT;
     else {
-      fprintf(stderr, "infiltration_1d: DISC must be lumped or onepoint, got '%s'\n", argv[1]);
+      fprintf(stderr, "infiltration_1d: DISC must be lumped, onepoint or consist, got '%s'\n", argv[1]);
       return 2;
     }
     c.h = atof(argv[2]);
@@ -551,18 +612,24 @@ int main(int argc, char **argv) {
     return 2;
   }
   static const struct { int disc; double h, dt; } set[] = {
-      {DISC_LUMPED, 0.25, 0.2}, {DISC_LUMPED, 0.25, 1.0}, {DISC_LUMPED, 0.25, 4.0},
-      {DISC_LUMPED, 1.0, 0.2},  {DISC_LUMPED, 2.5, 0.2},  {DISC_LUMPED, 5.0, 0.2},
-      {DISC_LUMPED, 5.0, 4.0},
+      {DISC_LUMPED, 0.125, 1.0},   {DISC_LUMPED, 0.25, 0.2},  {DISC_LUMPED, 0.25, 1.0},
+      {DISC_LUMPED, 0.25, 4.0},    {DISC_LUMPED, 1.0, 0.2},   {DISC_LUMPED, 2.5, 0.2},
+      {DISC_LUMPED, 5.0, 0.2},     {DISC_LUMPED, 5.0, 4.0},
+      {DISC_CONSISTENT, 0.25, 0.2}, {DISC_CONSISTENT, 1.0, 0.2}, {DISC_CONSISTENT, 2.5, 0.2},
+      {DISC_CONSISTENT, 5.0, 0.2},
       {DISC_ONEPOINT, 0.25, 0.2}, {DISC_ONEPOINT, 1.0, 0.2}, {DISC_ONEPOINT, 2.5, 0.2},
-      {DISC_ONEPOINT, 5.0, 0.2},  {DISC_ONEPOINT, 1.0, 1.0}, {DISC_ONEPOINT, 2.5, 1.0},
-      {DISC_ONEPOINT, 5.0, 1.0},  {DISC_ONEPOINT, 5.0, 4.0},
+      {DISC_ONEPOINT, 3.0, 0.2},  {DISC_ONEPOINT, 5.0, 0.2}, {DISC_ONEPOINT, 6.0, 0.2},
+      {DISC_ONEPOINT, 1.0, 1.0},  {DISC_ONEPOINT, 2.5, 1.0}, {DISC_ONEPOINT, 5.0, 1.0},
+      {DISC_ONEPOINT, 5.0, 4.0},
   };
   printf("# 1-D radial infiltration study: cavity r < %.5f mm, tissue to %.0f mm, run to %.0f h\n",
          R_CAV, R_OUT, T_END);
   printf("# columns: r_q0 = radius of the phi point reported as phi0 (innermost); t>1e3/t>1e5 = "
          "first time rho(r=0) exceeds 1e3/1e5 cells/mm^3;\n#   rho0_peak/t_peak = max of "
-         "rho(0) over the run; fr* = radius where rho = rho_phys/2 at 168/384/672 h;\n#   "
+         "rho(0) over the run; rhoq0 = rho at the innermost phi point (what drives phi there);\n#   "
+         "fr* / ed* = radius inside the cavity where rho = rho_phys/2 / 1e3 cells/mm^3 at "
+         "168/384/672 h (on phi-point values);\n#   mean* = mean rho over the cavity (cells/mm^3);"
+         " nw/st = Newton iterations per step; "
          "min_* over all nodes (phi: points) and steps; cuts = halved steps\n");
   print_header();
   int rc = 0;
