@@ -29,6 +29,8 @@
  * $BCS_CACHE_DIR, else $XDG_CACHE_HOME/bcsplan, else ~/.cache/bcsplan; BCS_CACHE_DIR=off
  * disables it.  Deterministic: the same inputs give byte-identical mesh.msh and mesh.h5
  * (one thread, 3-D Delaunay; gmsh's HXT is not reproducible here).
+ * gmsh has one global context: bcs_mesher_run / bcs_mesher_mesh initialise and finalise it
+ * per call and must not run concurrently in two threads of one process (processes are fine).
  */
 #ifndef BCS_MESHER_H
 #define BCS_MESHER_H

@@ -940,6 +940,14 @@ int bcs_mesher_run(const bcs_patient *p, const char *dir, int verbose, bcs_mesh_
         if (verbose)
           fprintf(stderr, "bcsplan: warning: ignoring unusable cached mesh %s: %s\n", key,
                   ce.msg);
+        /* drop the damaged entry so the fresh mesh can replace it */
+        char ck[4096 + 64];
+        for (size_t i = 0; i < N_CACHED; i++) {
+          snprintf(ck, sizeof ck, "%s/%s/%s", cdir, key, CACHED_FILES[i]);
+          remove(ck);
+        }
+        snprintf(ck, sizeof ck, "%s/%s", cdir, key);
+        rmdir(ck);
       }
     }
   }

@@ -451,6 +451,21 @@ static void test_run_determinism_cache(void **st) {
   assert_true(i4.cavity_volume_mesh_mm3 == i1.cavity_volume_mesh_mm3);
   for (int f = 0; f < 2; f++)
     assert_true(same_file(bcs_path(p1, sizeof p1, d1, files[f]), bcs_path(p2, sizeof p2, d4, files[f])));
+  /* a damaged cache entry is ignored (meshed again, same files) */
+  {
+    char key[32], c5[400];
+    snprintf(key, sizeof key, "%016llx", i3.geometry_key);
+    snprintf(c5, sizeof c5, "%s/%s/mesh.h5", cache, key);
+    assert_true(bcs_exists(c5));
+    assert_int_equal(bcs_write_text(c5, "not an HDF5 file", &e), BCS_OK);
+    rm_run(d4);
+    assert_int_equal(bcs_mesher_run(&p, d4, 0, &i4, &e), BCS_OK);
+    assert_int_equal(i4.cached, 0);
+    assert_true(same_file(bcs_path(p1, sizeof p1, d1, "mesh.h5"), bcs_path(p2, sizeof p2, d4, "mesh.h5")));
+    rm_run(d4); /* and the entry was replaced: a hit again */
+    assert_int_equal(bcs_mesher_run(&p, d4, 0, &i4, &e), BCS_OK);
+    assert_int_equal(i4.cached, 1);
+  }
   p.centre_mm[2] += 1.0; /* other geometry: no hit */
   assert_int_equal(bcs_mesher_run(&p, d5, 0, &i5, &e), BCS_OK);
   assert_int_equal(i5.cached, 0);
