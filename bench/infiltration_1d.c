@@ -518,7 +518,7 @@ static void print_row(const run_cfg *c, const run_res *r) {
   char a[32], b[32];
   fmt_t(a, sizeof a, r->t_1e3);
   fmt_t(b, sizeof b, r->t_1e5);
-  printf("%-8s %5.2f %4.1f %4.2f | %8s %8s | %9.3e %7.1f | %10.3e | %9.3e %7.1f %10.3e |"
+  printf("%-8s %5.3g %4.1f %4.2f | %8s %8s | %9.3e %7.1f | %10.3e | %9.3e %7.1f %10.3e |"
          " %8.5f %8.5f | %6.2f %6.2f %6.2f | %6.2f %6.2f %6.2f | %9.2e %9.2e %9.2e | %10.3e %10.3e %9.2e | %4d %5.1f %5.2f\n",
          DISC_NAME[c->disc], c->h, c->dt, r->r_phi0, a, b, r->peak, r->t_peak, r->rho0_756,
          r->peak_q, r->t_peak_q, r->rhoq_756, r->phi0_672, r->phi0_2688, r->front[0], r->front[1], r->front[2],
@@ -569,6 +569,11 @@ static void print_fisher(void) {
   }
   printf("#   cavity radius %.2f mm: even at max D the front covers < 1/3 of it by 2688 h\n",
          R_CAV);
+  double Dt = bcs_D_rho(&p, 1.0, NULL);
+  printf("# Tissue side: D_rho(phi = 1) = %.3e mm^2/h, diffusion length sqrt(D t) = %.3f mm at "
+         "168 h, %.3f mm at 672 h:\n#   the cell supply into the cavity comes from this "
+         "boundary layer, which needs h << 0.1 mm to resolve.\n",
+         Dt, sqrt(Dt * 168.0), sqrt(Dt * 672.0));
 }
 
 int main(int argc, char **argv) {
@@ -612,8 +617,9 @@ int main(int argc, char **argv) {
     return 2;
   }
   static const struct { int disc; double h, dt; } set[] = {
-      {DISC_LUMPED, 0.125, 1.0},   {DISC_LUMPED, 0.25, 0.2},  {DISC_LUMPED, 0.25, 1.0},
-      {DISC_LUMPED, 0.25, 4.0},    {DISC_LUMPED, 1.0, 0.2},   {DISC_LUMPED, 2.5, 0.2},
+      {DISC_LUMPED, 0.03125, 4.0}, {DISC_LUMPED, 0.0625, 1.0}, {DISC_LUMPED, 0.125, 1.0},
+      {DISC_LUMPED, 0.25, 0.2},    {DISC_LUMPED, 0.25, 1.0},  {DISC_LUMPED, 0.25, 4.0},
+      {DISC_LUMPED, 1.0, 0.2},     {DISC_LUMPED, 2.5, 0.2},
       {DISC_LUMPED, 5.0, 0.2},     {DISC_LUMPED, 5.0, 4.0},
       {DISC_CONSISTENT, 0.25, 0.2}, {DISC_CONSISTENT, 1.0, 0.2}, {DISC_CONSISTENT, 2.5, 0.2},
       {DISC_CONSISTENT, 5.0, 0.2},
