@@ -258,6 +258,25 @@ static void test_reference_standard(void **st) {
   bcs_mesh_free(&m);
 }
 
+/* The extremes of the CBVP range at standard fidelity: the cavity size scales with r, so the
+ * 1 % target holds for a 11.7 mm and a 39.8 mm cavity alike (expected deficit 0.5 %). */
+static void test_cbvp_extremes_standard(void **st) {
+  (void)st;
+  const double cb[2] = {0.5, 20.0};
+  for (int i = 0; i < 2; i++) {
+    bcs_patient p;
+    assert_true(make_patient(&p, cb[i], "UOQ", NULL, "standard"));
+    bcs_mesh m;
+    bcs_mesh_info in;
+    assert_int_equal(mesh_mem(&p, &m, &in), BCS_OK);
+    char line[600];
+    print_message("CBVP %.1f: %s\n", cb[i], bcs_mesh_info_line(&in, line, sizeof line));
+    tol t = {0.01, 0.01};
+    check_mesh(&p, &m, &in, t);
+    bcs_mesh_free(&m);
+  }
+}
+
 /* CBVP 0.5 %, 5 %, 8.7 %, 20 % at every location, coarse: bounds of the file header. */
 static void test_cbvp_locations_coarse(void **st) {
   (void)st;
@@ -500,6 +519,7 @@ int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_errors),
       cmocka_unit_test(test_reference_standard),
+      cmocka_unit_test(test_cbvp_extremes_standard),
       cmocka_unit_test(test_cbvp_locations_coarse),
       cmocka_unit_test(test_ellipsoid_coarse),
       cmocka_unit_test(test_intact_coarse),
