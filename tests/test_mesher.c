@@ -374,6 +374,20 @@ static void test_p2_coarse(void **st) {
       assert_true(dm < 0.04 * l); /* within 0.2 edge lengths of the straight midpoint */
     }
   }
+  static const int tedge[3][2] = {{0, 1}, {1, 2}, {2, 0}}; /* tri6 edge nodes 3, 4, 5 */
+  for (int64_t i = 0; i < m.ntri; i++) {
+    const int64_t *tr = m.tris + 6 * i;
+    for (int a = 0; a < 3; a++) {
+      const double *x0 = m.x + 3 * tr[tedge[a][0]], *x1 = m.x + 3 * tr[tedge[a][1]],
+                   *xm = m.x + 3 * tr[3 + a];
+      double l = 0, dm = 0;
+      for (int d = 0; d < 3; d++) {
+        l += (x1[d] - x0[d]) * (x1[d] - x0[d]);
+        dm += (xm[d] - 0.5 * (x0[d] + x1[d])) * (xm[d] - 0.5 * (x0[d] + x1[d]));
+      }
+      assert_true(dm < 0.04 * l); /* flipped triangles keep their edge nodes matched */
+    }
+  }
   long long on = 0, all = 0;
   for (int64_t i = 0; i < m.ntri; i++)
     if (m.tri_tag[i] == BCS_FACE_CAVITY)
