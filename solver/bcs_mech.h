@@ -131,8 +131,9 @@ typedef int (*bcs_mech_stress_fn)(void *ctx, const bcs_params *p, const bcs_ipst
 void bcs_mech_set_stress(bcs_mech *M, bcs_mech_stress_fn fn, void *ctx);
 
 /* Tet4 volumetric treatment: 0 = standard displacement element (default), 1 = F-bar-patch:
- * Fbar = (Jbar/J)^(1/3) F with Jbar the volume ratio of a patch of 2-5 face-connected tets of
- * one region (exact residual and tangent of sum w W(Cbar)).  Widens the sparsity pattern to
+ * Fbar = (Jbar/J)^(1/3) F with Jbar the volume ratio of a patch of (mostly 5) face-connected
+ * tets of one region (exact residual and tangent of sum w W(Cbar)).  Hollow sphere, k1/k0 = 50,
+ * 13k DOFs: L2 error 5.6e-3 instead of 3.3e-2, energy error 5e-3 instead of 1.1e-1.  Widens the sparsity pattern to
  * the patches.  With it on, bcs_mech_qp_C returns Cbar (what the material sees) and
  * bcs_mech_qp_S the stress at Cbar; bcs_mech_volume still integrates the true det F.
  * BCS_EINPUT for tet10 (which does not lock at k1/k0 = 50: tests/test_mech_sphere.c). */

@@ -424,8 +424,10 @@ static int elem_fn(void *vctx, int64_t k, int tid) {
  *          + Gamma [ sum_e c_e (h_e,p h_e,q - T_e(p,q)) - hb_p hb_q ],  Gamma = sum beta tau/3,
  * A_p = sym(F^T G_p), a_p = A_p:D:C, h_e = F^-T grad N, hb = sum c_e h_e, c_e = V_e J_e/sum V J,
  * T_e((a,i),(b,j)) = h_e,(b,i) h_e,(a,j). */
-#define MAXPE 8  /* elements per patch */
-#define MAXPN 24 /* nodes per patch */
+#define MAXPE 16 /* elements per patch */
+#define MAXPN 32 /* nodes per patch */
+#define PATCH_TARGET 5 /* 5: hollow sphere L2 error within 1.4x of a non-locking material;
+                          8 or 12 gain < 10 % for 1.5-2.3x the cost */
 
 static void inv3m(const double A[9], double det, double B[9]) {
   B[0] = (A[4] * A[8] - A[5] * A[7]) / det;
@@ -634,9 +636,9 @@ static int cmpf(const void *x, const void *y) {
   return (a[3] > b[3]) - (a[3] < b[3]);
 }
 
-/* Deterministic patches: each element in index order, if unassigned, opens a patch and takes its
- * unassigned face neighbours of the same region (up to 4 elements per patch); single elements
- * left over join the smallest neighbouring patch of their region (up to MAXPE elements). */
+/* Deterministic patches: each element in index order, if unassigned, opens a patch and grows it
+ * breadth-first over unassigned face neighbours of the same region up to PATCH_TARGET elements;
+ * single elements left over join the smallest neighbouring patch of their region (up to MAXPE). */
 static int build_patches(bcs_mech *M, bcs_err *e) {
   const bcs_mesh *m = M->m;
   int64_t ne = m->nelem;
@@ -676,15 +678,20 @@ static int build_patches(bcs_mech *M, bcs_err *e) {
   int64_t np = 0;
   for (int64_t k = 0; k < ne; k++) {
     if (pid[k] >= 0) continue;
+    /* breadth-first over face neighbours of the same region, up to PATCH_TARGET elements */
+    int64_t mem[MAXPE];
+    int nm = 0;
+    mem[nm++] = k;
     pid[k] = np;
-    psz[np] = 1;
-    for (int f = 0; f < 4 && psz[np] < 5; f++) {
-      int64_t n = nb[4 * k + f];
-      if (n >= 0 && pid[n] < 0 && m->region[n] == m->region[k]) {
-        pid[n] = np;
-        psz[np]++;
+    for (int h = 0; h < nm && nm < PATCH_TARGET; h++)
+      for (int f = 0; f < 4 && nm < PATCH_TARGET; f++) {
+        int64_t n = nb[4 * mem[h] + f];
+        if (n >= 0 && pid[n] < 0 && m->region[n] == m->region[k]) {
+          pid[n] = np;
+          mem[nm++] = n;
+        }
       }
-    }
+    psz[np] = nm;
     np++;
   }
   for (int64_t k = 0; k < ne; k++) {

@@ -397,16 +397,17 @@ static void test_sphere_tet4_fbar(void **st) {
   int ns[3] = {4, 8, 16};
   for (int i = 0; i < 3; i++) r[i] = run(ns[i], 1, 1);
   table("tet4 F-bar", r, 3);
-  /* Measured at n = 16: L2 1.2e-2 vs 3.3e-2 plain, energy 2.8e-2 vs 1.1e-1, u(Ro) 8e-2 vs 2.7e-1;
-   * rates (8 -> 16) L2 1.90, H1 1.23, energy 1.98, i.e. close to the asymptotic 2 / 1 / 2.
-   * (A compressible material, k1 = k0, gives 4e-3 in L2 with plain tet4: some locking remains
-   * with patches of <= 5 tets.)  Require a clear gain and near-asymptotic rates. */
+  /* Measured at n = 16: L2 5.6e-3 vs 3.3e-2 plain, energy 5.0e-3 vs 1.1e-1, u(Ro) 1.5e-2 vs
+   * 2.7e-1; rates (8 -> 16) L2 1.97, H1 1.04, energy 2.06: the asymptotic 2 / 1 / 2.  For scale,
+   * plain tet4 with a compressible material (k1 = k0) gives 4.0e-3 in L2 on this mesh, so the
+   * locking is essentially removed.  Require a clear gain and asymptotic rates. */
   if (plain4[2].n == 16) {
-    assert_true(r[2].eL2 < 0.5 * plain4[2].eL2);
-    assert_true(r[2].eE < 0.4 * plain4[2].eE);
+    assert_true(r[2].eL2 < 0.3 * plain4[2].eL2);
+    assert_true(r[2].eE < 0.1 * plain4[2].eE);
   }
-  assert_true(rate(&r[1], &r[2], r[1].eL2, r[2].eL2) > 1.75);
-  assert_true(rate(&r[1], &r[2], r[1].eE, r[2].eE) > 1.85);
+  assert_true(rate(&r[1], &r[2], r[1].eL2, r[2].eL2) > 1.8);
+  assert_true(rate(&r[1], &r[2], r[1].eH1, r[2].eH1) > 0.9);
+  assert_true(rate(&r[1], &r[2], r[1].eE, r[2].eE) > 1.9);
 }
 
 int main(void) {
