@@ -56,4 +56,15 @@ typedef struct bcs_solve_opts {
 void bcs_solve_opts_default(bcs_solve_opts *o);
 int bcs_solver_run(const char *dir, const bcs_solve_opts *o, bcs_err *e);
 
+/* ---- stiffness-map stage (solver/stiffness.c) ----
+ * Rule of mixtures of MODEL.md section 5 for fibroglandular fraction f and Poisson ratio nu:
+ * E = (1-f) 10 kPa + f 40 kPa (MPa out), k0 = E/(2(1+nu)), k1 = E/(3(1-2nu)). */
+void bcs_stiffness_rule(double f, double nu, double *E, double *k0, double *k1);
+/* Read DIR/patient.json and DIR/mesh.h5; write DIR/stiffness.h5 (per element E_MPa, k0_MPa,
+ * k1_MPa, E_t0_MPa = initial collagen x E), DIR/stiffness.xdmf and DIR/stiffness.json
+ * (per-region k0/k1 that the solver uses). */
+int bcs_stiffness_run(const char *dir, bcs_err *e);
+/* Per-region k0, k1 (index region-1) from DIR/stiffness.json; *found = 0 if it is absent. */
+int bcs_stiffness_read(const char *dir, double k0[3], double k1[3], int *found, bcs_err *e);
+
 #endif

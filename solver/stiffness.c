@@ -1,0 +1,196 @@
+/* stiffness.c - the stiffness-map stage (inputs -> mesh -> STIFFNESS MAP -> solver -> report).
+ *
+ * Maps the patient's breast composition to tissue stiffness per element by the rule of
+ * mixtures of MODEL.md section 5:  E = (1 - f) 10 kPa + f 40 kPa  (f = fibroglandular
+ * fraction), k0 = E / (2 (1 + nu)), k1 = E / (3 (1 - 2 nu)), nu = 0.49.
+ * Regions: breast tissue and the cavity carry the tissue law with these moduli (the cavity's
+ * initial softness comes from its collagen phi = 0.01, which scales the energy: its effective
+ * modulus at t = 0 is phi0 E, written as E_t0_MPa); the chest-wall slab carries the same
+ * moduli (MODEL.md gives it no separate constants).
+ *
+ * Writes DIR/stiffness.h5 (per element E_MPa, k0_MPa, k1_MPa, E_t0_MPa), DIR/stiffness.xdmf
+ * (geometry and topology from mesh.h5; opens in ParaView) and DIR/stiffness.json (the
+ * per-region values the solver reads, with the rule and its source).  All atomically.
+ */
+#include <hdf5.h>
+#include <json-c/json.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bcs_fs.h"
+#include "bcs_mesh.h"
+#include "bcs_patient.h"
+#include "bcs_solver.h"
+
+#define E_FAT_MPA 0.010
+#define E_FIBRO_MPA 0.040
+#define PHI_CAVITY0 0.01
+
+void bcs_stiffness_rule(double f, double nu, double *E, double *k0, double *k1) {
+  double Ev = (1.0 - f) * E_FAT_MPA + f * E_FIBRO_MPA;
+  if (E) *E = Ev;
+  if (k0) *k0 = Ev / (2.0 * (1.0 + nu));
+  if (k1) *k1 = Ev / (3.0 * (1.0 - 2.0 * nu));
+}
+
+static int write_ds(hid_t f, const char *name, const double *v, hsize_t n) {
+  hid_t sp = H5Screate_simple(1, &n, NULL);
+  hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+  H5Pset_obj_track_times(dcpl, 0);
+  hid_t ds = H5Dcreate2(f, name, H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+  herr_t st = ds >= 0 ? H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v) : -1;
+  if (ds >= 0) H5Dclose(ds);
+  H5Pclose(dcpl);
+  H5Sclose(sp);
+  return st < 0 ? -1 : 0;
+}
+
+static int write_h5(const char *path, const bcs_mesh *m, double *const fields[4], bcs_err *e) {
+  static const char *names[4] = {"E_MPa", "k0_MPa", "k1_MPa", "E_t0_MPa"};
+  char tmp[4200];
+  snprintf(tmp, sizeof tmp, "%s.tmp", path);
+  H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
+  hid_t fcpl = H5Pcreate(H5P_FILE_CREATE);
+  H5Pset_obj_track_times(fcpl, 0);
+  hid_t f = H5Fcreate(tmp, H5F_ACC_TRUNC, fcpl, H5P_DEFAULT);
+  H5Pclose(fcpl);
+  if (f < 0) return bcs_fail(e, BCS_EIO, "cannot create '%s'", tmp);
+  int bad = 0;
+  for (int i = 0; i < 4; i++) bad |= write_ds(f, names[i], fields[i], (hsize_t)m->nelem);
+  if (H5Fclose(f) < 0) bad = 1;
+  if (bad) {
+    remove(tmp);
+    return bcs_fail(e, BCS_EIO, "writing '%s' failed", tmp);
+  }
+  return bcs_commit_file(tmp, path, e);
+}
+
+static int write_xdmf(const char *path, const bcs_mesh *m, bcs_err *e) {
+  static const char *names[4] = {"E_MPa", "k0_MPa", "k1_MPa", "E_t0_MPa"};
+  bcs_atomic a;
+  BCS_TRY(bcs_atomic_open(&a, path, e));
+  long long ne = (long long)m->nelem, nn = (long long)m->nnodes;
+  fprintf(a.f,
+          "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"3.0\">\n  <Domain>\n"
+          "    <Grid Name=\"stiffness\" GridType=\"Uniform\">\n"
+          "      <Topology TopologyType=\"%s\" NumberOfElements=\"%lld\">\n"
+          "        <DataItem Dimensions=\"%lld %d\" NumberType=\"Int\" Precision=\"8\" "
+          "Format=\"HDF\">mesh.h5:/cells</DataItem>\n      </Topology>\n"
+          "      <Geometry GeometryType=\"XYZ\">\n"
+          "        <DataItem Dimensions=\"%lld 3\" NumberType=\"Float\" Precision=\"8\" "
+          "Format=\"HDF\">mesh.h5:/nodes</DataItem>\n      </Geometry>\n",
+          m->order == 2 ? "Tetrahedron_10" : "Tetrahedron", ne, ne, m->npe, nn);
+  for (int i = 0; i < 4; i++)
+    fprintf(a.f,
+            "      <Attribute Name=\"%s\" AttributeType=\"Scalar\" Center=\"Cell\">\n"
+            "        <DataItem Dimensions=\"%lld\" NumberType=\"Float\" Precision=\"8\" "
+            "Format=\"HDF\">stiffness.h5:/%s</DataItem>\n      </Attribute>\n",
+            names[i], ne, names[i]);
+  fprintf(a.f, "    </Grid>\n  </Domain>\n</Xdmf>\n");
+  return bcs_atomic_commit(&a, e);
+}
+
+static json_object *region_json(double f, double nu, double phi0, long long nelem) {
+  double E, k0, k1;
+  bcs_stiffness_rule(f, nu, &E, &k0, &k1);
+  json_object *o = json_object_new_object();
+  json_object_object_add(o, "elements", json_object_new_int64(nelem));
+  json_object_object_add(o, "fibroglandular_fraction", json_object_new_double(f));
+  json_object_object_add(o, "E_MPa", json_object_new_double(E));
+  json_object_object_add(o, "k0_MPa", json_object_new_double(k0));
+  json_object_object_add(o, "k1_MPa", json_object_new_double(k1));
+  json_object_object_add(o, "phi_initial", json_object_new_double(phi0));
+  json_object_object_add(o, "E_t0_MPa", json_object_new_double(phi0 * E));
+  return o;
+}
+
+int bcs_stiffness_run(const char *dir, bcs_err *e) {
+  char path[4096];
+  bcs_patient p;
+  bcs_mesh m;
+  if (bcs_patient_read_json(&p, bcs_path(path, sizeof path, dir, "patient.json"), e))
+    return bcs_err_context(e, "stiffness map");
+  if (bcs_mesh_read_h5(&m, bcs_path(path, sizeof path, dir, "mesh.h5"), e))
+    return bcs_err_context(e, "stiffness map");
+  const double nu = p.nu > 0 ? p.nu : 0.49, f = p.fibro_frac;
+  if (!(f >= 0.0 && f <= 1.0) || !(nu > 0.0 && nu < 0.5)) {
+    bcs_mesh_free(&m);
+    return bcs_fail(e, BCS_EINPUT,
+                    "stiffness map: fibro_frac %g must be in [0, 1] and nu %g in (0, 0.5) "
+                    "(patient.json)", f, nu);
+  }
+  double E, k0, k1;
+  bcs_stiffness_rule(f, nu, &E, &k0, &k1);
+  size_t ne = (size_t)m.nelem;
+  double *buf = malloc(sizeof(double) * 4 * (ne + 1));
+  if (!buf) {
+    bcs_mesh_free(&m);
+    return bcs_fail(e, BCS_ENOMEM, "stiffness map: out of memory");
+  }
+  double *fields[4] = {buf, buf + ne, buf + 2 * ne, buf + 3 * ne};
+  long long count[4] = {0, 0, 0, 0};
+  for (size_t k = 0; k < ne; k++) {
+    int r = m.region[k];
+    double phi0 = (r == BCS_REGION_CAVITY) ? PHI_CAVITY0 : 1.0;
+    fields[0][k] = E;
+    fields[1][k] = k0;
+    fields[2][k] = k1;
+    fields[3][k] = phi0 * E;
+    if (r >= 1 && r <= 3) count[r]++;
+  }
+  int rc = write_h5(bcs_path(path, sizeof path, dir, "stiffness.h5"), &m, fields, e);
+  if (!rc) rc = write_xdmf(bcs_path(path, sizeof path, dir, "stiffness.xdmf"), &m, e);
+  if (!rc) {
+    json_object *o = json_object_new_object();
+    json_object_object_add(o, "rule", json_object_new_string(
+        "E = (1 - f) 10 kPa + f 40 kPa; k0 = E/(2(1+nu)); k1 = E/(3(1-2nu))"));
+    json_object_object_add(o, "source", json_object_new_string(
+        "MODEL.md section 5 (rule of mixtures of fat and fibroglandular tissue moduli)"));
+    json_object_object_add(o, "nu", json_object_new_double(nu));
+    char band[2] = {p.birads ? p.birads : '?', 0};
+    json_object_object_add(o, "birads_band", json_object_new_string(band));
+    json_object *reg = json_object_new_object();
+    json_object_object_add(reg, "breast", region_json(f, nu, 1.0, count[1]));
+    json_object_object_add(reg, "cavity", region_json(f, nu, PHI_CAVITY0, count[2]));
+    json_object_object_add(reg, "chest_wall", region_json(f, nu, 1.0, count[3]));
+    json_object_object_add(o, "regions", reg);
+    const char *txt = json_object_to_json_string_ext(o, JSON_C_TO_STRING_PRETTY |
+                                                            JSON_C_TO_STRING_NOSLASHESCAPE);
+    char *t2 = malloc(strlen(txt) + 2);
+    if (t2) {
+      sprintf(t2, "%s\n", txt);
+      rc = bcs_write_text(bcs_path(path, sizeof path, dir, "stiffness.json"), t2, e);
+      free(t2);
+    } else {
+      rc = bcs_fail(e, BCS_ENOMEM, "stiffness map: out of memory");
+    }
+    json_object_put(o);
+  }
+  free(buf);
+  bcs_mesh_free(&m);
+  return rc;
+}
+
+int bcs_stiffness_read(const char *dir, double k0[3], double k1[3], int *found, bcs_err *e) {
+  char path[4096];
+  *found = 0;
+  bcs_path(path, sizeof path, dir, "stiffness.json");
+  if (!bcs_exists(path)) return BCS_OK;
+  json_object *o = json_object_from_file(path);
+  if (!o) return bcs_fail(e, BCS_ESTATE, "'%s' is not valid JSON (re-run 'bcsplan stiffness %s')", path, dir);
+  static const char *names[3] = {"breast", "cavity", "chest_wall"};
+  json_object *reg, *r, *v;
+  int ok = json_object_object_get_ex(o, "regions", &reg);
+  for (int i = 0; ok && i < 3; i++) {
+    ok = json_object_object_get_ex(reg, names[i], &r);
+    if (ok && (ok = json_object_object_get_ex(r, "k0_MPa", &v))) k0[i] = json_object_get_double(v);
+    if (ok && (ok = json_object_object_get_ex(r, "k1_MPa", &v))) k1[i] = json_object_get_double(v);
+    if (ok && !(k0[i] > 0 && k1[i] > 0)) ok = 0;
+  }
+  json_object_put(o);
+  if (!ok)
+    return bcs_fail(e, BCS_ESTATE, "'%s' lacks positive regions.*.k0_MPa/k1_MPa (re-run 'bcsplan stiffness %s')", path, dir);
+  *found = 1;
+  return BCS_OK;
+}
