@@ -49,6 +49,12 @@
 #include "bcs_results.h"
 #include "bcs_transport.h"
 
+/* OpenBLAS (used by CHOLMOD/UMFPACK) runs its own busy-waiting thread pool; next to the
+ * solver's threads (assembly, local updates) on two cores it doubled the wall time of a run
+ * (coarse reference to 672 h: 45 s -> 20.7 s with one BLAS thread, CPU 22 s -> 13 s) for
+ * the same results.  The time loop therefore runs BLAS single-threaded. */
+extern void openblas_set_num_threads(int num_threads);
+
 #define NQV 14 /* doubles per packed bcs_ipstate */
 #define NSCAL 40
 /* Lazy local update: from the second stagger iteration of a step on, a point whose inputs
@@ -1041,6 +1047,7 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   H->p = p;
   H->o = o;
   H->wall0 = bcs_wtime();
+  openblas_set_num_threads(1);
   const char *fid = o->fidelity && *o->fidelity ? o->fidelity : p->fidelity;
   snprintf(H->fidelity, sizeof H->fidelity, "%s", fid && *fid ? fid : "standard");
   BCS_TRY(bcs_healing_tols_for(H->fidelity, &H->tol, e));
