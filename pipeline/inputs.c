@@ -781,9 +781,10 @@ static void merge(bcs_patient_input *file, const bcs_patient_input *cli) {
 
 const char *bcs_usage(void) {
   return "usage:\n"
-         "  bcsplan plan [patient-file] [options] --out DIR   inputs -> mesh -> solve -> report\n"
-         "  bcsplan mesh [patient-file] [options] --out DIR   inputs and mesh stages only\n"
+         "  bcsplan plan [patient-file] [options] --out DIR   inputs -> mesh -> stiffness -> solve -> report\n"
+         "  bcsplan mesh [patient-file] [options] --out DIR   inputs, mesh and stiffness stages only\n"
          "  bcsplan solve DIR [--until H] [--max-dt H] [--resume] [--fidelity L]\n"
+         "  bcsplan stiffness DIR                          stiffness-map stage alone\n"
          "  bcsplan report DIR\n"
          "  bcsplan --help | --version\n"
          "\n"
@@ -834,8 +835,9 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
   else if (!strcmp(cmd, "mesh")) cli->command = BCS_CMD_MESH;
   else if (!strcmp(cmd, "solve")) cli->command = BCS_CMD_SOLVE;
   else if (!strcmp(cmd, "report")) cli->command = BCS_CMD_REPORT;
+  else if (!strcmp(cmd, "stiffness")) cli->command = BCS_CMD_STIFFNESS;
   else
-    return bcs_fail(e, BCS_EINPUT, "unknown command '%s': use plan, mesh, solve or report (see "
+    return bcs_fail(e, BCS_EINPUT, "unknown command '%s': use plan, mesh, stiffness, solve or report (see "
                     "bcsplan --help)", cmd);
   int patient_cmd = cli->command == BCS_CMD_PLAN || cli->command == BCS_CMD_MESH;
   bcs_patient_input in;
@@ -909,7 +911,8 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
       return bcs_fail(e, BCS_EINPUT, "%s given more than once", f->opt);
     BCS_TRY(apply(&in, f->bit, val, f->opt, e));
   }
-  if (cli->command == BCS_CMD_SOLVE || cli->command == BCS_CMD_REPORT) {
+  if (cli->command == BCS_CMD_SOLVE || cli->command == BCS_CMD_REPORT ||
+      cli->command == BCS_CMD_STIFFNESS) {
     if (!have_pos)
       return bcs_fail(e, BCS_EINPUT, "missing run folder: `bcsplan %s DIR` (a folder made by "
                       "`bcsplan plan` or `bcsplan mesh`)", cmd);

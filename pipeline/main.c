@@ -1,7 +1,7 @@
 /* main.c - the `bcsplan` driver: parse and validate every input first (bcs_inputs_parse),
  * then chain the stages on the run folder:
- *   plan : mkdir DIR -> DIR/patient.json -> mesh -> solve -> report
- *   mesh : mkdir DIR -> DIR/patient.json -> mesh
+ *   plan : mkdir DIR -> DIR/patient.json -> mesh -> stiffness map -> solve -> report
+ *   mesh : mkdir DIR -> DIR/patient.json -> mesh -> stiffness map
  *   solve DIR / report DIR : one stage on an existing run folder.
  * This is the only place that ends the process; errors print "bcsplan: error: <msg>" on
  * stderr and the exit status is the bcs_status code (2 = input error).
@@ -19,7 +19,8 @@
 /* Run-folder files written by the stages after patient.json; removed when patient.json is
  * replaced by a different patient so that no stale result survives a failed re-run. */
 static const char *STAGE_FILES[] = {
-    "mesh.msh", "mesh.h5", "mesh.xdmf", "mesh.json", "fields.h5", "fields.xdmf", "curves.csv",
+    "mesh.msh", "mesh.h5", "mesh.xdmf", "mesh.json", "stiffness.h5", "stiffness.xdmf",
+    "stiffness.json", "fields.h5", "fields.xdmf", "curves.csv",
     "solve.json", "checkpoint.h5", "report.json", "metrics.csv", "report.html"};
 
 static int fail(const bcs_err *e, int rc) {
@@ -96,6 +97,13 @@ static int run_solve(const bcs_cli *cli, bcs_err *e) {
   return BCS_OK;
 }
 
+static int run_stiffness(const bcs_cli *cli, bcs_err *e) {
+  int rc = bcs_stiffness_run(cli->dir, e);
+  if (rc) return bcs_err_context(e, "stiffness stage");
+  printf("bcsplan: stiffness: rule of mixtures -> %s/stiffness.json, stiffness.xdmf\n", cli->dir);
+  return BCS_OK;
+}
+
 static int run_report(const bcs_cli *cli, bcs_err *e) {
   bcs_report_summary s;
   memset(&s, 0, sizeof s);
@@ -139,6 +147,7 @@ int main(int argc, char **argv) {
       print_patient(&p, cli.dir);
       fflush(stdout);
       if ((rc = run_mesh(&p, &cli, &e))) return fail(&e, rc);
+      if ((rc = run_stiffness(&cli, &e))) return fail(&e, rc);
       if (cli.command == BCS_CMD_MESH) return 0;
       cli.has_until = cli.has_max_dt = cli.has_fidelity = 0; /* patient.json holds them */
       fflush(stdout);
@@ -149,6 +158,10 @@ int main(int argc, char **argv) {
     case BCS_CMD_SOLVE:
       if ((rc = check_run_folder(cli.dir, &e))) return fail(&e, rc);
       if ((rc = run_solve(&cli, &e))) return fail(&e, rc);
+      return 0;
+    case BCS_CMD_STIFFNESS:
+      if ((rc = check_run_folder(cli.dir, &e))) return fail(&e, rc);
+      if ((rc = run_stiffness(&cli, &e))) return fail(&e, rc);
       return 0;
     case BCS_CMD_REPORT:
       if ((rc = check_run_folder(cli.dir, &e))) return fail(&e, rc);
