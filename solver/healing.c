@@ -47,6 +47,7 @@
 #include "bcs_fs.h"
 #include "bcs_mech.h"
 #include "bcs_results.h"
+#include "bcs_solver.h"
 #include "bcs_transport.h"
 
 /* OpenBLAS (used by CHOLMOD/UMFPACK) runs its own busy-waiting thread pool; next to the
@@ -1074,8 +1075,20 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
     if (p->E_MPa > 0) bcs_params_set_stiffness(&base, p->E_MPa, p->nu > 0 ? p->nu : 0.49);
   }
   for (int r = 0; r < 3; r++) H->par[r] = base;
-
+  /* Per-region moduli from the stiffness-map stage (DIR/stiffness.json) when it ran; the
+   * test hook o->params takes precedence. */
   int rc = BCS_OK;
+  if (!o->params) {
+    double k0[3], k1[3];
+    int found = 0;
+    rc = bcs_stiffness_read(dir, k0, k1, &found, e);
+    if (rc) goto done;
+    for (int r = 0; found && r < 3; r++) {
+      H->par[r].k0 = k0[r];
+      H->par[r].k1 = k1[r];
+    }
+  }
+
   rc = bcs_mech_create(&H->M, m, H->par, H->nthreads, e);
   if (rc) goto done;
   rc = bcs_transport_create(&H->T, m, &H->par[0], e);
