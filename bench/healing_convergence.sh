@@ -4,6 +4,8 @@
 # fidelity, default coarse to keep the bench affordable on two cores: step tolerances halved
 # twice, BCS_TOL_SCALE = 0.5, 0.25, and a user cap --max-dt 12).
 #   bench/healing_convergence.sh [WORKDIR] [UNTIL_H (default 672)] [TIME_MESH (default coarse)]
+# tet4 F-bar patches follow the solver default; BCS_FBAR=0/1 in the environment overrides it
+# for every case (column "fbar" shows what each run used, from solve.json).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 BCSPLAN="${BCSPLAN:-$root/build/pipeline/bcsplan}"
@@ -19,8 +21,9 @@ row() { # label dir
         if (l ~ /"nnodes"/) { gsub(/[^0-9]/, "", l); nn = l }
         if (l ~ /"steps"/) { gsub(/[^0-9]/, "", l); st = l }
         if (l ~ /"wall_s"/) { sub(/.*: /, "", l); sub(/,/, "", l); w = l }
+        if (l ~ /"fbar"/) { fb = (l ~ /true/) ? "on" : "off" }
       }
-      printf "%-28s %7s %6s %8.1f %9s %9s %9s\n", lab, nn, st, w,
+      printf "%-28s %7s %5s %6s %8.1f %9s %9s %9s\n", lab, nn, fb, st, w,
              (168 in V) ? sprintf("%.4f", V[168]) : "-", (384 in V) ? sprintf("%.4f", V[384]) : "-",
              (672 in V) ? sprintf("%.4f", V[672]) : "-"
     }' "$2/curves.csv"
@@ -41,5 +44,5 @@ done
 run "$tmesh, --max-dt 12" "$work/maxdt_12" BCS_TOL_SCALE=1 "$BCSPLAN" plan --fidelity "$tmesh" --max-dt 12
 run "mesh fine" "$work/mesh_fine" BCS_TOL_SCALE=1 "$BCSPLAN" plan --fidelity fine
 echo "V/V0 of the reference patient (targets: 168 h 0.6649, 384 h 0.2090, 672 h 0.3143)"
-printf "%-28s %7s %6s %8s %9s %9s %9s\n" "case" "nodes" "steps" "wall_s" "168h" "384h" "672h"
+printf "%-28s %7s %5s %6s %8s %9s %9s %9s\n" "case" "nodes" "fbar" "steps" "wall_s" "168h" "384h" "672h"
 cat "$work/table.txt"

@@ -2,6 +2,7 @@
 # bench/reference_run.sh - plan the reference patient (MODEL.md section 2) at standard fidelity
 # and compare the healing curve with the calibration targets.
 #   bench/reference_run.sh [DIR] [extra bcsplan plan options, e.g. --fidelity coarse]
+# BCS_FBAR=0/1 in the environment switches tet4 F-bar patches off/on (default: solver's).
 # Prints V/V0 at 168, 384, 672 h next to ../shared/data/cavity_contraction_human.csv, the
 # cavity-centre rho peak next to 3.95e5 cells/mm^3 at ~4.5 weeks, and wall time, steps,
 # Newton iterations (from DIR/solve.json).
@@ -35,12 +36,12 @@ awk -F, -v tf="$targets" '
     printf "rho_centre peak: %.4g cells/mm^3 at %.0f h (%.2f weeks); target 3.95e5 at ~4.5 weeks (%.0f %% of target)\n",
            peak, tpeak, tpeak / 168, 100 * peak / 3.95e5
   }' "$dir/curves.csv"
-python3 - "$dir/solve.json" "$t0" "$t1" <<'PY' 2>/dev/null || grep -E '"(wall_s|steps|rejected_steps|newton_iterations|stagger_iterations|factorizations|nnodes|nelem)"' "$1/solve.json"
+python3 - "$dir/solve.json" "$t0" "$t1" <<'PY' 2>/dev/null || grep -E '"(wall_s|steps|rejected_steps|newton_iterations|stagger_iterations|factorizations|nnodes|nelem|fbar)"' "$dir/solve.json"
 import json, sys
 s = json.load(open(sys.argv[1]))
-print("solve: status %s, %d nodes, %d elements, wall %.1f s (plan total %.1f s), %d steps (%d rejected: %s), "
+print("solve: status %s, %d nodes, %d elements, F-bar %s, wall %.1f s (plan total %.1f s), %d steps (%d rejected: %s), "
       "%d stagger iterations, %d Newton iterations, %d factorizations"
-      % (s["status"], s["nnodes"], s["nelem"], s["wall_s"], float(sys.argv[3]) - float(sys.argv[2]),
+      % (s["status"], s["nnodes"], s["nelem"], "on" if s.get("fbar") else "off", s["wall_s"], float(sys.argv[3]) - float(sys.argv[2]),
          s["steps"], s["rejected_steps"], ", ".join("%s %d" % kv for kv in s["cuts_by_reason"].items() if kv[1]),
          s["stagger_iterations"], s["newton_iterations"], s["factorizations"]))
 PY

@@ -47,6 +47,9 @@ typedef struct bcs_solve_opts {
   double tol_scale;    /* multiplies every time-step tolerance (error and change bounds);
                           default 1 (for refinement studies; env BCS_TOL_SCALE multiplies
                           it, so the CLI can be used for them) */
+  int fbar;            /* tet4 F-bar-patch mechanics (bcs_mech_set_fbar): -1 = default (on for
+                          tet4; env BCS_FBAR=0/1 replaces the default), 0 = off, 1 = on;
+                          ignored for tet10 (no locking).  solve.json records "fbar". */
   /* Internal hooks for tests and benchmarks (not on the command line): */
   const struct bcs_params *params; /* NULL = reference values with the patient's stiffness */
   int stop_after_steps; /* > 0: after this many accepted steps write the checkpoint and

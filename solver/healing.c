@@ -73,6 +73,10 @@ extern void openblas_set_num_threads(int num_threads);
  * proportional to dt and cutting the step cannot remove it.  The clamped amount is tracked
  * (solve.json "clamped_max") so that it can be checked to be negligible. */
 #define NEG_TOL 1e-3
+/* Default of bcs_solve_opts.fbar for tet4 meshes (1 = F-bar patches on): plain tet4 locks
+ * volumetrically at k1/k0 ~ 50 (bcs_mech.h; t = 0+ cavity contraction of the reference
+ * patient at standard fidelity 1.80 % plain, 2.15 % F-bar, 2.18 % tet10). */
+#define BCS_FBAR_DEFAULT 1
 
 const char *bcs_cut_reason_name(int r) {
   static const char *n[BCS_CUT_NREASONS] = {"mechanics", "inverted", "transport",
@@ -207,6 +211,7 @@ typedef struct hctx {
   double last_err;
   int ck_every; /* checkpoint boundary period (steps) */
   double tol_scale; /* opts.tol_scale times env BCS_TOL_SCALE */
+  int fbar;         /* tet4 F-bar patches on (bcs_mech_set_fbar) */
   double last_ckpt_step;
   /* local update failures (per thread, smallest index) */
   int64_t lu_bad[16];
@@ -500,10 +505,12 @@ static int write_solve_json(hctx *H, const char *status, bcs_err *e) {
                 "  \"wall_s\": %.3f,\n  \"wall_s_local_update\": %.3f,\n"
                 "  \"wall_s_transport\": %.3f,\n  \"wall_s_mechanics\": %.3f,\n"
                 "  \"fidelity\": \"%s\",\n  \"nnodes\": %lld,\n"
-                "  \"nelem\": %lld,\n  \"ndof\": %lld,\n  \"order\": %d,\n  \"nthreads\": %d,\n",
+                "  \"nelem\": %lld,\n  \"ndof\": %lld,\n  \"order\": %d,\n  \"fbar\": %s,\n"
+                "  \"nthreads\": %d,\n",
                 H->newton, H->stagger, H->factorizations, H->tr_iters, wall, H->t_local,
                 H->t_transport, H->t_mech, H->fidelity,
-                (long long)H->N, (long long)H->E, (long long)(5 * H->N), H->m->order, H->nthreads);
+                (long long)H->N, (long long)H->E, (long long)(5 * H->N), H->m->order,
+                H->fbar ? "true" : "false", H->nthreads);
   char tmp[64];
 #define JNUM(x, f) (f && isfinite(x) ? (snprintf(tmp, sizeof tmp, "%.8g", x), tmp) : "null")
   n += snprintf(buf + n, sizeof buf - n, "  \"cavity_volume_fraction_168h\": %s,\n",
@@ -558,6 +565,7 @@ static int checkpoint_io(hctx *H, int write, bcs_err *e) {
     sc[j++] = (double)H->N;
     sc[j++] = (double)H->E;
     for (int r = 0; r < BCS_CUT_NREASONS; r++) sc[j++] = H->cuts[r];
+    sc[j++] = H->fbar + 1; /* 0 in checkpoints older than the F-bar option */
     pack_q(H->q, H->nq, qa);
     pack_q(H->q1, H->nq, qb);
   }
@@ -601,6 +609,11 @@ static int checkpoint_io(hctx *H, int write, bcs_err *e) {
                       "without --resume", H->dir);
       j += 2;
       for (int r = 0; r < BCS_CUT_NREASONS; r++) H->cuts[r] = sc[j++];
+      if (!rc && sc[j] != 0 && (int)sc[j] != H->fbar + 1)
+        rc = bcs_fail(e, BCS_ESTATE, "checkpoint of '%s' was written with F-bar %s; resume with "
+                      "the same setting (BCS_FBAR=%d) or start again without --resume", H->dir,
+                      (int)sc[j] == 2 ? "on" : "off", (int)sc[j] - 1);
+      j++;
       unpack_q(qa, H->nq, H->q);
       unpack_q(qb, H->nq, H->q1);
     }
@@ -1091,6 +1104,23 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
 
   rc = bcs_mech_create(&H->M, m, H->par, H->nthreads, e);
   if (rc) goto done;
+  /* Tet4 F-bar patches (see BCS_FBAR_DEFAULT).  With them on, bcs_mech_qp_C returns Cbar, the
+   * C the material sees, and the whole loop uses it: the local update (its internal variables
+   * belong to the stress law, so they must evolve with the same C), Je = J/Jp for H (the
+   * elastic volume change the stress sees) and C^-1 in the transport (the smoothed patch
+   * volume ratio instead of the per-element det F, which F-bar leaves unconstrained and
+   * noisy).  Volumes (cavity/breast fractions) are integrals of the true det F
+   * (bcs_mech_volume), i.e. the actual deformed mesh volume. */
+  H->fbar = 0;
+  if (m->order == 1) {
+    int want = o->fbar;
+    const char *fe = getenv("BCS_FBAR"); /* benchmarks through the CLI */
+    if (want < 0 && fe && *fe) want = atoi(fe) != 0;
+    if (want < 0) want = BCS_FBAR_DEFAULT;
+    H->fbar = want != 0;
+    rc = bcs_mech_set_fbar(H->M, H->fbar, e);
+    if (rc) goto done;
+  }
   rc = bcs_transport_create(&H->T, m, &H->par[0], e);
   if (rc) goto done;
   bcs_newton_opts_default(&H->nopt);

@@ -18,6 +18,7 @@ void bcs_solve_opts_default(bcs_solve_opts *o) {
   o->checkpoint_every = 25;
   o->checkpoint_minutes = 5.0;
   o->tol_scale = 1.0;
+  o->fbar = -1;        /* default: on for tet4 */
 }
 
 int bcs_solver_run(const char *dir, const bcs_solve_opts *o, bcs_err *e) {
