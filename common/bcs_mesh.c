@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "bcs_fs.h"
+#include "bcs_h5.h"
 
 static const int tet10_edges[6][2] = {{0, 1}, {1, 2}, {0, 2}, {0, 3}, {1, 3}, {2, 3}};
 static const int tri6_edges[3][2] = {{0, 1}, {1, 2}, {2, 0}};
@@ -46,49 +47,19 @@ void bcs_mesh_free(bcs_mesh *m) {
 
 /* ---------------------------------------------------------------- HDF5 */
 
-static int h5_write(hid_t f, const char *name, hid_t type, int rank, hsize_t d0, hsize_t d1,
-                    const void *data) {
-  hsize_t dims[2] = {d0, d1};
-  hid_t sp = H5Screate_simple(rank, dims, NULL);
-  hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
-  H5Pset_obj_track_times(dcpl, 0);
-  hid_t ds = H5Dcreate2(f, name, type, sp, H5P_DEFAULT, dcpl, H5P_DEFAULT);
-  herr_t st = -1;
-  if (ds >= 0) {
-    st = (d0 > 0) ? H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) : 0;
-    H5Dclose(ds);
-  }
-  H5Pclose(dcpl);
-  H5Sclose(sp);
-  return st < 0 ? -1 : 0;
-}
-
-static int h5_attr_int(hid_t obj, const char *name, int v) {
-  hid_t sp = H5Screate(H5S_SCALAR);
-  hid_t a = H5Acreate2(obj, name, H5T_NATIVE_INT, sp, H5P_DEFAULT, H5P_DEFAULT);
-  herr_t st = a >= 0 ? H5Awrite(a, H5T_NATIVE_INT, &v) : -1;
-  if (a >= 0) H5Aclose(a);
-  H5Sclose(sp);
-  return st < 0 ? -1 : 0;
-}
-
 int bcs_mesh_write_h5(const bcs_mesh *m, const char *path, bcs_err *e) {
   char tmp[4200];
   snprintf(tmp, sizeof tmp, "%s.tmp", path);
-  H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
-  hid_t fcpl = H5Pcreate(H5P_FILE_CREATE);
-  H5Pset_obj_track_times(fcpl, 0);
-  hid_t f = H5Fcreate(tmp, H5F_ACC_TRUNC, fcpl, H5P_DEFAULT);
-  H5Pclose(fcpl);
+  hid_t f = bcs_h5_create(tmp);
   if (f < 0) return bcs_fail(e, BCS_EIO, "cannot create HDF5 file '%s'", tmp);
   int bad = 0;
-  bad |= h5_write(f, "nodes", H5T_NATIVE_DOUBLE, 2, (hsize_t)m->nnodes, 3, m->x);
-  bad |= h5_write(f, "cells", H5T_NATIVE_INT64, 2, (hsize_t)m->nelem, (hsize_t)m->npe, m->cells);
-  bad |= h5_write(f, "region", H5T_NATIVE_INT, 1, (hsize_t)m->nelem, 0, m->region);
-  bad |= h5_write(f, "tris", H5T_NATIVE_INT64, 2, (hsize_t)m->ntri, (hsize_t)m->tri_npe, m->tris);
-  bad |= h5_write(f, "tri_tag", H5T_NATIVE_INT, 1, (hsize_t)m->ntri, 0, m->tri_tag);
-  bad |= h5_attr_int(f, "order", m->order);
-  bad |= h5_attr_int(f, "npe", m->npe);
+  bad |= bcs_h5_write(f, "nodes", H5T_NATIVE_DOUBLE, 2, (hsize_t)m->nnodes, 3, m->x);
+  bad |= bcs_h5_write(f, "cells", H5T_NATIVE_INT64, 2, (hsize_t)m->nelem, (hsize_t)m->npe, m->cells);
+  bad |= bcs_h5_write(f, "region", H5T_NATIVE_INT, 1, (hsize_t)m->nelem, 0, m->region);
+  bad |= bcs_h5_write(f, "tris", H5T_NATIVE_INT64, 2, (hsize_t)m->ntri, (hsize_t)m->tri_npe, m->tris);
+  bad |= bcs_h5_write(f, "tri_tag", H5T_NATIVE_INT, 1, (hsize_t)m->ntri, 0, m->tri_tag);
+  bad |= bcs_h5_attr_int(f, "order", m->order);
+  bad |= bcs_h5_attr_int(f, "npe", m->npe);
   if (H5Fclose(f) < 0) bad = 1;
   if (bad) {
     remove(tmp);

@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "bcs_fs.h"
+#include "bcs_h5.h"
 
 struct bcs_results {
   char dir[4096];
@@ -25,31 +26,6 @@ struct bcs_results {
 };
 
 /* ------------------------------------------------------------------ HDF5 helpers */
-
-static hid_t h5_group(hid_t loc, const char *name) {
-  hid_t gcpl = H5Pcreate(H5P_GROUP_CREATE);
-  H5Pset_obj_track_times(gcpl, 0);
-  hid_t g = H5Gcreate2(loc, name, H5P_DEFAULT, gcpl, H5P_DEFAULT);
-  H5Pclose(gcpl);
-  return g;
-}
-
-static int h5_write(hid_t loc, const char *name, hid_t type, int rank, hsize_t d0, hsize_t d1,
-                    const void *data) {
-  hsize_t dims[2] = {d0, d1};
-  hid_t sp = H5Screate_simple(rank, dims, NULL);
-  hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
-  H5Pset_obj_track_times(dcpl, 0);
-  hid_t ds = H5Dcreate2(loc, name, type, sp, H5P_DEFAULT, dcpl, H5P_DEFAULT);
-  herr_t st = -1;
-  if (ds >= 0) {
-    st = (d0 > 0 && data) ? H5Dwrite(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) : 0;
-    H5Dclose(ds);
-  }
-  H5Pclose(dcpl);
-  H5Sclose(sp);
-  return st < 0 ? -1 : 0;
-}
 
 /* Read a double dataset of exactly n values. Returns 0, -1 (missing/unreadable), -2 (size). */
 static int h5_read_doubles(hid_t loc, const char *name, double *out, int64_t n, int64_t *got) {
@@ -69,24 +45,6 @@ static int h5_read_doubles(hid_t loc, const char *name, double *out, int64_t n, 
   return st < 0 ? -1 : 0;
 }
 
-static int h5_attr_double(hid_t obj, const char *name, double v) {
-  hid_t sp = H5Screate(H5S_SCALAR);
-  hid_t a = H5Acreate2(obj, name, H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, H5P_DEFAULT);
-  herr_t st = a >= 0 ? H5Awrite(a, H5T_NATIVE_DOUBLE, &v) : -1;
-  if (a >= 0) H5Aclose(a);
-  H5Sclose(sp);
-  return st < 0 ? -1 : 0;
-}
-
-static hid_t h5_create_file(const char *path) {
-  H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
-  hid_t fcpl = H5Pcreate(H5P_FILE_CREATE);
-  H5Pset_obj_track_times(fcpl, 0);
-  hid_t f = H5Fcreate(path, H5F_ACC_TRUNC, fcpl, H5P_DEFAULT);
-  H5Pclose(fcpl);
-  return f;
-}
-
 static int h5_copy(hid_t src, const char *sname, hid_t dst, const char *dname) {
   hid_t ocpl = H5Pcreate(H5P_OBJECT_COPY);
   herr_t st = H5Ocopy(src, sname, dst, dname, ocpl, H5P_DEFAULT);
@@ -104,19 +62,19 @@ int bcs_results_create(bcs_results **Rout, const char *dir, const bcs_mesh *m, b
   snprintf(R->tmp, sizeof R->tmp, "%s/fields.h5.tmp", dir);
   snprintf(R->final, sizeof R->final, "%s/fields.h5", dir);
   R->m = m;
-  R->f = h5_create_file(R->tmp);
+  R->f = bcs_h5_create(R->tmp);
   if (R->f < 0) {
     free(R);
     return bcs_fail(e, BCS_EIO, "cannot create '%s/fields.h5.tmp': check that the run folder is "
                     "writable", dir);
   }
-  hid_t g = h5_group(R->f, "mesh");
+  hid_t g = bcs_h5_group(R->f, "mesh");
   int bad = g < 0;
   if (!bad) {
-    bad |= h5_write(g, "nodes", H5T_NATIVE_DOUBLE, 2, (hsize_t)m->nnodes, 3, m->x);
-    bad |= h5_write(g, "cells", H5T_NATIVE_INT64, 2, (hsize_t)m->nelem, (hsize_t)m->npe,
+    bad |= bcs_h5_write(g, "nodes", H5T_NATIVE_DOUBLE, 2, (hsize_t)m->nnodes, 3, m->x);
+    bad |= bcs_h5_write(g, "cells", H5T_NATIVE_INT64, 2, (hsize_t)m->nelem, (hsize_t)m->npe,
                     m->cells);
-    bad |= h5_write(g, "region", H5T_NATIVE_INT, 1, (hsize_t)m->nelem, 0, m->region);
+    bad |= bcs_h5_write(g, "region", H5T_NATIVE_INT, 1, (hsize_t)m->nelem, 0, m->region);
     H5Gclose(g);
   }
   if (bad) {
@@ -130,10 +88,10 @@ int bcs_results_create(bcs_results **Rout, const char *dir, const bcs_mesh *m, b
 }
 
 int bcs_results_write_intact(bcs_results *R, const double *u, bcs_err *e) {
-  hid_t g = h5_group(R->f, "intact");
+  hid_t g = bcs_h5_group(R->f, "intact");
   int bad = g < 0;
   if (!bad) {
-    bad |= h5_write(g, "u", H5T_NATIVE_DOUBLE, 2, (hsize_t)R->m->nnodes, 3, u);
+    bad |= bcs_h5_write(g, "u", H5T_NATIVE_DOUBLE, 2, (hsize_t)R->m->nnodes, 3, u);
     H5Gclose(g);
   }
   if (bad) return bcs_fail(e, BCS_EIO, "writing /intact/u into '%s' failed", R->tmp);
@@ -157,18 +115,18 @@ int bcs_results_write_step(bcs_results *R, double t_h, const bcs_result_fields *
   char name[32];
   snprintf(name, sizeof name, "step_%06d", R->nsaved);
   hsize_t N = (hsize_t)R->m->nnodes, E = (hsize_t)R->m->nelem;
-  hid_t g = h5_group(R->f, name);
+  hid_t g = bcs_h5_group(R->f, name);
   int bad = g < 0;
   if (!bad) {
-    bad |= h5_attr_double(g, "time_h", t_h);
-    bad |= h5_write(g, "u", H5T_NATIVE_DOUBLE, 2, N, 3, fl->u);
-    bad |= h5_write(g, "rho", H5T_NATIVE_DOUBLE, 1, N, 0, fl->rho);
-    bad |= h5_write(g, "c", H5T_NATIVE_DOUBLE, 1, N, 0, fl->c);
-    bad |= h5_write(g, "phi", H5T_NATIVE_DOUBLE, 1, E, 0, fl->phi);
-    bad |= h5_write(g, "kappa", H5T_NATIVE_DOUBLE, 1, E, 0, fl->kappa);
-    bad |= h5_write(g, "Jp", H5T_NATIVE_DOUBLE, 1, E, 0, fl->Jp);
-    bad |= h5_write(g, "Je", H5T_NATIVE_DOUBLE, 1, E, 0, fl->Je);
-    bad |= h5_write(g, "a0", H5T_NATIVE_DOUBLE, 2, E, 3, fl->a0);
+    bad |= bcs_h5_attr_double(g, "time_h", t_h);
+    bad |= bcs_h5_write(g, "u", H5T_NATIVE_DOUBLE, 2, N, 3, fl->u);
+    bad |= bcs_h5_write(g, "rho", H5T_NATIVE_DOUBLE, 1, N, 0, fl->rho);
+    bad |= bcs_h5_write(g, "c", H5T_NATIVE_DOUBLE, 1, N, 0, fl->c);
+    bad |= bcs_h5_write(g, "phi", H5T_NATIVE_DOUBLE, 1, E, 0, fl->phi);
+    bad |= bcs_h5_write(g, "kappa", H5T_NATIVE_DOUBLE, 1, E, 0, fl->kappa);
+    bad |= bcs_h5_write(g, "Jp", H5T_NATIVE_DOUBLE, 1, E, 0, fl->Jp);
+    bad |= bcs_h5_write(g, "Je", H5T_NATIVE_DOUBLE, 1, E, 0, fl->Je);
+    bad |= bcs_h5_write(g, "a0", H5T_NATIVE_DOUBLE, 2, E, 3, fl->a0);
     H5Gclose(g);
   }
   if (!bad) bad |= H5Fflush(R->f, H5F_SCOPE_LOCAL) < 0;
@@ -248,7 +206,7 @@ int bcs_results_write_xdmf(const char *xdmf_path, const char *h5, const bcs_mesh
 
 int bcs_results_commit(bcs_results *R, bcs_err *e) {
   if (R->f >= 0) {
-    int bad = h5_write(R->f, "times", H5T_NATIVE_DOUBLE, 1, (hsize_t)R->nsaved, 0, R->times);
+    int bad = bcs_h5_write(R->f, "times", H5T_NATIVE_DOUBLE, 1, (hsize_t)R->nsaved, 0, R->times);
     if (H5Fclose(R->f) < 0) bad = 1;
     R->f = -1;
     if (bad) return bcs_fail(e, BCS_EIO, "finishing '%s' failed", R->tmp);
@@ -275,21 +233,21 @@ int bcs_checkpoint_write(const char *dir, const bcs_ckpt_var *v, int nv, const c
   snprintf(tmp, sizeof tmp, "%s/checkpoint.h5.tmp", dir);
   if (R && R->f >= 0 && H5Fflush(R->f, H5F_SCOPE_LOCAL) < 0)
     return bcs_fail(e, BCS_EIO, "flushing '%s' before the checkpoint failed", R->tmp);
-  hid_t f = h5_create_file(tmp);
+  hid_t f = bcs_h5_create(tmp);
   if (f < 0) return bcs_fail(e, BCS_EIO, "cannot create '%s'", tmp);
   int bad = 0;
-  hid_t g = h5_group(f, "state");
+  hid_t g = bcs_h5_group(f, "state");
   bad |= g < 0;
   for (int i = 0; i < nv && !bad; i++)
-    bad |= h5_write(g, v[i].name, H5T_NATIVE_DOUBLE, 1, (hsize_t)v[i].n, 0, v[i].data);
+    bad |= bcs_h5_write(g, v[i].name, H5T_NATIVE_DOUBLE, 1, (hsize_t)v[i].n, 0, v[i].data);
   if (g >= 0) H5Gclose(g);
   size_t nc = curves ? strlen(curves) : 0;
-  if (!bad) bad |= h5_write(f, "curves", H5T_NATIVE_CHAR, 1, (hsize_t)nc, 0, curves);
+  if (!bad) bad |= bcs_h5_write(f, "curves", H5T_NATIVE_CHAR, 1, (hsize_t)nc, 0, curves);
   if (!bad && R) {
-    hid_t gf = h5_group(f, "fields");
+    hid_t gf = bcs_h5_group(f, "fields");
     bad |= gf < 0;
     if (!bad) {
-      bad |= h5_write(gf, "times", H5T_NATIVE_DOUBLE, 1, (hsize_t)R->nsaved, 0, R->times);
+      bad |= bcs_h5_write(gf, "times", H5T_NATIVE_DOUBLE, 1, (hsize_t)R->nsaved, 0, R->times);
       for (int k = 0; k < R->nsaved && !bad; k++) {
         char name[32];
         snprintf(name, sizeof name, "step_%06d", k);

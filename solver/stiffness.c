@@ -19,6 +19,7 @@
 #include <string.h>
 
 #include "bcs_fs.h"
+#include "bcs_h5.h"
 #include "bcs_mesh.h"
 #include "bcs_patient.h"
 #include "bcs_solver.h"
@@ -34,30 +35,14 @@ void bcs_stiffness_rule(double f, double nu, double *E, double *k0, double *k1) 
   if (k1) *k1 = Ev / (3.0 * (1.0 - 2.0 * nu));
 }
 
-static int write_ds(hid_t f, const char *name, const double *v, hsize_t n) {
-  hid_t sp = H5Screate_simple(1, &n, NULL);
-  hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
-  H5Pset_obj_track_times(dcpl, 0);
-  hid_t ds = H5Dcreate2(f, name, H5T_NATIVE_DOUBLE, sp, H5P_DEFAULT, dcpl, H5P_DEFAULT);
-  herr_t st = ds >= 0 ? H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v) : -1;
-  if (ds >= 0) H5Dclose(ds);
-  H5Pclose(dcpl);
-  H5Sclose(sp);
-  return st < 0 ? -1 : 0;
-}
-
 static int write_h5(const char *path, const bcs_mesh *m, double *const fields[4], bcs_err *e) {
   static const char *names[4] = {"E_MPa", "k0_MPa", "k1_MPa", "E_t0_MPa"};
   char tmp[4200];
   snprintf(tmp, sizeof tmp, "%s.tmp", path);
-  H5Eset_auto2(H5E_DEFAULT, NULL, NULL);
-  hid_t fcpl = H5Pcreate(H5P_FILE_CREATE);
-  H5Pset_obj_track_times(fcpl, 0);
-  hid_t f = H5Fcreate(tmp, H5F_ACC_TRUNC, fcpl, H5P_DEFAULT);
-  H5Pclose(fcpl);
+  hid_t f = bcs_h5_create(tmp);
   if (f < 0) return bcs_fail(e, BCS_EIO, "cannot create '%s'", tmp);
   int bad = 0;
-  for (int i = 0; i < 4; i++) bad |= write_ds(f, names[i], fields[i], (hsize_t)m->nelem);
+  for (int i = 0; i < 4; i++) bad |= bcs_h5_write(f, names[i], H5T_NATIVE_DOUBLE, 1, (hsize_t)m->nelem, 0, fields[i]);
   if (H5Fclose(f) < 0) bad = 1;
   if (bad) {
     remove(tmp);
