@@ -1,8 +1,8 @@
 # Hard cases of issue 4 on real patient geometry (gmsh mesher, coarse), tests/test_hard_patient.c.
 # Three CTest entries (a: 48 h cap over 16 weeks; b: cavity near the skin / chest wall;
 # c: flattened ellipsoid, soft breast, fast traction + plasticity) so ctest -j2 overlaps them.
-# Measured 2026-12-14 (CPU user time, nthreads 1): a 29 s, b 28 s, c 67 s; ctest -j2 about
-# 70 s wall on an idle 2-core machine (126 s while other builds ran).
+# Measured 2026-12-14 (CPU user time, nthreads 1): a 29 s, b 28 s, c 67 s; ctest -j2 took
+# 126 s wall while other engineers' tests loaded the machine (idle: bounded below by c, ~72 s).
 add_executable(test_hard_patient ${CMAKE_CURRENT_LIST_DIR}/test_hard_patient.c)
 target_include_directories(test_hard_patient PRIVATE ${CMOCKA_INC} ${CMAKE_CURRENT_LIST_DIR})
 target_link_libraries(test_hard_patient PRIVATE bcs_pipeline bcs_mesher bcs_solver bcs_common
