@@ -2,7 +2,8 @@
  *   - results writer and checkpoint round trip (layout of bcs_solver.h);
  *   - intact tissue stays healthy for 16 weeks;
  *   - save times are hit exactly and outputs are complete;
- *   - checkpoint/resume repeats an uninterrupted run; two runs are identical.
+ *   - checkpoint/resume repeats an uninterrupted run; two runs are identical;
+ *   - tet4 F-bar patches remove the volumetric locking of the coupled t = 0+ equilibrium.
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -399,6 +400,51 @@ static void test_tet10(void **state) {
   free(rows);
 }
 
+/* Volumetric locking at the coupled level.  The t = 0+ cavity volume fraction of the default
+ * 6x6x6 box (k1/k0 = 50, radius-8 mm cavity) from tet4 without and with F-bar patches and from
+ * tet10 on the same mesh (tet10 does not lock at k1/k0 = 50: test_mech_sphere).  Measured
+ * (fidelity from patient.json): plain tet4 0.98614, F-bar 0.96806, tet10 0.97176, i.e. plain
+ * tet4 contracts the cavity by half as much as tet10 (locked: too stiff), F-bar is 3.7e-3 from
+ * tet10, plain 1.44e-2 (ratio 0.26; on the 8x8x8 box 0.0036 vs 0.0083, ratio 0.43, with tet10
+ * itself moving by 1.6e-3 between the two meshes).  The test asks for F-bar to be closer than
+ * half the plain-tet4 distance and for plain tet4 to contract less than tet10 (the sign of
+ * locking); a no-op F-bar (ratio 1) or a wrong patch volume (large excess contraction)
+ * fails.  solve.json must record the setting, and fbar = 1 is ignored for tet10. */
+static double v0plus(const char *name, int order, int fbar) {
+  char dir[4200];
+  test_tmpdir(dir, sizeof dir, name);
+  box_case b;
+  box_case_default(&b);
+  b.order = order;
+  assert_true(box_run_folder(dir, &b) > 0);
+  bcs_solve_opts o;
+  bcs_solve_opts_default(&o);
+  o.until_h = 1;
+  o.fbar = fbar;
+  bcs_err e;
+  bcs_err_clear(&e);
+  int rc = bcs_solver_run(dir, &o, &e);
+  if (rc) fprintf(stderr, "run %s: %s\n", dir, e.msg);
+  assert_int_equal(rc, 0);
+  assert_true(json_has(dir, order == 1 && fbar ? "\"fbar\": true" : "\"fbar\": false"));
+  double(*rows)[10] = NULL;
+  int n = read_curves(dir, &rows);
+  assert_true(n > 1 && rows[0][0] == 0.0);
+  double v = rows[0][2];
+  free(rows);
+  return v;
+}
+
+static void test_fbar_locking(void **state) {
+  (void)state;
+  double vp = v0plus("healing_fbar_off", 1, 0), vf = v0plus("healing_fbar_on", 1, 1),
+         v10 = v0plus("healing_fbar_tet10", 2, 1);
+  fprintf(stderr, "t = 0+ cavity V/V0: tet4 %.6f, tet4 F-bar %.6f, tet10 %.6f; |F-bar - tet10| "
+          "= %.3e, |tet4 - tet10| = %.3e\n", vp, vf, v10, fabs(vf - v10), fabs(vp - v10));
+  assert_true(vp > v10);
+  assert_true(fabs(vf - v10) < 0.5 * fabs(vp - v10));
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_results_checkpoint_roundtrip),
@@ -407,6 +453,7 @@ int main(void) {
       cmocka_unit_test(test_intact_16_weeks),
       cmocka_unit_test(test_time_step_convergence),
       cmocka_unit_test(test_tet10),
+      cmocka_unit_test(test_fbar_locking),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
