@@ -75,7 +75,10 @@ extern void openblas_set_num_threads(int num_threads);
 #define NEG_TOL 1e-3
 /* Default of bcs_solve_opts.fbar for tet4 meshes (1 = F-bar patches on): plain tet4 locks
  * volumetrically at k1/k0 ~ 50 (bcs_mech.h; t = 0+ cavity contraction of the reference
- * patient at standard fidelity 1.80 % plain, 2.15 % F-bar, 2.18 % tet10). */
+ * patient at standard fidelity 1.80 % plain, 2.15 % F-bar, 2.18 % tet10; coarse 1.44 % plain,
+ * 2.46 % F-bar, 2.47 % coarse-p2).  Cost on this 2-core machine: the standard 16-week
+ * reference run takes 246 s instead of 127 s (wider mechanics pattern: mechanics 100 s vs
+ * 41 s; and more stagger iterations, 426 vs 297), well under the 10-minute budget. */
 #define BCS_FBAR_DEFAULT 1
 
 const char *bcs_cut_reason_name(int r) {

@@ -445,6 +445,38 @@ static void test_fbar_locking(void **state) {
   assert_true(fabs(vf - v10) < 0.5 * fabs(vp - v10));
 }
 
+/* A checkpoint written with F-bar on cannot be resumed with it off (the state belongs to the
+ * other discretisation): clear BCS_ESTATE naming the setting. */
+static void test_fbar_resume_mismatch(void **state) {
+  (void)state;
+  char dir[4200];
+  test_tmpdir(dir, sizeof dir, "healing_fbar_resume");
+  box_case b;
+  box_case_default(&b);
+  b.n[0] = b.n[1] = b.n[2] = 4;
+  assert_true(box_run_folder(dir, &b) > 0);
+  bcs_solve_opts o;
+  bcs_solve_opts_default(&o);
+  o.until_h = 200;
+  o.checkpoint_every = 5;
+  o.fbar = 1;
+  o.stop_after_steps = 5;
+  bcs_err e;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_solver_run(dir, &o, &e), BCS_ESTATE);
+  o.stop_after_steps = 0;
+  o.resume = 1;
+  o.fbar = 0;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_solver_run(dir, &o, &e), BCS_ESTATE);
+  fprintf(stderr, "resume with F-bar off: %s\n", e.msg);
+  assert_non_null(strstr(e.msg, "F-bar on"));
+  o.fbar = 1; /* the same setting resumes */
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_solver_run(dir, &o, &e), 0);
+  assert_true(json_has(dir, "\"fbar\": true"));
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_results_checkpoint_roundtrip),
@@ -454,6 +486,7 @@ int main(void) {
       cmocka_unit_test(test_time_step_convergence),
       cmocka_unit_test(test_tet10),
       cmocka_unit_test(test_fbar_locking),
+      cmocka_unit_test(test_fbar_resume_mismatch),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
