@@ -214,10 +214,10 @@ static void assemble(model *m, double dt, double *rmax) {
       double rq = ra + h * xi_of(m, q);
       double phi = m->phi[k * m->nq + q];
       if (m->nq == 1) { /* exact int r^2 with D at the midpoint */
-        kr += bcs_D_rho(p, phi, NULL) * (rb * rb * rb - ra * ra * ra) / 3.0;
+        kr += bcs_D_rho(p, phi, 0.0, NULL, NULL) * (rb * rb * rb - ra * ra * ra) / 3.0;
         kc += p->D_c * (rb * rb * rb - ra * ra * ra) / 3.0;
       } else {
-        kr += wq * h * rq * rq * bcs_D_rho(p, phi, NULL);
+        kr += wq * h * rq * rq * bcs_D_rho(p, phi, 0.0, NULL, NULL);
         kc += wq * h * rq * rq * p->D_c;
       }
     }
@@ -535,10 +535,10 @@ static void print_fisher(void) {
   bcs_params p;
   bcs_params_reference(&p);
   double H = bcs_H(&p, 1.0, NULL);
-  double D1 = bcs_D_rho(&p, 0.01, NULL);
+  double D1 = bcs_D_rho(&p, 0.01, 0.0, NULL, NULL);
   double Dmax = 0.0, phimax = 0.0;
   for (int i = 0; i <= 10000; i++) {
-    double ph = i * 1e-4, D = bcs_D_rho(&p, ph, NULL);
+    double ph = i * 1e-4, D = bcs_D_rho(&p, ph, 0.0, NULL, NULL);
     if (D > Dmax) { Dmax = D; phimax = ph; }
   }
   double s[2], ds[4];
@@ -569,7 +569,7 @@ static void print_fisher(void) {
   }
   printf("#   cavity radius %.2f mm: even at max D the front covers < 1/3 of it by 2688 h\n",
          R_CAV);
-  double Dt = bcs_D_rho(&p, 1.0, NULL);
+  double Dt = bcs_D_rho(&p, 1.0, 0.0, NULL, NULL);
   printf("# Tissue side: D_rho(phi = 1) = %.3e mm^2/h, diffusion length sqrt(D t) = %.3f mm at "
          "168 h, %.3f mm at 672 h:\n#   the cell supply into the cavity comes from this "
          "boundary layer, which needs h << 0.1 mm to resolve.\n",

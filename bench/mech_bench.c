@@ -93,7 +93,7 @@ int main(int argc, char **argv) {
   bcs_ipstate *q = malloc(sizeof *q * (size_t)(m.nelem * nqp));
   for (int64_t k = 0; k < m.nelem; k++)
     for (int g = 0; g < nqp; g++) {
-      if (m.region[k] == BCS_REGION_CAVITY) bcs_ipstate_cavity(&q[k * nqp + g]);
+      if (m.region[k] == BCS_REGION_CAVITY) bcs_ipstate_cavity(&par[1], &q[k * nqp + g]);
       else bcs_ipstate_healthy(&q[k * nqp + g]);
     }
   unsigned char *cav = NULL;

@@ -10,13 +10,19 @@
 
 #include "bcs_error.h"
 
-/* Every constant of MODEL.md section 5. */
+/* Every constant of MODEL.md sections 4-6.  The values live in parameter-set files
+ * (data/params/NAME.json, read by bcs_paramset.h); nothing here has a default. */
 typedef struct bcs_params {
-  /* mechanics */
+  /* mechanics (k0, k1 of the region; the set's stiffness rule gives them per patient) */
   double k0, k1, kf, k2;
   double t_rho, t_rho_c, K_t, K_t_c;
-  /* transport */
+  /* transport: D_rho(phi, c) = d_rho_phi (1e-3 v(phi))^2/6 sw(phi) + d_rho_0
+   *                           + d_rho_cyt c/(K_rho_cyt + c)      (harbin2025 term)
+   * v(phi) = sum_i v_poly[i] phi^(i+1) um/h, sw = 1 - 1/(1 + exp(-D_sw_k (phi - D_sw_phi))) */
   double d_rho_phi, d_rho_0, D_c;
+  double d_rho_cyt, K_rho_cyt;
+  double v_poly[5];
+  double D_sw_k, D_sw_phi;
   /* fibroblasts */
   double p_rho, p_rho_c, p_rho_e, K_rho_c, K_rho_rho, d_rho;
   double theta_e, gamma_c;
@@ -26,12 +32,16 @@ typedef struct bcs_params {
   double p_phi, p_phi_c, p_phi_e, K_phi_c, d_phi, d_phi_c, K_phi_rho;
   /* remodelling */
   double tau_omega, tau_kappa, gamma_kappa, tau_lp;
-  /* reference values */
-  double rho_phys, c_max;
+  double lp_lo, lp_hi;     /* plastic dead zone: le in [lp_lo, lp_hi] does not remodel */
+  /* reference values and initial state of the cavity (MODEL.md section 6) */
+  double rho_phys, c_max;  /* healthy fibroblast density; initial cavity cytokine */
+  double rho_wound;        /* initial fibroblast density in the cavity */
+  double phi_wound;        /* initial collagen in the cavity */
 } bcs_params;
 
 /* Reference values of MODEL.md section 5 (k0, k1 for f = 0.30, E = 19 kPa). */
 void bcs_params_reference(bcs_params *p);
+void bcs_params_harbin2023(bcs_params *p);
 /* Set k0, k1 from Young's modulus E (MPa) and Poisson ratio nu. */
 void bcs_params_set_stiffness(bcs_params *p, double E, double nu);
 
@@ -66,8 +76,8 @@ int bcs_stress(const bcs_params *p, const bcs_ipstate *q, double rho, double c, 
 double bcs_energy(const bcs_params *p, const bcs_ipstate *q, double rho, double c,
                   const double C[9]);
 
-/* Fibroblast diffusivity D_rho(phi) (mm^2/h) and its derivative. */
-double bcs_D_rho(const bcs_params *p, double phi, double *dD_dphi);
+/* Fibroblast diffusivity D_rho(phi, c) (mm^2/h) and its derivatives (either may be NULL). */
+double bcs_D_rho(const bcs_params *p, double phi, double c, double *dD_dphi, double *dD_dc);
 /* Mechanosensing switch H(Je) and its derivative. */
 double bcs_H(const bcs_params *p, double Je, double *dH_dJe);
 
@@ -90,7 +100,7 @@ int bcs_local_update(const bcs_params *p, double dt, double rho, double c, const
 
 /* Initial states of MODEL.md section 6. */
 void bcs_ipstate_healthy(bcs_ipstate *q);
-void bcs_ipstate_cavity(bcs_ipstate *q);
+void bcs_ipstate_cavity(const bcs_params *p, bcs_ipstate *q); /* phi = p->phi_wound */
 
 /* ---- additions (kernels engineer) ---- */
 

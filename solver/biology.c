@@ -6,7 +6,7 @@
  *   phi  = phi_n + dt (r - (d_phi + c rho d_phi_c) phi),   r = P(rho, c, H(Je))/(K_phi_rho + phi),
  *          Je = sqrt(det C)/Jp,  Jp = lp_a lp_s lp_n          (all at n+1: fully implicit)
  *   lp_i = lp_i,n + dt r/tau_lp g(le_i),  le_i = sqrt(e_i.C e_i)/lp_i (e_i of the new frame),
- *          g = dead zone (le - 0.95 below 0.95, le - 1.05 above 1.05, else 0)
+ *          g = dead zone (le - lp_lo below lp_lo, le - lp_hi above lp_hi, else 0; 0.95, 1.05)
  *   kappa = kappa_n + dt r/tau_kappa ((lmed/lmax)^gamma_kappa/3 - kappa), eigenvalues of Ce(n+1)
  *   frame: the reference law a0_dot = k (I - a0 a0) e_max, k = 2 pi r lmax w/tau_omega, keeps
  *          a0 in the plane (a0, e_max) and gives d theta/dt = -k sin(theta) for the angle theta
@@ -63,18 +63,27 @@ static double logistic(double x) {
   return ex / (1.0 + ex);
 }
 
-double bcs_D_rho(const bcs_params *p, double phi, double *dD_dphi) {
-  double v = (((182.01 * phi - 655.0) * phi + 875.66) * phi - 521.57) * phi * phi + 118.9 * phi;
-  double dv = (((5.0 * 182.01 * phi - 4.0 * 655.0) * phi + 3.0 * 875.66) * phi - 2.0 * 521.57) *
-                  phi + 118.9;
-  /* switch 1 - 1/(1+exp(-500(phi-1))) = logistic(-500(phi-1)) */
-  double x = -500.0 * (phi - 1.0);
+double bcs_D_rho(const bcs_params *p, double phi, double c, double *dD_dphi, double *dD_dc) {
+  const double *a = p->v_poly; /* v = a0 phi + a1 phi^2 + ... + a4 phi^5 (um/h) */
+  double v = ((((a[4] * phi + a[3]) * phi + a[2]) * phi + a[1]) * phi + a[0]) * phi;
+  double dv = (((5.0 * a[4] * phi + 4.0 * a[3]) * phi + 3.0 * a[2]) * phi + 2.0 * a[1]) * phi +
+              a[0];
+  /* switch 1 - 1/(1+exp(-k(phi-phi_s))) = logistic(-k(phi-phi_s)) */
+  double x = -p->D_sw_k * (phi - p->D_sw_phi);
   double sw = logistic(x);
-  double dsw = -500.0 * sw * (1.0 - sw);
-  double u = 0.001 * v;
+  double dsw = -p->D_sw_k * sw * (1.0 - sw);
+  double u = 0.001 * v; /* um/h -> mm/h */
   double poly = p->d_rho_phi * u * u / 6.0;
   if (dD_dphi) *dD_dphi = p->d_rho_phi * 2.0 * u * 0.001 * dv / 6.0 * sw + poly * dsw;
-  return poly * sw + p->d_rho_0;
+  double cyt = 0.0;
+  if (p->d_rho_cyt != 0.0) {
+    double cc = c > 0.0 ? c : 0.0, den = p->K_rho_cyt + cc;
+    cyt = p->d_rho_cyt * cc / den;
+    if (dD_dc) *dD_dc = c > 0.0 ? p->d_rho_cyt * p->K_rho_cyt / (den * den) : 0.0;
+  } else if (dD_dc) {
+    *dD_dc = 0.0;
+  }
+  return poly * sw + p->d_rho_0 + cyt;
 }
 
 double bcs_H(const bcs_params *p, double Je, double *dH_dJe) {
@@ -122,9 +131,9 @@ void bcs_ipstate_healthy(bcs_ipstate *q) {
   q->n0[2] = 1.0;
 }
 
-void bcs_ipstate_cavity(bcs_ipstate *q) {
+void bcs_ipstate_cavity(const bcs_params *p, bcs_ipstate *q) {
   bcs_ipstate_healthy(q);
-  q->phi = 0.01;
+  q->phi = p->phi_wound;
 }
 
 /* ------------------------------------------------------------------ eigen solver */
@@ -268,9 +277,9 @@ static int eig_cached(eig_cache *ec, const double A[9], double lam[3], double V[
   return st;
 }
 
-static dl dead_zone(dl le) {
-  if (le.v > 1.05) return sub(le, K(1.05));
-  if (le.v < 0.95) return sub(le, K(0.95));
+static dl dead_zone(const bcs_params *p, dl le) {
+  if (le.v > p->lp_hi) return sub(le, K(p->lp_hi));
+  if (le.v < p->lp_lo) return sub(le, K(p->lp_lo));
   return K(0.0);
 }
 
@@ -444,7 +453,7 @@ static int residual(const ctx *X, const double fstar[3][3], const dl y[8], const
   R[0] = sub(sub(phi, K(qn->phi)), scl(sub(r, scl(phi, dtot)), X->dt));
   for (int i = 0; i < 3; i++) {
     dl le = dvd(dsq(qform(C, e[i])), lp[i]);
-    R[2 + i] = sub(sub(lp[i], K(qn->lp[i])), scl(mul(r, dead_zone(le)), X->dt / p->tau_lp));
+    R[2 + i] = sub(sub(lp[i], K(qn->lp[i])), scl(mul(r, dead_zone(p, le)), X->dt / p->tau_lp));
   }
   dl enew[3][3], ratio;
   if (frame_map(X, e, lp, r, C, enew, &ratio)) return BCS_ENUM;
@@ -484,8 +493,8 @@ static double phi_of_P(const ctx *X, const inner *I, double P, double *r) {
 static double lp_of_r(const ctx *X, const inner *I, int i, double r) {
   double lpn = X->qn->lp[i], beta = X->dt * r / X->p->tau_lp, sig = I->sig[i];
   double le0 = sig / lpn, t;
-  if (le0 > 1.05) t = 1.05;
-  else if (le0 < 0.95) t = 0.95;
+  if (le0 > X->p->lp_hi) t = X->p->lp_hi;
+  else if (le0 < X->p->lp_lo) t = X->p->lp_lo;
   else return lpn;
   if (!(beta > 0.0)) return lpn;
   double b = lpn - t * beta;

@@ -962,12 +962,13 @@ static void set_initial(hctx *H) {
     int cav = H->m->region[k] == BCS_REGION_CAVITY;
     for (int g = 0; g < H->nqp; g++) {
       bcs_ipstate *q = &H->q[k * H->nqp + g];
-      if (cav) bcs_ipstate_cavity(q);
+      if (cav) bcs_ipstate_cavity(&H->par[BCS_REGION_CAVITY - 1], q);
       else bcs_ipstate_healthy(q);
     }
   }
+  const double rw = H->par[0].rho_wound;
   for (int64_t a = 0; a < H->N; a++) {
-    H->rho[a] = H->cav_node[a] ? 0.0 : rp;
+    H->rho[a] = H->cav_node[a] ? rw : rp;
     H->c[a] = H->cav_node[a] ? cm : 0.0;
   }
   /* the Dirichlet values of the clamp (rho = rho_phys, c = 0) win over the cavity state, so
@@ -1087,7 +1088,8 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   if (o->params) {
     base = *o->params;
   } else {
-    bcs_params_reference(&base);
+    if (getenv("BCS_OLD_PARAMS")) bcs_params_reference(&base);
+    else bcs_params_harbin2023(&base);
     if (p->E_MPa > 0) bcs_params_set_stiffness(&base, p->E_MPa, p->nu > 0 ? p->nu : 0.49);
   }
   for (int r = 0; r < 3; r++) H->par[r] = base;

@@ -21,6 +21,12 @@ void bcs_params_reference(bcs_params *p) {
   p->d_rho_phi = 1582.3;
   p->d_rho_0 = 6.12e-5;
   p->D_c = 0.01208;
+  p->d_rho_cyt = 0.0;
+  p->K_rho_cyt = 1.0e-5;
+  static const double vp[5] = {118.9, -521.57, 875.66, -655.0, 182.01};
+  for (int i = 0; i < 5; i++) p->v_poly[i] = vp[i];
+  p->D_sw_k = 500.0;
+  p->D_sw_phi = 1.0;
   /* fibroblasts */
   p->p_rho = 9.00676e-4;
   p->p_rho_c = 0.015314;
@@ -49,4 +55,23 @@ void bcs_params_reference(bcs_params *p) {
   p->tau_kappa = 1.0 / (p->K_phi_rho + 1.0);
   p->gamma_kappa = 5.0;
   p->tau_lp = 0.05;
+  p->lp_lo = 0.95;
+  p->lp_hi = 1.05;
+  p->rho_wound = 0.0;
+  p->phi_wound = 0.01;
+}
+
+/* Interim: harbin2023 (MODEL.md 5a) as the difference from the snapshot values above. */
+void bcs_params_harbin2023(bcs_params *p) {
+  bcs_params_reference(p);
+  p->d_c = 0.005;
+  p->p_phi = 1.4e-8;
+  p->p_phi_c = 7.0e-8;
+  p->p_phi_e = p->p_phi;
+  p->d_phi = 3.7413e-4;
+  p->d_phi_c = 8.80997e-6;
+  p->K_phi_rho = p->rho_phys * p->p_phi / p->d_phi - 1.0;
+  p->tau_omega = 10.0 / (p->K_phi_rho + 1.0);
+  p->tau_kappa = 1.0 / (p->K_phi_rho + 1.0);
+  p->rho_wound = 1000.0;
 }

@@ -530,7 +530,7 @@ static int assemble_K(bcs_transport *T, const double *C_qp, const double *phi_qp
                         "det <= 0 or is not finite: inverted element", (long long)k, g,
                         m->region[k]);
       double phi = phi_qp ? phi_qp[ig] : 1.0;
-      double Dr = bcs_D_rho(&T->p, phi, NULL), Dc = T->p.D_c;
+      double Dr = bcs_D_rho(&T->p, phi, 0.0, NULL, NULL), Dc = T->p.D_c;
       if (!isfinite(Dr) || Dr < 0.0)
         return bcs_fail(e, BCS_ENUM, "transport: D_rho(phi = %g) = %g at element %lld point %d "
                         "is negative or not finite", phi, Dr, (long long)k, g);

@@ -84,23 +84,23 @@ static void test_D_rho(void **st) {
   bcs_params_reference(&p);
   double best = 0, arg = 0;
   for (int i = 0; i <= 100000; i++) {
-    double phi = i * 1e-5, D = bcs_D_rho(&p, phi, NULL);
+    double phi = i * 1e-5, D = bcs_D_rho(&p, phi, 0.0, NULL, NULL);
     if (D > best) { best = D; arg = phi; }
   }
   printf("D_rho peak %.6f mm^2/h at phi = %.5f\n", best, arg);
   assert_true(fabs(arg - 0.186) < 1e-3);
   assert_true(fabs(best - 0.0212) < 1e-4);
-  assert_true(fabs(bcs_D_rho(&p, 0.0, NULL) - p.d_rho_0) < 1e-18);
-  assert_true(fabs(bcs_D_rho(&p, 1.2, NULL) - p.d_rho_0) < 1e-12);
+  assert_true(fabs(bcs_D_rho(&p, 0.0, 0.0, NULL, NULL) - p.d_rho_0) < 1e-18);
+  assert_true(fabs(bcs_D_rho(&p, 1.2, 0.0, NULL, NULL) - p.d_rho_0) < 1e-12);
   double d;
-  assert_true(isfinite(bcs_D_rho(&p, 50.0, &d)) && isfinite(d));
-  assert_true(isfinite(bcs_D_rho(&p, -50.0, &d)) && isfinite(d));
+  assert_true(isfinite(bcs_D_rho(&p, 50.0, 0.0, &d, NULL)) && isfinite(d));
+  assert_true(isfinite(bcs_D_rho(&p, -50.0, 0.0, &d, NULL)) && isfinite(d));
   double worst = 0;
   for (int i = 0; i < 200; i++) {
     double phi = uni(0.0, 1.1), h = 1e-6;
-    double dd, D0 = bcs_D_rho(&p, phi, &dd);
+    double dd, D0 = bcs_D_rho(&p, phi, 0.0, &dd, NULL);
     (void)D0;
-    double fd = (bcs_D_rho(&p, phi + h, NULL) - bcs_D_rho(&p, phi - h, NULL)) / (2 * h);
+    double fd = (bcs_D_rho(&p, phi + h, 0.0, NULL, NULL) - bcs_D_rho(&p, phi - h, 0.0, NULL, NULL)) / (2 * h);
     worst = fmax(worst, fabs(fd - dd) / fmax(fabs(dd), 1e-3));
   }
   printf("dD_rho/dphi vs FD: max rel error %.3e\n", worst);
@@ -199,7 +199,7 @@ static void test_healthy_steady_state(void **st) {
   bcs_ipstate_healthy(&q);
   assert_true(q.phi == 1.0 && q.kappa == 1.0 / 3.0 && q.lp[0] == 1.0 && q.a0[0] == 1.0 &&
               q.s0[1] == 1.0 && q.n0[2] == 1.0);
-  bcs_ipstate_cavity(&q);
+  bcs_ipstate_cavity(&p, &q);
   assert_true(q.phi == 0.01 && q.kappa == 1.0 / 3.0 && q.lp[2] == 1.0);
 }
 
@@ -545,7 +545,7 @@ static void test_local_update_large_dt(void **st) {
     bcs_ipstate q0, q1;
     double rho, c, C[9], D[81];
     if (n % 4 == 0) {
-      bcs_ipstate_cavity(&q0);
+      bcs_ipstate_cavity(&p, &q0);
       rho = uni(0, 4e5);
       c = p.c_max;
     } else {
@@ -776,7 +776,7 @@ static void test_local_update_cost(void **st) {
     bcs_ipstate q, qn;
     if (k == 0) bcs_ipstate_healthy(&q);
     else {
-      bcs_ipstate_cavity(&q);
+      bcs_ipstate_cavity(&p, &q);
       q.lp[0] = 0.93;
     }
     double rho = k ? 3e5 : p.rho_phys, c = k ? 5e-5 : 0.0;

@@ -45,7 +45,7 @@ static void test_reference_patient_t0(void **st) {
   bcs_ipstate *q = malloc(sizeof *q * (size_t)(4 * m.nelem));
   for (int64_t k = 0; k < m.nelem; k++)
     for (int g = 0; g < 4; g++) {
-      if (m.region[k] == BCS_REGION_CAVITY) bcs_ipstate_cavity(&q[4 * k + g]);
+      if (m.region[k] == BCS_REGION_CAVITY) bcs_ipstate_cavity(&par[1], &q[4 * k + g]);
       else bcs_ipstate_healthy(&q[4 * k + g]);
     }
   unsigned char *cav;
