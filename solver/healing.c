@@ -195,6 +195,11 @@ typedef struct hctx {
   bcs_ipstate *qt;
   double *uk, *rhok, *ck;
   bcs_ipstate *qk;
+  bcs_ipstate *qg; /* condensed local update: last result per point (root continuity) */
+  int cond_mode; /* 0 = staggered local update, 1 = condensed where plastic (default), 2 = everywhere */
+  int64_t ncond, ncondK;
+  double t_mass, t_mfac, t_msol, n_lu; /* condensed stress evaluations (statistics) */
+  double dt_cond;  /* step of the condensed local update inside the mechanics */
   double *C, *phi_qp, *Je_qp, *Je_nod, *rho_qp, *c_qp;
   double *ur; /* previous stagger residual u~ - u (Aitken) */
   double *ephi, *ekap, *eJp, *eJe, *ea0;
@@ -342,14 +347,58 @@ static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
     const bcs_params *par = &H->par[reg >= 1 && reg <= 3 ? reg - 1 : 0];
     bcs_err e;
     bcs_err_clear(&e);
-    int s = bcs_local_update(par, L->dt, H->rho_qp[i], H->c_qp[i], H->C + 9 * i, &H->q[i],
-                             &H->qt[i], NULL, &e);
+    int s = bcs_local_update_guess(par, L->dt, H->rho_qp[i], H->c_qp[i], H->C + 9 * i, &H->q[i],
+                                   &H->qg[i], &H->qt[i], NULL, &e);
     if (s && H->lu_bad[tid] < 0) {
       H->lu_bad[tid] = i;
       H->lu_err[tid] = e;
     }
   }
   H->lu_skipped[tid] += skipped;
+}
+
+/* Mechanics with the local update condensed (see try_step): the stress law seen by the
+ * mechanics Newton is S(C, q(C)) with q(C) the implicit local update from q_n over dt_cond at
+ * the point's (rho, c), and its tangent the consistent one, dS/dC + dS/dq dq/dC (bcs_kernels.h),
+ * symmetrised (the exact tangent is not symmetric; its symmetric part keeps the CHOLMOD
+ * solves, and Newton then converges linearly at a rate set by the skew part, while the
+ * residual stays exact).  The mechanics is called with q = H->q (the state at t_n), so the
+ * point index is q - H->q.  The chest-wall slab does not remodel: plain law.  Each call
+ * records its result in H->qg[i], the starting guess of the next call at that point (keeps
+ * the root selection continuous across Newton iterations; deterministic, as the assembly
+ * visits points in a fixed order per thread count). */
+static int cond_stress(void *vc, const bcs_params *p, const bcs_ipstate *q, double rho, double c,
+                       const double C[9], double S[9], double dSdC[81]) {
+  hctx *H = vc;
+  int64_t i = q - H->q;
+  if (i < 0 || i >= H->nq || H->m->region[i / H->nqp] == BCS_REGION_CHEST)
+    return bcs_stress(p, q, rho, c, C, S, dSdC, NULL, NULL);
+  bcs_ipstate qm = H->qk[i]; /* frame, phi, kappa of the last stagger iterate */
+  if (H->cond_mode == 0) return bcs_stress(p, &qm, rho, c, C, S, dSdC, NULL, NULL);
+  double detC = C[0] * (C[4] * C[8] - C[5] * C[7]) - C[1] * (C[3] * C[8] - C[5] * C[6]) +
+                C[2] * (C[3] * C[7] - C[4] * C[6]);
+  if (!(detC > 0.0)) return BCS_ENUM;
+  double Jp = qm.lp[0] * qm.lp[1] * qm.lp[2];
+  double r = bcs_phi_dot_plus(p, rho, c, bcs_H(p, sqrt(detC) / Jp, NULL), qm.phi);
+  double dlp[27], dSdq[81];
+  int s = bcs_lp_update(p, H->dt_cond, r, &qm, q->lp, C, qm.lp, dSdC ? dlp : NULL);
+  if (s) return s;
+  s = bcs_stress(p, &qm, rho, c, C, S, dSdC, NULL, NULL);
+  if (s || !dSdC) return s;
+  s = bcs_stress_dq(p, &qm, rho, c, C, dSdq);
+  if (s) return s;
+  for (int d = 0; d < 3; d++) {
+    const double *a = dSdq + 9 * (BCS_Q_LP + d), *b = dlp + 9 * d;
+    if (b[0] == 0.0 && b[4] == 0.0 && b[8] == 0.0) continue;
+    for (int ij = 0; ij < 9; ij++)
+      for (int kl = 0; kl < 9; kl++) dSdC[9 * ij + kl] += a[ij] * b[kl];
+  }
+  for (int a = 0; a < 9; a++)
+    for (int b = a + 1; b < 9; b++) {
+      double m = 0.5 * (dSdC[9 * a + b] + dSdC[9 * b + a]);
+      dSdC[9 * a + b] = dSdC[9 * b + a] = m;
+    }
+  return BCS_OK;
 }
 
 /* Je and phi at the points of (C, qs) into Je_qp, phi_qp. */
@@ -692,6 +741,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
   memcpy(H->rhot, H->rho, (size_t)N * sizeof(double));
   memcpy(H->ct, H->c, (size_t)N * sizeof(double));
   memcpy(H->qk, H->q, (size_t)nq * sizeof(bcs_ipstate));
+  memcpy(H->qg, H->q, (size_t)nq * sizeof(bcs_ipstate));
   int converged = 0;
   double hist[4] = {0, 0, 0, 0}, omega = 1.0;
   for (int k = 1; k <= H->tol.stagger_max; k++) {
@@ -729,11 +779,37 @@ static int try_step(hctx *H, double dt, step_info *si) {
                ts.min_rho, ts.min_c);
       return BCS_CUT_NEGATIVE;
     }
-    /* 2. local update at every integration point */
+    /* 2. mechanics with the local update condensed: equilibrium u^{k+1} with q(C) the
+     *    implicit update from q_n at (rho, c)^{k+1} */
     bcs_transport_nodes_to_qp(H->T, H->rhot, 1, H->rho_qp);
     bcs_transport_nodes_to_qp(H->T, H->ct, 1, H->c_qp);
+    bcs_newton_stats ms;
+    memset(&ms, 0, sizeof ms);
+    tw0 = bcs_wtime();
+    H->dt_cond = dt;
+    s = bcs_mech_solve(H->M, H->q, H->rhot, H->ct, H->ut, &H->nopt, &ms, &e);
+    H->t_mech += bcs_wtime() - tw0;
+    H->t_mass += ms.t_assemble;
+    H->t_mfac += ms.t_factor;
+    H->t_msol += ms.t_solve;
+    H->n_lu += ms.lu_fallback;
+    si->newton += ms.iterations;
+    si->factorizations += ms.factorizations;
+    if (s) {
+      snprintf(si->why, sizeof si->why, "mechanics at iteration %d: %s", k, e.msg);
+      return mech_reason(&e);
+    }
+    if (!all_finite(H->ut, 3 * N)) {
+      snprintf(si->why, sizeof si->why, "non-finite displacement at iteration %d", k);
+      return BCS_CUT_NAN;
+    }
+    /* 3. the local update at the equilibrium C (starts at the mechanics' last result) */
+    if (bcs_mech_qp_C(H->M, H->ut, H->C, &e)) {
+      snprintf(si->why, sizeof si->why, "C at iteration %d: %s", k, e.msg);
+      return mech_reason(&e);
+    }
     for (int i = 0; i < 16; i++) H->lu_bad[i] = -1;
-    lu_ctx L = {H, dt, k > 1 ? LAZY_FRAC * H->tol.stagger_tol : 0.0};
+    lu_ctx L = {H, dt, 0.0};
     H->lu_evals += (double)nq;
     double tw = bcs_wtime();
     parfor(H->nthreads, nq, lu_range, &L);
@@ -753,27 +829,11 @@ static int try_step(hctx *H, double dt, step_info *si) {
     double dq[3];
     q_change(H, H->qt, H->qk, dq);
     memcpy(H->qk, H->qt, (size_t)nq * sizeof(bcs_ipstate));
-    /* 3. mechanics */
-    bcs_newton_stats ms;
-    memset(&ms, 0, sizeof ms);
-    tw0 = bcs_wtime();
-    s = bcs_mech_solve(H->M, H->qt, H->rhot, H->ct, H->ut, &H->nopt, &ms, &e);
-    H->t_mech += bcs_wtime() - tw0;
-    si->newton += ms.iterations;
-    si->factorizations += ms.factorizations;
-    if (s) {
-      snprintf(si->why, sizeof si->why, "mechanics at iteration %d: %s", k, e.msg);
-      return mech_reason(&e);
-    }
-    if (!all_finite(H->ut, 3 * N)) {
-      snprintf(si->why, sizeof si->why, "non-finite displacement at iteration %d", k);
-      return BCS_CUT_NAN;
-    }
     double du = vmaxdiff(H->ut, H->uk, 3 * N) / fmax(1.0, vmaxabs(H->ut, 3 * N));
     double drho = vmaxdiff(H->rhot, H->rhok, N) / rp;
     double dc = vmaxdiff(H->ct, H->ck, N) / cm;
     double ch = fmax(fmax(du, drho), fmax(dc, fmax(dq[0], fmax(dq[1], dq[2]))));
-    if (H->o->verbose > 1)
+    if (H->o->verbose > 1 || getenv("BCS_STAGGER_LOG"))
       fprintf(stderr, "  stagger %d: du %.2e drho %.2e dc %.2e dphi %.2e dlp %.2e dkappa %.2e "
               "(newton %d, omega %.3g)\n", k, du, drho, dc, dq[0], dq[1], dq[2], ms.iterations,
               omega);
@@ -1025,7 +1085,7 @@ static void hctx_free(hctx *H) {
                   H->q1,     H->ut,     H->rhot,   H->ct,    H->qt,    H->uk,    H->rhok,
                   H->ck,     H->qk,     H->C,      H->phi_qp, H->Je_qp, H->Je_nod, H->rho_qp,
                   H->c_qp,   H->ephi,   H->ekap,   H->eJp,   H->eJe,   H->ea0,   H->cav_node,
-                  H->curves, H->C_lu, H->rho_lu, H->c_lu, H->ur};
+                  H->curves, H->qg, H->C_lu, H->rho_lu, H->c_lu, H->ur};
   for (size_t i = 0; i < sizeof ptrs / sizeof ptrs[0]; i++) free(ptrs[i]);
   if (H->R) bcs_results_destroy(H->R);
   if (H->M) bcs_mech_destroy(H->M);
@@ -1077,6 +1137,9 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   if (H->nthreads > 16) H->nthreads = 16;
   H->ck_every = CK_BOUNDARY;
   H->tol_scale = o->tol_scale > 0 ? o->tol_scale : 1.0;
+  H->cond_mode = 1;
+  const char *cme = getenv("BCS_COND");
+  if (cme && *cme) H->cond_mode = atoi(cme);
   const char *tse = getenv("BCS_TOL_SCALE"); /* refinement studies through the CLI */
   if (tse && atof(tse) > 0) H->tol_scale *= atof(tse);
   int stop_after = o->stop_after_steps;
@@ -1134,6 +1197,7 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
    * deterministically at every checkpoint boundary (steps % checkpoint_every == 0), the only
    * places a checkpoint can be written, so that a resumed run repeats the same solves. */
   H->nopt.reuse_factor = 1;
+  if (getenv("BCS_REUSE_RATIO")) H->nopt.reuse_ratio = atof(getenv("BCS_REUSE_RATIO"));
   /* Mechanics tolerances: inside a step the first residual of a stagger iteration is already
    * small, so the relative test alone would ask for ever tighter absolute accuracy.  Absolute
    * residual atol (N) and update utol (mm) per fidelity keep the displacement error (~ res /
@@ -1171,6 +1235,7 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
     H->q1 = xcalloc(nq, sizeof(bcs_ipstate), &bad);
     H->qt = xcalloc(nq, sizeof(bcs_ipstate), &bad);
     H->qk = xcalloc(nq, sizeof(bcs_ipstate), &bad);
+    H->qg = xcalloc(nq, sizeof(bcs_ipstate), &bad);
     H->C = xcalloc(9 * nq, sizeof(double), &bad);
     H->ur = xcalloc(3 * N, sizeof(double), &bad);
     H->C_lu = xcalloc(9 * nq, sizeof(double), &bad);
@@ -1262,6 +1327,8 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   /* ---- time loop ---- */
   double dt_user = H->max_dt > 0 ? H->max_dt : INFINITY;
   int steps_session = 0;
+  /* from here on the mechanics sees the condensed plastic law (cond_stress) */
+  bcs_mech_set_stress(H->M, cond_stress, H);
   while (H->t < H->until - 1e-9 * fmax(1.0, H->until)) {
     double dt_nat = fmin(fmin(H->dt, H->tol.dt_max_h), dt_user);
     double tgt = next_target(H);
@@ -1349,8 +1416,10 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
     }
     if (H->o->verbose)
       fprintf(stderr, "%sbcsplan solve: t = %.6g h dt = %.4g h stagger %d newton %d err %.2f "
-              "bound %.2f V/V0 %.4f\n", H->progress_shown ? "\r\033[K" : "", H->t, dt,
-              si.stagger, si.newton, si.err, si.bound, H->Vc);
+              "bound %.2f V/V0 %.4f  [wall %.1f s: local %.1f transport %.1f mech %.1f; "
+              "cond calls %.3g (K %.3g), factor %d; ass %.1f fac %.1f sol %.1f lu %.0f]\n", H->progress_shown ? "\r\033[K" : "", H->t, dt,
+              si.stagger, si.newton, si.err, si.bound, H->Vc, bcs_wtime() - H->wall0, H->t_local,
+              H->t_transport, H->t_mech, (double)H->ncond, (double)H->ncondK, si.factorizations, H->t_mass, H->t_mfac, H->t_msol, H->n_lu);
     if (is_save_time(H, H->t)) {
       rc = save_fields(H, e);
       if (rc) goto done;
