@@ -1,14 +1,23 @@
 /* bcs_report.h - the clinical report stage (issue 5).
  *
- * bcs_report_run reads only the run folder DIR (patient.json, mesh.h5, mesh.json, fields.h5,
- * curves.csv, solve.json) plus bcsplan's data folder (BCS_DATA_DIR at compile time, the
+ * bcs_report_run reads only the run folder DIR (patient.json, params.json, mesh.h5, mesh.json,
+ * fields.h5, curves.csv, solve.json) plus bcsplan's data folder (BCS_DATA_DIR at compile time, the
  * environment variable BCS_DATA_DIR overrides it: cavity_contraction_human.csv,
  * cbvp_limits.csv, porcine_histology.csv, clinical_reference.csv) and writes, atomically:
  *   DIR/report.json   every metric (units in the key names), risk summary, run facts
  *   DIR/metrics.csv   the scalar metrics, one per row: metric,value,unit
  *   DIR/report.html   self-contained page (inline CSS, images as data: URIs, no scripts)
  *   DIR/figures/NAME.png the same pictures as files
- * Output is deterministic: it depends only on the input files (no clock, no host names).
+ * Output is deterministic: it depends only on the input files (no clock, no host names), and
+ * names files, never folders: no absolute path of the run or data folder appears in it.
+ *
+ * Model: params.json (the resolved parameter set: name, base, hash, overrides, warnings) is
+ * shown as "model: NAME" with each override; absent (run folders that predate parameter
+ * sets): "parameter set: unknown".  The risk summary says whether its predictions come from a
+ * calibrated set (harbin2023, harbin2025) or an uncalibrated one (cbm2023-code, unknown).
+ * The predictions are compared with the calibration targets (V/V0 at 168, 384, 672 h), the
+ * porcine histology (centre rho, phi at 1, 4, 16 weeks, within 1 SD or not) and the published
+ * centre-rho peak; every data file is cited by file name and source.
  *
  * Missing or incomplete inputs: patient.json is required (BCS_ESTATE otherwise), and so is at
  * least one of curves.csv or mesh.h5 + fields.h5 (BCS_ESTATE "nothing to report"). Anything
@@ -38,6 +47,8 @@ typedef struct bcs_report_summary {
   int partial;           /* 1 if the report is marked partial */
   char risk[16];         /* "low" | "moderate" | "high" | "unknown" */
   char reasons[1024];    /* why partial (semicolon separated), "" if complete */
+  char model[128];       /* parameter set of the run (params.json "name"), "unknown" if absent */
+  int calibrated;        /* 1 if it is a calibrated set with no overridden value */
 } bcs_report_summary;
 
 /* Write the report of run folder dir. */

@@ -31,7 +31,22 @@ typedef struct rp_ref {
   int nclin;
   char clin_key[16][64], clin_unit[16][16], clin_src[16][256];
   double clin_val[16];
+  /* the files above, by name, with their citations (in this order) */
+  rp_source src[4];
 } rp_ref;
+
+enum { SRC_TARGETS, SRC_HISTOLOGY, SRC_CBVP, SRC_CLINICAL, NSRC };
+
+/* The published model's cavity-centre fibroblast peak (Harbin et al., Comput Biol Med 2023):
+ * 3.95e5 cells/mm^3 at about 4.5 weeks (a reference value of the paper, not a data-file row). */
+#define PEAK_REF_RHO 3.95e5
+#define PEAK_REF_WEEKS 4.5
+static const char *PEAK_REF_SRC = "Harbin et al., Comput Biol Med 2023 (published calibrated model)";
+
+static const char *basename_of(const char *p) {
+  const char *b = strrchr(p, '/');
+  return b && b[1] ? b + 1 : p;
+}
 
 static double csv_num(const char *s) {
   char *end;
@@ -43,6 +58,18 @@ static void load_refs(rp_ref *R, rp_msgs *warn) {
   memset(R, 0, sizeof *R);
   R->healthy_rho = R->healthy_phi = NAN;
   const char *dd = rp_data_dir();
+  static const char *const files[NSRC] = {"cavity_contraction_human.csv", "porcine_histology.csv",
+                                          "cbvp_limits.csv", "clinical_reference.csv"};
+  static const char *const used[NSRC] = {
+      "calibration targets of the cavity V/V0 curve",
+      "cavity-centre fibroblast density and collagen against histology",
+      "CBVP limits of the cosmetic-risk summary",
+      "nipple-displacement and dent-depth thresholds of the cosmetic-risk summary"};
+  for (int k = 0; k < NSRC; k++) {
+    snprintf(R->src[k].file, sizeof R->src[k].file, "%s", files[k]);
+    snprintf(R->src[k].used_for, sizeof R->src[k].used_for, "%s", used[k]);
+    rp_source_cite(&R->src[k], dd);
+  }
   char path[4096];
   rp_csv c;
   bcs_err e;
@@ -54,8 +81,9 @@ static void load_refs(rp_ref *R, rp_msgs *warn) {
       R->target_t[R->ntarget] = csv_num(c.cell[i][ct]);
       R->target_vf[R->ntarget++] = csv_num(c.cell[i][cv]);
     }
+    R->src[SRC_TARGETS].loaded = R->ntarget > 0;
     rp_csv_free(&c);
-  } else rp_msg(warn, "data: %s", e.msg);
+  } else rp_msg(warn, "data file %s could not be read (%s)", basename_of(path), e.msg);
   bcs_path(path, sizeof path, dd, "porcine_histology.csv");
   if (rp_csv_read(path, &c, &e) == BCS_OK) {
     int cs = rp_csv_col(&c, "sample"), ct = rp_csv_col(&c, "time_h");
@@ -73,8 +101,9 @@ static void load_refs(rp_ref *R, rp_msgs *warn) {
         R->rho_m[k] = csv_num(c.cell[i][c1]), R->rho_sd[k] = csv_num(c.cell[i][c2]);
         R->phi_m[k] = csv_num(c.cell[i][c3]), R->phi_sd[k] = csv_num(c.cell[i][c4]);
       }
+    R->src[SRC_HISTOLOGY].loaded = R->nhist > 0;
     rp_csv_free(&c);
-  } else rp_msg(warn, "data: %s", e.msg);
+  } else rp_msg(warn, "data file %s could not be read (%s)", basename_of(path), e.msg);
   bcs_path(path, sizeof path, dd, "cbvp_limits.csv");
   if (rp_csv_read(path, &c, &e) == BCS_OK) {
     int cl = rp_csv_col(&c, "location"), c1 = rp_csv_col(&c, "cbvp_limit_low_pct"),
@@ -84,8 +113,9 @@ static void load_refs(rp_ref *R, rp_msgs *warn) {
       R->lim_lo[R->nlim] = csv_num(c.cell[i][c1]);
       R->lim_hi[R->nlim++] = csv_num(c.cell[i][c2]);
     }
+    R->src[SRC_CBVP].loaded = R->nlim > 0;
     rp_csv_free(&c);
-  } else rp_msg(warn, "data: %s", e.msg);
+  } else rp_msg(warn, "data file %s could not be read (%s)", basename_of(path), e.msg);
   bcs_path(path, sizeof path, dd, "clinical_reference.csv");
   if (rp_csv_read(path, &c, &e) == BCS_OK) {
     int ck = rp_csv_col(&c, "quantity"), cv = rp_csv_col(&c, "value"), cu = rp_csv_col(&c, "unit"),
@@ -97,8 +127,9 @@ static void load_refs(rp_ref *R, rp_msgs *warn) {
       snprintf(R->clin_unit[k], 16, "%s", cu >= 0 ? c.cell[i][cu] : "");
       snprintf(R->clin_src[k], 256, "%s", cs >= 0 ? c.cell[i][cs] : "");
     }
+    R->src[SRC_CLINICAL].loaded = R->nclin > 0;
     rp_csv_free(&c);
-  } else rp_msg(warn, "data: %s", e.msg);
+  } else rp_msg(warn, "data file %s could not be read (%s)", basename_of(path), e.msg);
 }
 
 static int clin_find(const rp_ref *R, const char *key) {
@@ -115,6 +146,7 @@ static int lim_find(const rp_ref *R, const char *loc) {
 
 /* ---------------------------------------------------------------- context */
 #define NFIG 7
+#define NREASON 10
 typedef struct rp_ctx {
   const char *dir;
   rp_patient pat;
@@ -141,16 +173,29 @@ typedef struct rp_ctx {
   double wk_vf[5], wk_rho[5], wk_c[5], wk_phi[5], wk_t[5];
   int wk_have[5];
   double t_last;
+  /* the model (params.json) and the predictions against the references */
+  rp_model model;
+  int ntarg;
+  rp_target_row targ[16];
+  int nhrow;
+  rp_hist_row hrow[8];
+  int have_peak, peak_at_last;
+  double peak_rho, peak_t;
   /* risk */
   char risk[16];
+  char risk_basis[768]; /* what the predictions come from (calibrated set or not) */
   int nreason;
-  char reason[8][512];
-  char crit_name[3][32], crit_level[3][16];
+  char reason[NREASON][512];
+  char crit_name[NREASON][32], crit_level[NREASON][16];
   int ncrit;
   int nthr;
   char thr[12][512];
   rp_png fig[NFIG];
   int nfig;
+  /* folders whose paths must not appear in the outputs (run folder, data folder; as given and
+   * resolved) */
+  char *scrub[4];
+  int nscrub;
 } rp_ctx;
 
 static void ctx_free(rp_ctx *c) {
@@ -164,6 +209,42 @@ static void ctx_free(rp_ctx *c) {
   free(c->u_last);
   free(c->jp_last);
   for (int i = 0; i < c->nfig; i++) free(c->fig[i].data);
+  for (int i = 0; i < c->nscrub; i++) free(c->scrub[i]);
+}
+
+static void scrub_setup(rp_ctx *c) {
+  const char *dd = rp_data_dir();
+  const char *given[2] = {c->dir, dd};
+  for (int k = 0; k < 2; k++) {
+    if (given[k] && (c->scrub[c->nscrub] = strdup(given[k]))) c->nscrub++;
+    if ((c->scrub[c->nscrub] = rp_realpath(given[k]))) c->nscrub++;
+  }
+}
+
+/* Every text of the outputs names files, never the folders of the machine that ran it. */
+static void scrub_all(rp_ctx *c) {
+  const char *const *p = (const char *const *)c->scrub;
+  int n = c->nscrub;
+#define SCRUB(str) rp_scrub_paths(str, sizeof(str), p, n)
+  for (int i = 0; i < c->warn.n; i++) SCRUB(c->warn.m[i]);
+  for (int i = 0; i < c->partial.n; i++) SCRUB(c->partial.m[i]);
+  for (int i = 0; i < c->nreason; i++) SCRUB(c->reason[i]);
+  for (int i = 0; i < c->nthr; i++) SCRUB(c->thr[i]);
+  SCRUB(c->risk_basis);
+  SCRUB(c->model.name);
+  SCRUB(c->model.status);
+  SCRUB(c->model.unreadable);
+  for (int i = 0; i < c->model.n_warning; i++) SCRUB(c->model.warning[i]);
+  for (int i = 0; i < c->model.n_override; i++) SCRUB(c->model.ovr[i].origin);
+  for (int k = 0; k < NSRC; k++) {
+    SCRUB(c->ref.src[k].citation);
+    SCRUB(c->ref.src[k].what);
+  }
+  for (int i = 0; i < c->nfig; i++) SCRUB(c->fig[i].caption);
+  SCRUB(c->pat.version);
+  SCRUB(c->pat.p.location);
+  SCRUB(c->pat.p.fidelity);
+#undef SCRUB
 }
 
 static json_object *read_json_file(const char *path, rp_msgs *warn, const char *what) {
@@ -217,6 +298,8 @@ static int read_inputs(rp_ctx *c, bcs_err *e) {
                     (fabs(p->cbvp_pct - 8.7) < 0.05 && fabs(p->fibro_frac - 0.30) < 0.005 &&
                      p->side == BCS_SIDE_RIGHT && fabs(p->centre_mm[0] + 17.5) < 0.5 &&
                      fabs(p->centre_mm[1] - 22.5) < 0.5 && fabs(p->centre_mm[2] - 35.5) < 0.5);
+  /* params.json: the parameter set of the run (absent in run folders that predate sets) */
+  rp_model_read(bcs_path(path, sizeof path, c->dir, "params.json"), &c->model, &c->warn);
   /* solve.json */
   bcs_path(path, sizeof path, c->dir, "solve.json");
   c->solve = read_json_file(path, &c->warn, "solve.json");
@@ -293,6 +376,17 @@ static void cavity_metrics(rp_ctx *c) {
     }
   }
   free(t), free(v);
+}
+
+/* The predictions against the references: V/V0 at the calibration target times (the rows of
+ * curves.csv at exactly those times; interpolated, and said so, where a row is missing),
+ * centre rho and phi at the histology times, and the centre-rho peak. */
+static void reference_comparison(rp_ctx *c) {
+  const rp_ref *R = &c->ref;
+  if (!c->have_curves) return;
+  c->ntarg = rp_targets_compare(&c->cv, R->target_t, R->target_vf, R->ntarget, c->targ);
+  c->nhrow = rp_histology_compare(&c->cv, R->hist_t, R->rho_m, R->rho_sd, R->phi_m, R->phi_sd, R->nhist, c->hrow);
+  c->have_peak = rp_curve_peak(&c->cv, RC_RHO, &c->peak_rho, &c->peak_t, &c->peak_at_last);
 }
 
 /* ---------------------------------------------------------------- surface metrics */
@@ -379,13 +473,13 @@ static int level_of(const char *s) { return strcmp(s, "high") == 0 ? 2 : strcmp(
 static void add_reason(rp_ctx *c, const char *crit, const char *level, const char *fmt, ...)
     __attribute__((format(printf, 4, 5)));
 static void add_reason(rp_ctx *c, const char *crit, const char *level, const char *fmt, ...) {
-  if (c->nreason < 8) {
+  if (c->nreason < NREASON) {
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(c->reason[c->nreason++], 512, fmt, ap);
     va_end(ap);
   }
-  if (c->ncrit < 3) {
+  if (c->ncrit < NREASON) {
     snprintf(c->crit_name[c->ncrit], 32, "%s", crit);
     snprintf(c->crit_level[c->ncrit++], 16, "%s", level);
   }
@@ -406,6 +500,30 @@ static void risk_summary(rp_ctx *c) {
   const bcs_patient *p = &c->pat.p;
   const rp_ref *R = &c->ref;
   int worst = -1;
+  /* 0. what the predictions come from */
+  const rp_model *md = &c->model;
+  if (md->basis == RP_MODEL_CALIBRATED)
+    snprintf(c->risk_basis, sizeof c->risk_basis, "prediction from the calibrated parameter set %s%s%s%s", md->name,
+             strcmp(md->name, md->base) ? " (based on " : "", strcmp(md->name, md->base) ? md->base : "",
+             strcmp(md->name, md->base) ? ")" : "");
+  else if (md->basis == RP_MODEL_CALIBRATED_MODIFIED) {
+    char list[256] = "";
+    for (int i = 0; i < md->n_override; i++) {
+      size_t l = strlen(list);
+      snprintf(list + l, sizeof list - l, "%s%s", i ? ", " : "", md->ovr[i].name);
+    }
+    snprintf(c->risk_basis, sizeof c->risk_basis, "prediction from the calibrated parameter set %s with %d overridden "
+             "value%s (%s): the overridden values are not the calibrated ones", md->base, md->n_override,
+             md->n_override == 1 ? "" : "s", list);
+  } else if (!md->present)
+    snprintf(c->risk_basis, sizeof c->risk_basis, "prediction from an uncalibrated parameter set (parameter set "
+             "unknown: %s)", md->unreadable[0] ? md->unreadable : "the run folder predates parameter sets");
+  else
+    snprintf(c->risk_basis, sizeof c->risk_basis, "prediction from an uncalibrated parameter set (%s%s%s%s)", md->name,
+             md->base[0] && strcmp(md->base, md->name) ? ", based on " : "",
+             md->base[0] && strcmp(md->base, md->name) ? md->base : "",
+             strcmp(md->base, "cbm2023-code") == 0 ? ": the 2023 public code snapshot, not the calibrated model"
+                                                   : ": not a calibrated set");
   /* 1. CBVP against the location's limit */
   const char *quad = NULL;
   int central = strcmp(p->location, "central") == 0;
@@ -438,7 +556,19 @@ static void risk_summary(rp_ctx *c) {
   add_thr(c, "CBVP per quadrant (low below, moderate within, high above the band): "
            "UOQ 18-19 %%, LOQ 14-15 %%, UIQ 8-9 %%, LIQ 9-10 %% (Pukancsik et al., Eur J Surg Oncol 2017); "
            "central or unknown location: < 10 %% low, 10-20 %% moderate, > 20 %% high (Cochrane et al., "
-           "Br J Surg 2003). From %s/cbvp_limits.csv.", rp_data_dir());
+           "Br J Surg 2003). From cbvp_limits.csv.");
+  /* cavity contraction: a prediction shown with the criteria, graded through its effect on the
+   * shape (there is no published clinical threshold for V/V0; none is made up here) */
+  if (!p->intact) {
+    if (c->have_curves && isfinite(c->vf_min)) {
+      char at4[96] = "";
+      if (c->wk_have[2] && isfinite(c->wk_vf[2])) snprintf(at4, sizeof at4, "%.3f at 4 weeks, ", c->wk_vf[2]);
+      add_reason(c, "contraction", "not graded", "predicted cavity volume V/V0 %sminimum %.3f at %g h: no "
+                 "published clinical threshold for cavity contraction exists, so it does not grade the category "
+                 "itself; its effect on the breast shape is graded through the dent depth and the nipple "
+                 "displacement", at4, c->vf_min, c->vf_min_t);
+    } else add_reason(c, "contraction", "unknown", "no cavity history (curves.csv): contraction not assessed");
+  }
   /* 2. dent depth and 3. nipple displacement, worst of 4 weeks and the last time */
   int s_use = c->have_sm[1] ? 1 : c->have_sm[0] ? 0 : -1;
   int kdm = clin_find(R, "dent_depth_moderate_mm"), kdh = clin_find(R, "dent_depth_high_mm");
@@ -537,8 +667,10 @@ static int figures(rp_ctx *c, bcs_err *e) {
                        {ht, R->rho_m, rlo, rhi, R->nhist, {0.85, 0.3, 0.1}, 1, "porcine histology, mean +/- SD (Puls et al. 2021)"},
                        {hx, hr, NULL, NULL, 2, {0.4, 0.4, 0.4}, 2, "healthy tissue"}};
     f = new_fig(c, "cavity_rho.png", "fibroblast density at the cavity centre",
-                "Fibroblast density at the cavity centre (model) with the porcine histology (mean +/- SD) for "
-                "scale: the pig data are a different species and cavity, not a target for this patient.");
+                "Fibroblast density at the cavity centre (model) with the porcine histology (mean +/- SD; Puls et "
+                "al. 2021, quantified by Harbin et al. 2023), against which the published calibration was checked; "
+                "the pig data are a different species and cavity, a reference for the model rather than a target "
+                "for this patient.");
     st = rp_plot_xy(f, 820, 420, "Cavity-centre fibroblast density", "time (weeks)", "rho (cells/mm^3)", sr,
                     R->nhist > 0 ? 3 : 1, 0, NAN, e);
     if (!st) {
@@ -548,7 +680,7 @@ static int figures(rp_ctx *c, bcs_err *e) {
                          {hx, hp, NULL, NULL, 2, {0.4, 0.4, 0.4}, 2, "healthy tissue"}};
       f = new_fig(c, "cavity_phi.png", "collagen at the cavity centre",
                   "Normalised collagen content phi at the cavity centre (model; healthy tissue = 1) with the porcine "
-                  "histology (mean +/- SD) for scale.");
+                  "histology (mean +/- SD; Puls et al. 2021, quantified by Harbin et al. 2023).");
       st = rp_plot_xy(f, 820, 420, "Cavity-centre collagen", "time (weeks)", "phi (-)", sp, R->nhist > 0 ? 3 : 1, 0,
                       NAN, e);
       if (!st) c->nfig++;
@@ -736,6 +868,48 @@ static json_object *build_json(rp_ctx *c) {
   jset(po, "intact", json_object_new_boolean(p->intact));
   jset(po, "is_reference_patient", json_object_new_boolean(c->is_reference));
   jset(root, "patient", po);
+  /* the model: parameter set, overrides, warnings */
+  const rp_model *md = &c->model;
+  json_object *mdo = json_object_new_object();
+  jset(mdo, "name", md->present ? json_object_new_string(md->name) : NULL);
+  jset(mdo, "base", md->present && md->base[0] ? json_object_new_string(md->base) : NULL);
+  jset(mdo, "hash", md->present && md->hash[0] ? json_object_new_string(md->hash) : NULL);
+  jset(mdo, "known", json_object_new_boolean(md->present));
+  jset(mdo, "calibrated", json_object_new_boolean(md->calibrated));
+  jset(mdo, "basis", json_object_new_string(rp_model_basis_name(md->basis)));
+  jset(mdo, "summary", json_object_new_string(md->status));
+  a = json_object_new_array();
+  for (int i = 0; i < md->n_override; i++) {
+    json_object *x = json_object_new_object();
+    char t[512];
+    rp_override_text(&md->ovr[i], t, sizeof t);
+    jset(x, "name", json_object_new_string(md->ovr[i].name));
+    jset(x, "value", jd(md->ovr[i].value));
+    jset(x, "unit", json_object_new_string(md->ovr[i].unit));
+    jset(x, "origin", json_object_new_string(md->ovr[i].origin));
+    jset(x, "text", json_object_new_string(t));
+    json_object_array_add(a, x);
+  }
+  jset(mdo, "overrides", a);
+  a = json_object_new_array();
+  for (int i = 0; i < md->n_warning; i++) json_object_array_add(a, json_object_new_string(md->warning[i]));
+  jset(mdo, "warnings", a);
+  jset(mdo, "parameter_count", json_object_new_int(md->n_parameters));
+  jset(root, "model", mdo);
+  /* data sources: by file name and citation */
+  a = json_object_new_array();
+  for (int k = 0; k < NSRC; k++) {
+    const rp_source *sr = &c->ref.src[k];
+    json_object *x = json_object_new_object();
+    jset(x, "file", json_object_new_string(sr->file));
+    jset(x, "used_for", json_object_new_string(sr->used_for));
+    jset(x, "what", json_object_new_string(sr->what));
+    jset(x, "citation", json_object_new_string(sr->citation));
+    jset(x, "citation_from", json_object_new_string(sr->citation_from));
+    jset(x, "loaded", json_object_new_boolean(sr->loaded));
+    json_object_array_add(a, x);
+  }
+  jset(root, "data_sources", a);
   /* run facts */
   json_object *ro = json_object_new_object();
   jset(ro, "bcsplan_version", json_object_new_string(c->pat.version));
@@ -744,11 +918,13 @@ static json_object *build_json(rp_ctx *c) {
   if (c->solve) {
     json_object *so = NULL;
     json_object_deep_copy(c->solve, &so, NULL);
+    rp_scrub_json(so, (const char *const *)c->scrub, c->nscrub);
     jset(ro, "solve", so);
   } else jset(ro, "solve", NULL);
   if (c->meshinfo) {
     json_object *mo = NULL;
     json_object_deep_copy(c->meshinfo, &mo, NULL);
+    rp_scrub_json(mo, (const char *const *)c->scrub, c->nscrub);
     jset(ro, "mesh", mo);
   } else jset(ro, "mesh", NULL);
   if (c->have_mesh) {
@@ -785,6 +961,53 @@ static json_object *build_json(rp_ctx *c) {
     json_object_array_add(wk, w);
   }
   jset(co, "at_weeks", wk);
+  /* against the calibration targets and the histology */
+  const rp_ref *R = &c->ref;
+  json_object *ta = json_object_new_array();
+  for (int i = 0; i < c->ntarg; i++) {
+    const rp_target_row *r = &c->targ[i];
+    json_object *w = json_object_new_object();
+    jset(w, "time_h", jd(r->t_h));
+    jset(w, "predicted", jd(r->predicted));
+    jset(w, "target", jd(r->target));
+    jset(w, "difference", jd(r->diff));
+    jset(w, "reached", json_object_new_boolean(r->reached));
+    jset(w, "from_row_at_time", json_object_new_boolean(r->exact));
+    json_object_array_add(ta, w);
+  }
+  jset(co, "calibration_targets", ta);
+  jset(co, "calibration_targets_source", json_object_new_string(R->src[SRC_TARGETS].file));
+  json_object *ha = json_object_new_array();
+  static const char *const qn[2] = {"rho_centre_cells_per_mm3", "phi_centre"};
+  for (int i = 0; i < c->nhrow; i++) {
+    const rp_hist_row *r = &c->hrow[i];
+    json_object *w = json_object_new_object();
+    jset(w, "time_h", jd(r->t_h));
+    jset(w, "weeks", jd(r->t_h / WEEK_H));
+    jset(w, "reached", json_object_new_boolean(r->reached));
+    jset(w, "from_row_at_time", json_object_new_boolean(r->exact));
+    for (int q = 0; q < 2; q++) {
+      json_object *x = json_object_new_object();
+      jset(x, "predicted", jd(q ? r->phi : r->rho));
+      jset(x, "mean", jd(q ? r->phi_mean : r->rho_mean));
+      jset(x, "sd", jd(q ? r->phi_sd : r->rho_sd));
+      int wi = q ? r->phi_within : r->rho_within;
+      jset(x, "within_1sd", wi < 0 ? NULL : json_object_new_boolean(wi));
+      jset(w, qn[q], x);
+    }
+    json_object_array_add(ha, w);
+  }
+  jset(co, "histology", ha);
+  jset(co, "histology_source", json_object_new_string(R->src[SRC_HISTOLOGY].file));
+  json_object *pk = json_object_new_object();
+  jset(pk, "value_cells_per_mm3", c->have_peak ? jd(c->peak_rho) : NULL);
+  jset(pk, "time_h", c->have_peak ? jd(c->peak_t) : NULL);
+  jset(pk, "still_rising_at_last_time", json_object_new_boolean(c->have_peak && c->peak_at_last));
+  jset(pk, "reference_cells_per_mm3", jd(PEAK_REF_RHO));
+  jset(pk, "reference_time_weeks", jd(PEAK_REF_WEEKS));
+  jset(pk, "ratio_to_reference", c->have_peak ? jd(c->peak_rho / PEAK_REF_RHO) : NULL);
+  jset(pk, "reference_source", json_object_new_string(PEAK_REF_SRC));
+  jset(co, "rho_centre_peak", pk);
   jset(root, "cavity", co);
   /* surface */
   json_object *so = json_object_new_object();
@@ -797,6 +1020,8 @@ static json_object *build_json(rp_ctx *c) {
   /* risk */
   json_object *rk = json_object_new_object();
   jset(rk, "category", json_object_new_string(c->risk));
+  jset(rk, "model_basis", json_object_new_string(rp_model_basis_name(c->model.basis)));
+  jset(rk, "basis", json_object_new_string(c->risk_basis));
   a = json_object_new_array();
   for (int i = 0; i < c->nreason; i++) json_object_array_add(a, json_object_new_string(c->reason[i]));
   jset(rk, "reasons", a);
@@ -832,6 +1057,26 @@ static void build_csv(rp_ctx *c, rp_buf *b) {
     snprintf(key, sizeof key, "phi_centre_week%d", report_weeks[k]);
     csv_row(b, key, c->wk_have[k] ? c->wk_phi[k] : NAN, "1");
   }
+  for (int i = 0; i < c->ntarg; i++) {
+    char key[64];
+    snprintf(key, sizeof key, "cavity_volume_fraction_at_%gh", c->targ[i].t_h);
+    csv_row(b, key, c->targ[i].predicted, "1");
+    snprintf(key, sizeof key, "cavity_volume_fraction_target_%gh", c->targ[i].t_h);
+    csv_row(b, key, c->targ[i].target, "1");
+    snprintf(key, sizeof key, "cavity_volume_fraction_minus_target_%gh", c->targ[i].t_h);
+    csv_row(b, key, c->targ[i].diff, "1");
+  }
+  for (int i = 0; i < c->nhrow; i++) {
+    char key[64];
+    const rp_hist_row *r = &c->hrow[i];
+    snprintf(key, sizeof key, "rho_centre_within_1sd_histology_%gh", r->t_h);
+    csv_row(b, key, r->rho_within < 0 ? NAN : r->rho_within, "bool");
+    snprintf(key, sizeof key, "phi_centre_within_1sd_histology_%gh", r->t_h);
+    csv_row(b, key, r->phi_within < 0 ? NAN : r->phi_within, "bool");
+  }
+  csv_row(b, "rho_centre_peak", c->have_peak ? c->peak_rho : NAN, "cells/mm^3");
+  csv_row(b, "rho_centre_peak_time", c->have_peak ? c->peak_t : NAN, "h");
+  csv_row(b, "model_calibrated", c->model.calibrated, "bool");
   const char *tag[2] = {"week4", "last"};
   for (int s = 0; s < 2; s++) {
     const bcs_surface_metrics *m = &c->sm[s];
@@ -863,6 +1108,7 @@ static void build_csv(rp_ctx *c, rp_buf *b) {
 #undef ROW
   }
   rp_buf_printf(b, "risk_category,%s,\n", c->risk);
+  rp_buf_printf(b, "risk_model_basis,%s,\n", rp_model_basis_name(c->model.basis));
 }
 
 /* ---------------------------------------------------------------- HTML */
@@ -968,6 +1214,134 @@ static void html_surface_table(rp_buf *b, const rp_ctx *c) {
   rp_buf_puts(b, "</table>\n");
 }
 
+static void html_model(rp_buf *b, const rp_ctx *c) {
+  const rp_model *m = &c->model;
+  rp_buf_puts(b, "<h2>Model</h2>\n<p id=\"model\"><b>");
+  rp_buf_html(b, m->status);
+  rp_buf_puts(b, "</b></p>\n");
+  if (!m->present) {
+    rp_buf_puts(b, "<p class=\"small\">This run folder has no params.json, so the constants it was computed with are "
+                   "not recorded; its predictions are treated as coming from an uncalibrated parameter set.</p>\n");
+    return;
+  }
+  rp_buf_puts(b, "<table>\n");
+  html_row(b, "parameter set", m->name);
+  html_row(b, "based on the named set", m->base[0] ? m->base : "unknown");
+  html_row(b, "calibrated", m->basis == RP_MODEL_CALIBRATED ? "yes: the paper's calibrated values"
+                            : m->basis == RP_MODEL_CALIBRATED_MODIFIED ? "calibrated set, with overridden values"
+                                                                       : "no");
+  html_row(b, "parameter-set hash", m->hash[0] ? m->hash : "-");
+  if (m->n_parameters > 0) {
+    char t[32];
+    snprintf(t, sizeof t, "%d", m->n_parameters);
+    html_row(b, "parameters (all in params.json)", t);
+  }
+  rp_buf_puts(b, "</table>\n");
+  if (m->n_override) {
+    rp_buf_puts(b, "<p>Overridden values:</p><ul id=\"overrides\">");
+    for (int i = 0; i < m->n_override; i++) {
+      char t[512];
+      rp_override_text(&m->ovr[i], t, sizeof t);
+      rp_buf_puts(b, "<li>");
+      rp_buf_html(b, t);
+      rp_buf_puts(b, "</li>");
+    }
+    if (m->n_override_dropped) rp_buf_printf(b, "<li>... and %d more (see params.json)</li>", m->n_override_dropped);
+    rp_buf_puts(b, "</ul>\n");
+  } else rp_buf_puts(b, "<p>No value overridden.</p>\n");
+  if (m->n_warning) {
+    rp_buf_puts(b, "<div class=\"partial\"><b>Parameter warnings</b> (values outside the published calibration "
+                   "ranges):<ul>");
+    for (int i = 0; i < m->n_warning; i++) {
+      rp_buf_puts(b, "<li>");
+      rp_buf_html(b, m->warning[i]);
+      rp_buf_puts(b, "</li>");
+    }
+    rp_buf_puts(b, "</ul></div>\n");
+  }
+}
+
+static const char *within_text(int w) { return w < 0 ? "n/a" : w ? "yes" : "no"; }
+
+static void html_targets(rp_buf *b, const rp_ctx *c) {
+  if (!c->have_curves || c->ntarg == 0) return;
+  rp_buf_printf(b, "<h3>Cavity volume against the calibration targets</h3>\n<p class=\"small\">Targets: %s "
+                   "(reference patient: CBVP 8.7 %%, upper-outer quadrant, 30 %% fibroglandular). %s</p>\n",
+                c->ref.src[SRC_TARGETS].file,
+                c->is_reference ? "This run is the reference patient: the targets apply."
+                                : "This patient is not the reference patient: the targets are shown for scale only.");
+  rp_buf_puts(b, "<table id=\"targets\"><tr><th>time</th><th>predicted V/V0</th><th>target V/V0</th>"
+                 "<th>difference</th><th>predicted value</th></tr>\n");
+  for (int i = 0; i < c->ntarg; i++) {
+    const rp_target_row *r = &c->targ[i];
+    rp_buf_printf(b, "<tr><th>%g h (%.3g weeks)</th>", r->t_h, r->t_h / WEEK_H);
+    if (!r->reached) {
+      rp_buf_printf(b, "<td class=\"n\">n/a</td><td class=\"n\">%.4f</td><td class=\"n\">n/a</td><td>not reached "
+                       "(last time %.4g h)</td></tr>\n", r->target, c->t_last);
+      continue;
+    }
+    rp_buf_printf(b, "<td class=\"n\">%.4f</td><td class=\"n\">%.4f</td><td class=\"n\">%+.4f</td><td>%s</td></tr>\n",
+                  r->predicted, r->target, r->diff, r->exact ? "curves.csv row at this time" : "interpolated between rows");
+  }
+  rp_buf_puts(b, "</table>\n");
+}
+
+static void html_histology(rp_buf *b, const rp_ctx *c) {
+  if (!c->have_curves) return;
+  if (c->nhrow > 0) {
+    rp_buf_printf(b, "<h3>Cavity centre against the porcine histology</h3>\n<p class=\"small\">Histology: %s (pigs, "
+                     "mean +/- SD); the published calibration was checked against it. \"Within 1 SD\" means "
+                     "|predicted - mean| &lt;= SD (with SD 0, only the mean itself).</p>\n",
+                  c->ref.src[SRC_HISTOLOGY].file);
+    rp_buf_puts(b, "<table id=\"histology\"><tr><th>time</th><th>rho predicted, cells/mm<sup>3</sup></th>"
+                   "<th>rho histology (mean +/- SD)</th><th>within 1 SD</th><th>phi predicted</th>"
+                   "<th>phi histology (mean +/- SD)</th><th>within 1 SD</th></tr>\n");
+    for (int i = 0; i < c->nhrow; i++) {
+      const rp_hist_row *r = &c->hrow[i];
+      rp_buf_printf(b, "<tr><th>%g h (%.3g weeks)</th>", r->t_h, r->t_h / WEEK_H);
+      if (isfinite(r->rho)) rp_buf_printf(b, "<td class=\"n\">%.4g</td>", r->rho);
+      else rp_buf_puts(b, "<td class=\"n\">not reached</td>");
+      rp_buf_printf(b, "<td class=\"n\">%.6g +/- %.6g</td><td>%s</td>", r->rho_mean, r->rho_sd, within_text(r->rho_within));
+      if (isfinite(r->phi)) rp_buf_printf(b, "<td class=\"n\">%.4f</td>", r->phi);
+      else rp_buf_puts(b, "<td class=\"n\">not reached</td>");
+      rp_buf_printf(b, "<td class=\"n\">%.4g +/- %.4g</td><td>%s</td></tr>\n", r->phi_mean, r->phi_sd,
+                    within_text(r->phi_within));
+    }
+    rp_buf_puts(b, "</table>\n");
+  }
+  rp_buf_puts(b, "<p id=\"rho-peak\">");
+  char t[768];
+  if (c->have_peak)
+    snprintf(t, sizeof t, "Cavity-centre fibroblast peak: %.4g cells/mm^3 at %g h (%.2f weeks)%s, against %.3g "
+             "cells/mm^3 at about %g weeks in the published model (%s): %.0f %% of it.", c->peak_rho, c->peak_t,
+             c->peak_t / WEEK_H, c->peak_at_last ? " - still rising at the last time, not yet a peak" : "",
+             PEAK_REF_RHO, PEAK_REF_WEEKS, PEAK_REF_SRC, 100 * c->peak_rho / PEAK_REF_RHO);
+  else snprintf(t, sizeof t, "Cavity-centre fibroblast peak: not available (no rho_centre in curves.csv).");
+  rp_buf_html(b, t);
+  rp_buf_puts(b, "</p>\n");
+}
+
+static void html_sources(rp_buf *b, const rp_ctx *c) {
+  rp_buf_puts(b, "<h2>Data sources</h2>\n<table id=\"sources\"><tr><th>file</th><th>used for</th><th>source</th></tr>\n");
+  for (int k = 0; k < NSRC; k++) {
+    const rp_source *sr = &c->ref.src[k];
+    rp_buf_puts(b, "<tr><td>");
+    rp_buf_html(b, sr->file);
+    if (!sr->loaded) rp_buf_puts(b, " (not readable: not used)");
+    rp_buf_puts(b, "</td><td>");
+    rp_buf_html(b, sr->used_for);
+    rp_buf_puts(b, "</td><td>");
+    rp_buf_html(b, sr->citation);
+    rp_buf_puts(b, "</td></tr>\n");
+  }
+  rp_buf_puts(b, "<tr><td>(reference value)</td><td>cavity-centre fibroblast peak</td><td>");
+  char t[256];
+  snprintf(t, sizeof t, "%.3g cells/mm^3 at about %g weeks: %s", PEAK_REF_RHO, PEAK_REF_WEEKS, PEAK_REF_SRC);
+  rp_buf_html(b, t);
+  rp_buf_puts(b, "</td></tr>\n</table>\n<p class=\"small\">The data files are bcsplan's data folder (see its "
+                 "README.md); the run's own inputs are params.json, patient.json and the files of the run folder.</p>\n");
+}
+
 static void build_html(rp_ctx *c, rp_buf *b) {
   const bcs_patient *p = &c->pat.p;
   char s[512], clk[16];
@@ -989,8 +1363,10 @@ static void build_html(rp_ctx *c, rp_buf *b) {
     rp_buf_puts(b, "</ul></div>\n");
   }
   /* risk first: it is what the reader looks for */
-  rp_buf_printf(b, "<h2>Cosmetic-risk summary</h2>\n<div class=\"risk %s\"><b>Estimated cosmetic risk: %s</b><ul>",
-                c->risk, c->risk);
+  rp_buf_printf(b, "<h2>Cosmetic-risk summary</h2>\n<div class=\"risk %s\"><b>Estimated cosmetic risk: %s</b>"
+                   "<p id=\"risk-basis\">", c->risk, c->risk);
+  rp_buf_html(b, c->risk_basis);
+  rp_buf_puts(b, ".</p><ul>");
   for (int i = 0; i < c->nreason; i++) {
     rp_buf_printf(b, "<li>[%s] ", i < c->ncrit ? c->crit_level[i] : "");
     rp_buf_html(b, c->reason[i]);
@@ -1005,6 +1381,7 @@ static void build_html(rp_ctx *c, rp_buf *b) {
   rp_buf_puts(b, "</ul><p class=\"small\">");
   rp_buf_html(b, DISCLAIMER);
   rp_buf_puts(b, "</p></div>\n");
+  html_model(b, c);
   /* inputs */
   rp_buf_puts(b, "<h2>Patient inputs and resolved values</h2>\n<table>\n");
   html_num(b, "cavity-to-breast volume (CBVP)", p->cbvp_pct, "%.2f", "%");
@@ -1052,9 +1429,11 @@ static void build_html(rp_ctx *c, rp_buf *b) {
     rp_buf_printf(b, "<p>Minimum cavity volume V/V0 = %.4f at t = %g h (%.2f weeks); last time %g h, V/V0 = %.4f.</p>\n",
                   c->vf_min, c->vf_min_t, c->vf_min_t / WEEK_H, c->t_last, c->cv.v[RC_VF][c->cv.n - 1]);
   } else rp_buf_puts(b, "<p>No cavity history (curves.csv missing or empty).</p>\n");
-  const char *cf[3] = {"contraction.png", "cavity_rho.png", "cavity_phi.png"};
-  for (int i = 0; i < 3; i++)
-    if (fig_named(c, cf[i])) html_fig(b, fig_named(c, cf[i]));
+  html_targets(b, c);
+  if (fig_named(c, "contraction.png")) html_fig(b, fig_named(c, "contraction.png"));
+  html_histology(b, c);
+  if (fig_named(c, "cavity_rho.png")) html_fig(b, fig_named(c, "cavity_rho.png"));
+  if (fig_named(c, "cavity_phi.png")) html_fig(b, fig_named(c, "cavity_phi.png"));
   /* surface */
   rp_buf_puts(b, "<h2>Breast surface</h2>\n");
   if (c->have_sm[0] || c->have_sm[1]) {
@@ -1068,6 +1447,7 @@ static void build_html(rp_ctx *c, rp_buf *b) {
   if (fig_named(c, "skin_lateral.png")) html_fig(b, fig_named(c, "skin_lateral.png"));
   rp_buf_puts(b, "</div>\n");
   if (fig_named(c, "section_jp.png")) html_fig(b, fig_named(c, "section_jp.png"));
+  html_sources(b, c);
   /* run facts */
   rp_buf_puts(b, "<h2>Run facts</h2>\n<table>\n");
   if (c->have_mesh) {
@@ -1123,16 +1503,19 @@ int bcs_report_run_summary(const char *dir, bcs_report_summary *sum, bcs_err *e)
   rp_ctx *c = calloc(1, sizeof *c);
   if (!c) return bcs_fail(e, BCS_ENOMEM, "report: out of memory");
   c->dir = dir;
+  scrub_setup(c);
   int st = read_inputs(c, e);
   if (!st) {
     load_refs(&c->ref, &c->warn);
     cavity_metrics(c);
+    reference_comparison(c);
     st = surface_metrics(c, e);
   }
   if (!st) {
     risk_summary(c);
     st = figures(c, e);
   }
+  if (!st) scrub_all(c);
   char path[4096];
   if (!st) {
     bcs_path(path, sizeof path, dir, "figures");
@@ -1181,6 +1564,8 @@ int bcs_report_run_summary(const char *dir, bcs_report_summary *sum, bcs_err *e)
   if (!st && sum) {
     sum->partial = c->partial.n > 0;
     snprintf(sum->risk, sizeof sum->risk, "%s", c->risk);
+    snprintf(sum->model, sizeof sum->model, "%s", c->model.present ? c->model.name : "unknown");
+    sum->calibrated = c->model.basis == RP_MODEL_CALIBRATED;
     for (int i = 0; i < c->partial.n; i++) {
       size_t l = strlen(sum->reasons);
       snprintf(sum->reasons + l, sizeof sum->reasons - l, "%s%s", i ? "; " : "", c->partial.m[i]);

@@ -125,4 +125,91 @@ const char *rp_data_dir(void);
 int rp_skin_state(const bcs_mesh *m, const bcs_skin *skin, const double *u_intact, const double *u,
                   double **xi, double **xd, double **w, bcs_err *e);
 
+/* ---- the model behind the run (report_model.c) ---- */
+
+/* DIR/params.json (written by the input stage): name, base set, hash, overrides, warnings. */
+#define RP_MAXOVR 32
+#define RP_MAXMODELWARN 16
+enum { RP_MODEL_UNCALIBRATED = 0, RP_MODEL_CALIBRATED = 1, RP_MODEL_CALIBRATED_MODIFIED = 2 };
+typedef struct rp_override {
+  char name[64];
+  double value;
+  char unit[64];
+  char origin[128]; /* "--set", "patient file" or a file name (never its path) */
+} rp_override;
+typedef struct rp_model {
+  int present;        /* params.json found and readable */
+  char unreadable[128];
+  char name[128];     /* set name or user file name (basename) */
+  char base[128];     /* the named set it starts from ("" unknown) */
+  char hash[40];
+  int calibrated;     /* base is a calibrated named set (rp_set_is_calibrated) */
+  int basis;          /* RP_MODEL_*: calibrated, calibrated with overrides, uncalibrated */
+  int n_parameters;
+  int n_override, n_override_dropped;
+  rp_override ovr[RP_MAXOVR];
+  int n_warning;
+  char warning[RP_MAXMODELWARN][512];
+  char status[512];   /* one line: "model: harbin2023 (calibrated parameter set)", or "parameter
+                         set: unknown (run folder predates parameter sets)" */
+} rp_model;
+/* Read path (absent: m->present = 0, status "unknown (run folder predates parameter sets)";
+ * unreadable: the same with a warning).  Never fails. */
+int rp_model_read(const char *path, rp_model *m, rp_msgs *warn);
+/* 1 for the named sets that carry the paper's calibrated values (harbin2023, harbin2025). */
+int rp_set_is_calibrated(const char *base);
+/* "t_rho overridden to 3e-07 MPa mm^3/cell (--set)" */
+void rp_override_text(const rp_override *r, char *out, size_t n);
+const char *rp_model_basis_name(int basis);
+
+/* Value of curves column col at time tq: the row at tq (within RP_EXACT_H; *exact = 1) if
+ * there is one, else linear interpolation between the rows around tq (*exact = 0); NaN
+ * outside the rows or if the column is absent. */
+#define RP_EXACT_H 1e-6
+double rp_curve_at(const rp_curves *cv, int col, double tq, int *exact);
+/* 1 if |pred - mean| <= sd, 0 if not, -1 if any is not finite (or sd < 0). */
+int rp_within_sd(double pred, double mean, double sd);
+
+/* Predicted V/V0 at the calibration target times tt[n] > 0 (the t = 0 point is skipped). */
+typedef struct rp_target_row {
+  double t_h, predicted, target, diff; /* diff = predicted - target (NaN if not reached) */
+  int reached, exact;                  /* exact: curves.csv has a row at t_h */
+} rp_target_row;
+int rp_targets_compare(const rp_curves *cv, const double *tt, const double *tv, int n, rp_target_row *out);
+
+/* Predicted centre rho and phi at the histology times ht[n] against mean +- SD. */
+typedef struct rp_hist_row {
+  double t_h;
+  double rho, rho_mean, rho_sd;
+  double phi, phi_mean, phi_sd;
+  int rho_within, phi_within; /* rp_within_sd */
+  int reached, exact;
+} rp_hist_row;
+int rp_histology_compare(const rp_curves *cv, const double *ht, const double *rm, const double *rs,
+                         const double *pm, const double *ps, int n, rp_hist_row *out);
+/* Largest value of column col over the rows and its time; *at_last = 1 if it is the last row
+ * (still rising when the run ended).  0 if the column has no finite value. */
+int rp_curve_peak(const rp_curves *cv, int col, double *peak, double *t_peak, int *at_last);
+
+/* A data file the report uses, named by its file name and cited from data/README.md (the row
+ * of its table) or, failing that, the comment header of the file. */
+typedef struct rp_source {
+  char file[64];       /* basename */
+  char used_for[160];
+  char what[256];
+  char citation[768];
+  char citation_from[96];
+  int loaded;
+} rp_source;
+void rp_source_cite(rp_source *s, const char *datadir);
+
+/* Replace absolute paths in s (capacity cap) by file names: first the known folders prefix[np]
+ * ("PREFIX/x" -> "x", "PREFIX" -> its last component), then any other "/a/b..." path of two or
+ * more components that starts a word (-> its last component).  Units such as "/h" stay. */
+void rp_scrub_paths(char *s, size_t cap, const char *const *prefix, int np);
+struct json_object;
+void rp_scrub_json(struct json_object *o, const char *const *prefix, int np);
+/* realpath(p, NULL) (malloc'd, NULL on failure). */
+char *rp_realpath(const char *p);
+
 #endif
