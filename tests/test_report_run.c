@@ -80,6 +80,14 @@ static void test_complete_run(void **st) {
   char dir[4096];
   if (snprintf(dir, sizeof dir, "%s/report_synth_run", g_root) >= (int)sizeof dir) fail();
   assert_int_equal(syn_run_folder(dir, 12, 2688), 0);
+  /* a resolved parameter set with one override and one warning (the model section; the folder
+   * is also the one report_html_check.sh renders) */
+  {
+    const char *on[1] = {"t_rho"}, *oo[1] = {"--set"}, *w[1] = {"t_rho = 6e-07 is outside the published calibration "
+                                                               "range [9.08244e-08, 5.44947e-07] MPa mm^3/cell"};
+    const double ov[1] = {6e-7};
+    assert_int_equal(syn_write_params(dir, "harbin2023", "harbin2023", 1, on, ov, oo, 1, w), 0);
+  }
   bcs_err e;
   bcs_err_clear(&e);
   bcs_report_summary s;
@@ -136,6 +144,20 @@ static void test_complete_run(void **st) {
   assert_string_equal(json_object_get_string(get(j, "risk.category")), "moderate");
   assert_true(json_object_array_length(get(j, "risk.thresholds")) >= 3);
   assert_non_null(strstr(json_object_get_string(get(j, "risk.disclaimer")), "model estimate"));
+  /* model and calibration targets: the rows at 168, 384, 672 h are used as they are */
+  assert_string_equal(json_object_get_string(get(j, "model.name")), "harbin2023");
+  assert_string_equal(json_object_get_string(get(j, "risk.model_basis")), "calibrated set with overrides");
+  json_object *ta = get(j, "cavity.calibration_targets");
+  assert_int_equal((int)json_object_array_length(ta), 3);
+  for (int k = 0; k < 3; k++) {
+    json_object *w = json_object_array_get_idx(ta, (size_t)k);
+    double tq = getd(w, "time_h"), v = NAN;
+    for (int i = 0; i < n; i++)
+      if (t[i] == tq) v = vf[i];
+    assert_true(json_object_get_boolean(get(w, "from_row_at_time")));
+    assert_true(fabs(getd(w, "predicted") - v) < 1e-12);
+    assert_true(fabs(getd(w, "difference") - (v - getd(w, "target"))) < 1e-12);
+  }
   json_object_put(j);
   /* metrics.csv has the same numbers */
   size_t len;
@@ -150,6 +172,11 @@ static void test_complete_run(void **st) {
   assert_null(strstr(html, "http://"));
   assert_null(strstr(html, "https://"));
   assert_null(strstr(html, "src=\"figures"));
+  assert_non_null(strstr(html, "model: harbin2023"));
+  assert_non_null(strstr(html, "t_rho overridden to 6e-07 MPa mm^3/cell (--set)"));
+  assert_non_null(strstr(html, "id=\"targets\""));
+  assert_non_null(strstr(html, "id=\"histology\""));
+  assert_non_null(strstr(html, "id=\"sources\""));
   int nimg = 0;
   for (const char *p = html; (p = strstr(p, "src=\"data:image/png;base64,")); p++) nimg++;
   assert_int_equal(nimg, 6);

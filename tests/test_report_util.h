@@ -134,7 +134,9 @@ SYN_FN double syn_vf(double t) { return 1 - 0.8 * (1 - exp(-t / 120.0)) + 0.15 *
 SYN_FN double syn_rho(double t) { return 55051.26 * 6 * t / (t + 400.0); }
 SYN_FN double syn_phi(double t) { return 0.01 + 2.0 * t / (t + 1500.0); }
 
-/* curves.csv rows at t = 1, 2, 4, ... h (doubling, capped at 24 h steps) up to until_h */
+/* curves.csv rows at t = 1, 2, 4, ... h (doubling, capped at 24 h steps) up to until_h; like
+ * the solver, a step never crosses a calibration target time (168, 384, 672 h): each of them
+ * that is reached has its own row */
 SYN_FN int syn_write_curves(const char *dir, double until_h, int truncate_last) {
   char path[4096];
   snprintf(path, sizeof path, "%s/curves.csv", dir);
@@ -145,12 +147,46 @@ SYN_FN int syn_write_curves(const char *dir, double until_h, int truncate_last) 
   double t = 0, dt = 1;
   while (t < until_h - 1e-9) {
     double tn = fmin(t + dt, until_h);
+    static const double targets[3] = {168, 384, 672};
+    for (int k = 0; k < 3; k++)
+      if (t < targets[k] - 1e-9 && tn > targets[k] + 1e-9) tn = targets[k];
     fprintf(f, "%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%.10g,%d,%d,%d\n", tn, tn - t, syn_vf(tn), 0.995,
             syn_rho(tn), 1e-4 * exp(-tn / 100), syn_phi(tn), 1 - 0.5 * tn / 2688, 3, 2, 7);
     t = tn;
     dt = fmin(2 * dt, 24);
   }
   if (truncate_last) fprintf(f, "%.10g,1,0.5", t + 1); /* interrupted write: no newline, short */
+  return fclose(f);
+}
+
+/* DIR/params.json in the layout of solver/bcs_paramset.h: set name, base, hash, nov overrides
+ * (ov_name[i] = ov_value[i], origin ov_origin[i]; t_rho has the unit MPa mm^3/cell) and nw
+ * warnings; a few parameters (with each override's final value). */
+SYN_FN int syn_write_params(const char *dir, const char *name, const char *base, int nov, const char *const *ov_name,
+                            const double *ov_value, const char *const *ov_origin, int nw, const char *const *warn) {
+  char path[4096];
+  if (snprintf(path, sizeof path, "%s/params.json", dir) >= (int)sizeof path) return -1;
+  FILE *f = fopen(path, "w");
+  if (!f) return -1;
+  fprintf(f, "{\n  \"name\": \"%s\",\n  \"base\": \"%s\",\n  \"hash\": \"0123456789abcdef\",\n  \"overrides\": [", name,
+          base);
+  for (int i = 0; i < nov; i++)
+    fprintf(f, "%s{\"name\": \"%s\", \"value\": %.17g, \"origin\": \"%s\"}", i ? ", " : "", ov_name[i], ov_value[i],
+            ov_origin[i]);
+  fprintf(f, "],\n  \"warnings\": [");
+  for (int i = 0; i < nw; i++) fprintf(f, "%s\"%s\"", i ? ", " : "", warn[i]);
+  double t_rho = 2.33548e-7, tau_lp = 0.05;
+  const char *t_rho_o = base, *tau_lp_o = base;
+  for (int i = 0; i < nov; i++) {
+    if (strcmp(ov_name[i], "t_rho") == 0) t_rho = ov_value[i], t_rho_o = ov_origin[i];
+    if (strcmp(ov_name[i], "tau_lp") == 0) tau_lp = ov_value[i], tau_lp_o = ov_origin[i];
+  }
+  fprintf(f, "],\n  \"parameters\": {\n"
+             "    \"t_rho\": {\"value\": %.17g, \"unit\": \"MPa mm^3/cell\", \"origin\": \"%s\", \"source\": \"MODEL.md 5a\"},\n"
+             "    \"tau_lp\": {\"value\": %.17g, \"unit\": \"1\", \"origin\": \"%s\", \"source\": \"MODEL.md 5a\"},\n"
+             "    \"d_rho\": {\"value\": 8.10608e-4, \"unit\": \"1/h\", \"origin\": \"derived\", \"source\": \"MODEL.md 5a\", "
+             "\"formula\": \"0.9 p_rho\"}\n  }\n}\n",
+          t_rho, t_rho_o, tau_lp, tau_lp_o);
   return fclose(f);
 }
 
@@ -192,7 +228,7 @@ SYN_FN int syn_run_folder_order(const char *dir, int n, int order, double until_
   bcs_mesh m;
   const double c[3] = {-17.5, 22.5, 35.5};
   if (syn_hemisphere(&m, SYN_R, n, order, c, 30.21096)) return -1;
-  char path[4096];
+  char path[4200];
   snprintf(path, sizeof path, "%s/mesh.h5", dir);
   if (bcs_mesh_write_h5(&m, path, &e)) {
     fprintf(stderr, "%s\n", e.msg);
