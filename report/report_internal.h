@@ -204,8 +204,9 @@ typedef struct rp_source {
 void rp_source_cite(rp_source *s, const char *datadir);
 
 /* Replace absolute paths in s (capacity cap) by file names: first the known folders prefix[np]
- * ("PREFIX/x" -> "x", "PREFIX" -> its last component), then any other "/a/b..." path of two or
- * more components that starts a word (-> its last component).  Units such as "/h" stay. */
+ * ("PREFIX/x" -> "x", "PREFIX" -> its last component), then any other file path "/a/b.ext"
+ * (two or more components, the last with a dot) that starts a word (-> "b.ext").  Units such
+ * as "/h" and HDF5 dataset paths such as "/intact/u" stay. */
 void rp_scrub_paths(char *s, size_t cap, const char *const *prefix, int np);
 struct json_object;
 void rp_scrub_json(struct json_object *o, const char *const *prefix, int np);

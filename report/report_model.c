@@ -141,7 +141,8 @@ void rp_override_text(const rp_override *r, char *out, size_t n) {
   char v[40];
   if (isfinite(r->value)) snprintf(v, sizeof v, "%g", r->value);
   else snprintf(v, sizeof v, "?");
-  snprintf(out, n, "%s overridden to %s%s%s (%s)", r->name, v, r->unit[0] ? " " : "", r->unit, r->origin);
+  int unit = r->unit[0] && strcmp(r->unit, "1") != 0 && strcmp(r->unit, "-") != 0; /* "1": dimensionless */
+  snprintf(out, n, "%s overridden to %s%s%s (%s)", r->name, v, unit ? " " : "", unit ? r->unit : "", r->origin);
 }
 
 const char *rp_model_basis_name(int basis) {
@@ -343,8 +344,9 @@ void rp_scrub_paths(char *s, size_t cap, const char *const *prefix, int np) {
       } else h++;
     }
   }
-  /* 2. any other absolute path "/a/b..." (two or more components) starting at a word boundary
-   *    -> its last component; a unit such as " /h" (one component) is left alone */
+  /* 2. any other absolute path of a file, "/a/b.ext" (two or more components, the last with a
+   *    dot) starting at a word boundary -> its file name; a unit such as " /h" (one component)
+   *    and an HDF5 dataset path such as "/intact/u" (no dot) are left alone */
   for (size_t i = 0; s[i]; i++) {
     if (s[i] != '/') continue;
     if (i > 0 && (path_char(s[i - 1]) || s[i - 1] == '^' || s[i - 1] == '*')) continue;
@@ -353,15 +355,14 @@ void rp_scrub_paths(char *s, size_t cap, const char *const *prefix, int np) {
       if (s[j] != '/' && (j == i || s[j - 1] == '/')) ncomp++;
       j++;
     }
-    if (ncomp < 2) {
-      i = j - 1;
-      continue;
-    }
     char tok[4096];
     size_t tl = j - i < sizeof tok ? j - i : sizeof tok - 1;
     memcpy(tok, s + i, tl);
     tok[tl] = '\0';
-    while (tl > 1 && tok[tl - 1] == '/') tok[--tl] = '\0';
+    if (ncomp < 2 || tok[tl - 1] == '/' || !strchr(basename_of(tok), '.')) {
+      i = j - 1;
+      continue;
+    }
     char rep[4096];
     snprintf(rep, sizeof rep, "%s", basename_of(tok));
     replace_span(s, cap, i, j - i, rep);
