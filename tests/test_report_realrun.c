@@ -86,9 +86,33 @@ static void test_real_run_report(void **st) {
                 json_object_get_double(get(j, "surface.last.max_inward_displacement_mm")),
                 json_object_get_double(get(j, "surface.last.nipple_displacement_magnitude_mm")),
                 json_object_get_string(get(j, "risk.category")));
+  /* the model: the default set, written by the input stage as params.json (issue 8) */
+  snprintf(p, sizeof p, "%s/params.json", g_dir);
+  if (bcs_exists(p)) {
+    assert_true(json_object_get_boolean(get(j, "model.known")));
+    assert_string_equal(json_object_get_string(get(j, "model.name")), "harbin2023");
+    assert_string_equal(json_object_get_string(get(j, "risk.model_basis")), "calibrated");
+    assert_true(json_object_get_int(get(j, "model.parameter_count")) > 10);
+  } else {
+    print_message("no params.json in the run folder (input stage without parameter sets)\n");
+    assert_string_equal(json_object_get_string(get(j, "risk.model_basis")), "uncalibrated");
+  }
   json_object_put(j);
   snprintf(p, sizeof p, "%s/report.html", g_dir);
   assert_true(bcs_exists(p));
+  /* no absolute path of the run folder or of the source tree (the data folder's parent) */
+  const char *names[3] = {"report.json", "report.html", "metrics.csv"};
+  const char *src = getenv("BCS_SOURCE_DIR");
+  for (int i = 0; i < 3; i++) {
+    char *text = NULL;
+    size_t len = 0;
+    bcs_err e;
+    snprintf(p, sizeof p, "%s/%s", g_dir, names[i]);
+    assert_int_equal(bcs_read_text(p, &text, &len, &e), 0);
+    if (strstr(text, g_dir)) fail_msg("%s contains the run folder %s", names[i], g_dir);
+    if (src && strstr(text, src)) fail_msg("%s contains the source folder %s", names[i], src);
+    free(text);
+  }
 }
 
 static int contains_ci(const char *hay, const char *needle) {
