@@ -51,6 +51,8 @@
  *   infiltration_1d DISC H DT       one run (DISC lumped|onepoint), one table row
  *   infiltration_1d DISC H DT --profile T1,T2,...   also print r, rho, c, phi at those times
  * Units: mm, h, cells/mm^3, g/mm^3.
+ * Parameters: the set named by the environment variable BCS_PARAMS (data/params), default
+ * cbm2023-code (the 2023 code snapshot, the set the recorded study used).
  */
 #include <lapacke.h>
 #include <math.h>
@@ -61,6 +63,12 @@
 
 #include "bcs_error.h"
 #include "bcs_kernels.h"
+#include "bcs_paramset.h"
+
+static const char *bench_params(void) {
+  const char *s = getenv("BCS_PARAMS");
+  return s && *s ? s : "cbm2023-code";
+}
 
 #define R_CAV 30.21096
 #define R_OUT 60.0
@@ -128,7 +136,7 @@ static void ab_add(model *m, int i, int j, double v) {
 
 static int model_init(model *m, int disc, double h, bcs_err *e) {
   memset(m, 0, sizeof *m);
-  bcs_params_reference(&m->p);
+  BCS_TRY(bcs_params_named(bench_params(), &m->p, e));
   m->H = bcs_H(&m->p, 1.0, NULL);
   m->disc = disc;
   m->nq = disc == DISC_ONEPOINT ? 1 : 2;
@@ -533,7 +541,11 @@ static void print_row(const run_cfg *c, const run_res *r) {
  * 30 mm sphere negligible at the centre), front speed 2 sqrt(D r(t)). */
 static void print_fisher(void) {
   bcs_params p;
-  bcs_params_reference(&p);
+  bcs_err e;
+  if (bcs_params_named(bench_params(), &p, &e)) {
+    fprintf(stderr, "infiltration_1d: %s\n", e.msg);
+    exit(1);
+  }
   double H = bcs_H(&p, 1.0, NULL);
   double D1 = bcs_D_rho(&p, 0.01, 0.0, NULL, NULL);
   double Dmax = 0.0, phimax = 0.0;

@@ -14,6 +14,8 @@
  * standard sizes would give is used instead (marked "box" in the table).
  * Fields: cavity elements get bcs_ipstate_cavity, others bcs_ipstate_healthy; nodes of cavity
  * elements get rho = 0, c = c_max, others rho = rho_phys, c = 0.  Dirichlet: clamp faces.
+ * Parameters: the set named by the environment variable BCS_PARAMS (data/params), default
+ * cbm2023-code (the set the recorded table used).
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -25,6 +27,7 @@
 #include "bcs_mech.h"
 #include "bcs_mesh.h"
 #include "bcs_mesher.h"
+#include "bcs_paramset.h"
 #include "bcs_patient.h"
 
 static void header(void) {
@@ -78,7 +81,12 @@ int main(int argc, char **argv) {
   }
   double t0 = bcs_wtime();
   bcs_params par[3];
-  for (int r = 0; r < 3; r++) bcs_params_reference(&par[r]);
+  const char *pset = getenv("BCS_PARAMS");
+  for (int r = 0; r < 3; r++)
+    if (bcs_params_named(pset && *pset ? pset : "cbm2023-code", &par[r], &e)) {
+      fprintf(stderr, "mech_bench: %s\n", e.msg);
+      return 1;
+    }
   bcs_mech *M;
   if (bcs_mech_create(&M, &m, par, nthreads, &e)) {
     fprintf(stderr, "mech_bench: %s\n", e.msg);

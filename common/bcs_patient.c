@@ -40,13 +40,68 @@ char bcs_birads_band(double f) {
   return 'D';
 }
 
-void bcs_patient_set_material(bcs_patient *p, double f) {
+void bcs_material_rule_eval(const bcs_material_rule *r, double f, double *E, double *nu,
+                            double *k0, double *k1) {
+  double Ev, nv, g, K;
+  if (r->fixed) {
+    g = r->k0;
+    K = r->k1;
+    Ev = 9.0 * K * g / (3.0 * K + g);
+    nv = (3.0 * K - 2.0 * g) / (2.0 * (3.0 * K + g));
+  } else {
+    Ev = (1.0 - f) * r->E_fat + f * r->E_fibro;
+    nv = r->nu;
+    g = Ev / (2.0 * (1.0 + nv));       /* shear modulus */
+    K = Ev / (3.0 * (1.0 - 2.0 * nv)); /* bulk modulus */
+  }
+  if (E) *E = Ev;
+  if (nu) *nu = nv;
+  if (k0) *k0 = g;
+  if (k1) *k1 = K;
+}
+
+static const char *data_dir(void) {
+  const char *d = getenv("BCS_DATA_DIR");
+  if (d && *d) return d;
+#ifdef BCS_DATA_DIR
+  return BCS_DATA_DIR;
+#else
+  return "data";
+#endif
+}
+
+int bcs_material_rule_default(bcs_material_rule *r, bcs_err *e) {
+  char path[4200];
+  snprintf(path, sizeof path, "%s/params/harbin2023.json", data_dir());
+  memset(r, 0, sizeof *r);
+  void *vo = NULL;
+  BCS_TRY(bcs_json_read_file(path, BCS_EIO, &vo, e));
+  json_object *o = vo, *ps, *x, *v;
+  static const char *names[3] = {"E_fat", "E_fibro", "nu"};
+  double val[3];
+  int ok = !json_object_object_get_ex(o, "extends", &x) &&
+           json_object_object_get_ex(o, "parameters", &ps);
+  for (int i = 0; ok && i < 3; i++) {
+    ok = json_object_object_get_ex(ps, names[i], &x) &&
+         json_object_object_get_ex(x, "value", &v) &&
+         (json_object_is_type(v, json_type_double) || json_object_is_type(v, json_type_int));
+    if (ok) val[i] = json_object_get_double(v);
+  }
+  json_object_put(o);
+  if (!ok)
+    return bcs_fail(e, BCS_EIO, "%s: the default set must give parameters.E_fat, E_fibro and nu "
+                    "as {\"value\": number} itself (no \"extends\")", path);
+  r->fixed = 0;
+  r->E_fat = val[0];
+  r->E_fibro = val[1];
+  r->nu = val[2];
+  return BCS_OK;
+}
+
+void bcs_patient_set_material(bcs_patient *p, double f, const bcs_material_rule *r) {
   p->fibro_frac = f;
   p->birads = bcs_birads_band(f);
-  p->E_MPa = (1.0 - f) * 0.010 + f * 0.040; /* 10 kPa fat, 40 kPa fibroglandular */
-  p->nu = 0.49;
-  p->k0_MPa = p->E_MPa / (2.0 * (1.0 + p->nu));
-  p->k1_MPa = p->E_MPa / (3.0 * (1.0 - 2.0 * p->nu));
+  bcs_material_rule_eval(r, f, &p->E_MPa, &p->nu, &p->k0_MPa, &p->k1_MPa);
 }
 
 void bcs_patient_reference(bcs_patient *p) {
@@ -61,7 +116,10 @@ void bcs_patient_reference(bcs_patient *p) {
   p->distance_mm = hypot(c[0], c[1]);
   p->height_mm = c[2];
   p->depth_mm = R - sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
-  bcs_patient_set_material(p, 0.30);
+  bcs_material_rule rule;
+  bcs_err ignore;
+  if (bcs_material_rule_default(&rule, &ignore)) rule.E_fat = rule.E_fibro = rule.nu = NAN;
+  bcs_patient_set_material(p, 0.30, &rule);
   p->breast_radius_mm = R;
   p->breast_volume_mm3 = 2.0 / 3.0 * PI * R * R * R;
   p->cavity_shape = BCS_CAVITY_SPHERE;
@@ -146,6 +204,20 @@ static void patient_body(const bcs_patient *p, sbuf *b) {
   sb_printf(b, "  \"until_h\": %.17g,\n", z(p->until_h));
   sb_printf(b, "  \"max_dt_h\": %.17g,\n", z(p->max_dt_h));
   sb_printf(b, "  \"intact\": %s,\n", p->intact ? "true" : "false");
+  /* the parameter set (absent in run folders from before sets, whose hash stays valid) */
+  if (p->params_name[0]) {
+    sb_printf(b, "  \"params\": \"%s\",\n", p->params_name);
+    sb_printf(b, "  \"params_hash\": \"%016llx\",\n", p->params_hash);
+  }
+}
+
+/* A set name as written to patient.json: non-empty printable, no quote or backslash. */
+static int valid_params_name(const char *s, size_t cap) {
+  if (memchr(s, '\0', cap) == NULL) return 0;
+  for (; *s; s++)
+    if ((unsigned char)*s < 0x20 || *s == '"' || *s == '\\' || (unsigned char)*s == 0x7f)
+      return 0;
+  return 1;
 }
 
 static int valid_location(const char *s) {
@@ -208,6 +280,9 @@ static int validate_patient(const bcs_patient *p, const char *where, int code, b
                     bcs_birads_band(p->fibro_frac));
   if (p->intact != 0 && p->intact != 1)
     return bcs_fail(e, code, "%s: \"intact\" must be 0 or 1", where);
+  if (!valid_params_name(p->params_name, sizeof p->params_name))
+    return bcs_fail(e, code, "%s: \"params\" (parameter-set name) must be printable text "
+                    "without quotes or backslashes", where);
   /* geometric consistency (relative 1e-9: the values are printed with 17 digits) */
   const double *s = p->semi_axes_mm;
   double vs = 4.0 / 3.0 * PI * s[0] * s[1] * s[2];
@@ -272,7 +347,8 @@ static const char *PATIENT_KEYS[] = {
     "cbvp_pct", "side", "location", "clock_h", "distance_mm", "height_mm", "depth_mm",
     "birads", "fibro_frac", "breast_volume_mm3", "cavity_shape", "axes_ratio", "fidelity",
     "breast_radius_mm", "cavity_volume_mm3", "semi_axes_mm", "centre_mm", "E_MPa", "nu",
-    "k0_MPa", "k1_MPa", "until_h", "max_dt_h", "intact", "bcsplan_version", "input_hash"};
+    "k0_MPa", "k1_MPa", "until_h", "max_dt_h", "intact", "params", "params_hash",
+    "bcsplan_version", "input_hash"};
 #define NKEYS (sizeof PATIENT_KEYS / sizeof PATIENT_KEYS[0])
 
 static int get_num(json_object *o, const char *path, const char *key, double *out, bcs_err *e) {
@@ -375,6 +451,24 @@ static int parse_patient(json_object *o, const char *path, bcs_patient *p, bcs_e
   if (!json_object_object_get_ex(o, "intact", &v) || !json_object_is_type(v, json_type_boolean))
     return bcs_fail(e, BCS_ESTATE, "%s: \"intact\" must be true or false", path);
   p->intact = json_object_get_boolean(v) ? 1 : 0;
+  /* parameter set: optional (run folders from before sets), both keys or neither */
+  int hp = json_object_object_get_ex(o, "params", &v);
+  json_object *hv;
+  int hh = json_object_object_get_ex(o, "params_hash", &hv);
+  if (hp != hh)
+    return bcs_fail(e, BCS_ESTATE, "%s: \"params\" and \"params_hash\" go together", path);
+  if (hp) {
+    if (!json_object_is_type(v, json_type_string) || !json_object_is_type(hv, json_type_string))
+      return bcs_fail(e, BCS_ESTATE, "%s: \"params\" and \"params_hash\" must be strings", path);
+    const char *pn = json_object_get_string(v), *ph = json_object_get_string(hv);
+    char *end = NULL;
+    unsigned long long h = strtoull(ph, &end, 16);
+    if (!*pn || strlen(pn) >= sizeof p->params_name || strlen(ph) != 16 || !end || *end)
+      return bcs_fail(e, BCS_ESTATE, "%s: \"params\" must be a set name and \"params_hash\" 16 "
+                      "hex digits", path);
+    snprintf(p->params_name, sizeof p->params_name, "%s", pn);
+    p->params_hash = h;
+  }
   BCS_TRY(validate_patient(p, path, BCS_ESTATE, e));
   if (json_object_object_get_ex(o, "input_hash", &v)) {
     if (!json_object_is_type(v, json_type_string))

@@ -32,15 +32,38 @@ typedef struct bcs_patient {
   double cavity_volume_mm3;
   double semi_axes_mm[3];     /* cavity semi-axes along its local x,y,z (sphere: all r) */
   double centre_mm[3];        /* cavity centre */
-  /* resolved material (rule of mixtures, MODEL.md section 5) */
+  /* resolved material (the parameter set's stiffness rule, MODEL.md section 5) */
   double E_MPa, nu, k0_MPa, k1_MPa;
   /* simulation controls */
   double until_h;             /* end time, default 2688 h (16 weeks) */
   double max_dt_h;            /* user cap on the time step, default 0 = automatic */
   int intact;                 /* 1: no cavity (intact breast) */
+  /* model parameter set (solver/bcs_paramset.h); "" / 0 in run folders from before sets */
+  char params_name[128];      /* named set or the user's file name */
+  unsigned long long params_hash; /* hash of the resolved set (enters input_hash) */
 } bcs_patient;
 
-/* The reference patient of MODEL.md section 2 (fully resolved). */
+/* Stiffness rule of a parameter set (MODEL.md section 5), filled from the set by
+ * solver/bcs_paramset.h:
+ *   fixed = 0: rule of mixtures E = (1 - f) E_fat + f E_fibro, k0 = E/(2(1 + nu)),
+ *              k1 = E/(3(1 - 2 nu));
+ *   fixed = 1: k0, k1 the same for every patient; E, nu follow from them by the isotropic
+ *              relations E = 9 k1 k0/(3 k1 + k0), nu = (3 k1 - 2 k0)/(2 (3 k1 + k0)). */
+typedef struct bcs_material_rule {
+  int fixed;
+  double E_fat, E_fibro, nu; /* MPa, MPa, 1 (mixture) */
+  double k0, k1;             /* MPa (fixed) */
+} bcs_material_rule;
+/* E, nu, k0, k1 (MPa) of fibroglandular fraction f under rule r (outputs may be NULL). */
+void bcs_material_rule_eval(const bcs_material_rule *r, double f, double *E, double *nu,
+                            double *k0, double *k1);
+/* The default set's rule (harbin2023), read from BCS_DATA_DIR/params/harbin2023.json (env
+ * BCS_DATA_DIR overrides the compiled-in folder): used by bcs_patient_reference. */
+int bcs_material_rule_default(bcs_material_rule *r, bcs_err *e);
+
+/* The reference patient of MODEL.md section 2 (fully resolved; material: f = 0.30 under the
+ * default set's stiffness rule (bcs_material_rule_default); NaN moduli if that file cannot
+ * be read, which bcs_patient_write_json then refuses). */
 void bcs_patient_reference(bcs_patient *p);
 
 /* JSON round trip of the resolved patient (DIR/patient.json). */
@@ -58,8 +81,8 @@ unsigned long long bcs_patient_input_hash(const bcs_patient *p);
 int bcs_fidelity_valid(const char *s);
 /* BI-RADS band letter of a fibroglandular fraction f (A < 0.25 <= B <= 0.50 < C <= 0.75 < D). */
 char bcs_birads_band(double f);
-/* Set fibro_frac, birads, E_MPa (rule of mixtures, MODEL.md section 5), nu = 0.49, k0, k1. */
-void bcs_patient_set_material(bcs_patient *p, double fibro_frac);
+/* Set fibro_frac, birads and E_MPa, nu, k0_MPa, k1_MPa under the stiffness rule r. */
+void bcs_patient_set_material(bcs_patient *p, double fibro_frac, const bcs_material_rule *r);
 /* Parse a JSON file with json-c; *obj receives a json_object * (release with
  * json_object_put).  Malformed JSON fails with status `code` and "path:line:col: ...". */
 int bcs_json_read_file(const char *path, int code, void **obj, bcs_err *e);

@@ -6,7 +6,9 @@
  *   cbvp (number, %), location ("UOQ"|"UIQ"|"LOQ"|"LIQ"|"central"), clock ("H:MM" or decimal
  *   hours), side ("left"|"right"), distance (mm), depth (mm), density ("A".."D"),
  *   fibroglandular (number, %), breast_volume (cm^3), cavity ("sphere"|"ellipsoid"),
- *   axes ("A:B:C" or [A, B, C]), fidelity (string), until (h), max_dt (h), intact (bool).
+ *   axes ("A:B:C" or [A, B, C]), fidelity (string), until (h), max_dt (h), intact (bool),
+ *   params (string: a parameter-set name or file, like --params), set (object: parameter
+ *   name -> number, like --set NAME=VALUE).
  * Unknown keys are an error.  Command-line values override the file; the exclusive pairs
  * (location/clock, density/fibroglandular) override as a pair: a command-line --clock
  * replaces a file "location" and vice versa, and a command-line --cavity sphere drops a file
@@ -45,6 +47,18 @@
  *   fibroglandular percentage is given; the letter is always recomputed from f.
  *   E = (1 - f) 10 kPa + f 40 kPa, nu = 0.49.
  *
+ * - Size limits that the later stages need (checked here, so that no run folder is left by
+ *   an input the mesher or solver cannot take): CBVP >= BCS_CBVP_MIN_PCT, every cavity
+ *   semi-axis >= BCS_CAVITY_SEMI_MIN_MM, axis ratios at most BCS_AXES_RATIO_MAX : 1,
+ *   until >= BCS_UNTIL_MIN_H, max_dt >= BCS_MAX_DT_MIN_H.
+ * - Model parameters (solver/bcs_paramset.h): --params NAME|FILE (file value "params";
+ *   default harbin2023; the command line wins) and --set NAME=VALUE (repeatable, later wins;
+ *   file "set" values apply first, then the command line's).  The set is resolved with the
+ *   patient (bcs_inputs_resolve_full): its stiffness rule gives E, nu, k0, k1, and
+ *   patient.json records its name and hash (which enter the input hash, not the geometry
+ *   hash: a cached mesh is shared between sets).  The set is fixed at plan/mesh time:
+ *   `bcsplan solve DIR` uses DIR/params.json (re-run `bcsplan mesh` to change it).
+ *
  * Every validation happens in bcs_inputs_parse / bcs_inputs_resolve, before anything is
  * written; errors are BCS_EINPUT with a message naming the field, the accepted range and
  * why.
@@ -53,6 +67,7 @@
 #define BCS_PIPELINE_H
 
 #include "bcs_error.h"
+#include "bcs_paramset.h"
 #include "bcs_patient.h"
 
 /* ---- reference geometry (MODEL.md section 2) ---- */
@@ -67,6 +82,11 @@
 #define BCS_BREAST_VOLUME_MIN_CM3 100.0  /* plausible clinical range of breast volumes */
 #define BCS_BREAST_VOLUME_MAX_CM3 3000.0
 #define BCS_UNTIL_MAX_H (2.0 * 2688.0)   /* twice the calibrated 16 weeks */
+#define BCS_UNTIL_MIN_H 1.0              /* the solver's first step is 0.25 h */
+#define BCS_MAX_DT_MIN_H 0.01            /* 10 x the solver's smallest step (1e-3 h) */
+#define BCS_CBVP_MIN_PCT 0.1             /* clinical floor (excisions are >= ~1 %) */
+#define BCS_CAVITY_SEMI_MIN_MM 2.0       /* >= 2.5 of the mesher's smallest cavity elements (0.8 mm) */
+#define BCS_AXES_RATIO_MAX 10.0          /* largest / smallest cavity semi-axis */
 
 /* ---- raw patient values (as given, before resolution) ---- */
 enum bcs_input_field {
@@ -103,6 +123,11 @@ typedef struct bcs_patient_input {
   char fidelity[24];
   double until_h, max_dt_h;
   int intact;
+  /* model parameter set (not bcs_input_field bits) */
+  char params[4096];             /* --params / "params": set name or file; "" = default */
+  int params_from_file;          /* 1 if params came from the patient file */
+  int noverrides;                /* --set / "set" overrides, applied in order (later wins) */
+  bcs_param_override overrides[BCS_PS_MAX];
 } bcs_patient_input;
 
 /* Empty input (nothing set). */
@@ -112,7 +137,11 @@ void bcs_patient_input_init(bcs_patient_input *in);
  * the list above, malformed JSON (with line and column) and contradictory pairs fail). */
 int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err *e);
 
-/* Resolve raw values into a complete patient (defaults, centre, size, fit, material). */
+/* Resolve raw values into a complete patient (defaults, centre, size, fit, parameter set,
+ * material under the set's stiffness rule).  ps (may be NULL) receives the resolved set. */
+int bcs_inputs_resolve_full(const bcs_patient_input *in, bcs_patient *p, bcs_paramset *ps,
+                            bcs_err *e);
+/* bcs_inputs_resolve_full without the set. */
 int bcs_inputs_resolve(const bcs_patient_input *in, bcs_patient *p, bcs_err *e);
 
 /* Largest CBVP (%) whose cavity fits at the location of in (same shape, breast volume,
@@ -157,10 +186,13 @@ typedef struct bcs_cli {
   int has_until, has_max_dt, has_fidelity;
   double until_h, max_dt_h;
   char fidelity[24];
+  /* plan/mesh: the resolved parameter set (written to DIR/params.json by the driver) */
+  bcs_paramset params;
 } bcs_cli;
 
 /* Parse argv (argv[0] is the program).  For plan and mesh, p receives the resolved patient
- * (file values overridden by options); for solve/report only cli is filled (p untouched).
+ * (file values overridden by options) and cli->params the resolved parameter set; for
+ * solve/report only cli is filled (p untouched).
  * Nothing is written.  Returns BCS_OK or BCS_EINPUT (message names the option). */
 int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_err *e);
 

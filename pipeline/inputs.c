@@ -435,17 +435,44 @@ int bcs_inputs_largest_cbvp(const bcs_patient_input *in, double *cbvp_pct, bcs_e
   return BCS_OK;
 }
 
+/* The parameter set of in (name or file, then the overrides in order). */
+static int resolve_params(const bcs_patient_input *in, bcs_paramset *ps, bcs_err *e) {
+  int nov = in->noverrides < 0 ? 0 : in->noverrides > BCS_PS_MAX ? BCS_PS_MAX : in->noverrides;
+  int rc = bcs_paramset_resolve(in->params[0] ? in->params : NULL, in->overrides, nov, ps, e);
+  if (rc) {
+    if (in->params[0])
+      return bcs_err_context(e, "%s '%s'", in->params_from_file ? "\"params\" (patient file)"
+                             : "--params", in->params);
+    return bcs_err_context(e, "parameter set %s", BCS_PARAMS_DEFAULT);
+  }
+  return BCS_OK;
+}
+
 int bcs_inputs_resolve(const bcs_patient_input *in, bcs_patient *out, bcs_err *e) {
+  return bcs_inputs_resolve_full(in, out, NULL, e);
+}
+
+int bcs_inputs_resolve_full(const bcs_patient_input *in, bcs_patient *out, bcs_paramset *psout,
+                            bcs_err *e) {
   bcs_patient p;
   geo g;
   char where[256];
   BCS_TRY(validate_input(in, e));
   BCS_TRY(setup_geometry(in, &p, &g, where, sizeof where, e));
-  /* material */
+  /* material, under the parameter set's stiffness rule */
   double f = BCS_REF_FIBRO_FRAC;
   if (in->set & BCS_IN_FIBRO) f = in->fibro_pct / 100.0;
   else if (in->set & BCS_IN_DENSITY) f = midpoint_of_band(in->density);
-  bcs_patient_set_material(&p, f);
+  bcs_paramset *ps = psout ? psout : malloc(sizeof *ps);
+  if (!ps) return bcs_fail(e, BCS_ENOMEM, "out of memory resolving the parameter set");
+  int prc = resolve_params(in, ps, e);
+  if (!prc) {
+    bcs_patient_set_material(&p, f, &ps->rule);
+    snprintf(p.params_name, sizeof p.params_name, "%s", ps->name);
+    p.params_hash = ps->hash;
+  }
+  if (!psout) free(ps);
+  if (prc) return prc;
   /* cavity size: the reference sizes are kept bit-exact when nothing changes them */
   int same_size = !(in->set & (BCS_IN_CBVP | BCS_IN_BREAST_VOLUME)) &&
                   p.cavity_shape == BCS_CAVITY_SPHERE;
@@ -453,6 +480,25 @@ int bcs_inputs_resolve(const bcs_patient_input *in, bcs_patient *out, bcs_err *e
     if (in->set & BCS_IN_CBVP) p.cbvp_pct = in->cbvp_pct;
     p.cavity_volume_mm3 = p.cbvp_pct / 100.0 * p.breast_volume_mm3;
     semi_for_cbvp(&g, p.cbvp_pct, p.semi_axes_mm);
+  }
+  if (!(in->set & BCS_IN_INTACT && in->intact)) {
+    const double *sa = p.semi_axes_mm;
+    double smin = fmin(sa[0], fmin(sa[1], sa[2]));
+    if (!(smin >= BCS_CAVITY_SEMI_MIN_MM)) {
+      /* semi-axes scale with CBVP^(1/3) at fixed shape and breast */
+      double need = p.cbvp_pct * pow(BCS_CAVITY_SEMI_MIN_MM / smin, 3.0);
+      char given[4300];
+      if (in->set & BCS_IN_CBVP) snprintf(given, sizeof given, "%s %g", FN(BCS_IN_CBVP), p.cbvp_pct);
+      else snprintf(given, sizeof given, "CBVP %.4g %% (default --cbvp)", p.cbvp_pct);
+      return bcs_fail(e, BCS_EINPUT, "%s: the cavity's smallest semi-axis would be %.3g mm in a "
+                      "%.0f cm^3 breast%s; accepted >= %g mm (the mesh's smallest cavity element "
+                      "is 0.8 mm, and a thinner cavity is not resolved): give CBVP >= %.3g %% "
+                      "for this breast%s", given, smin, p.breast_volume_mm3 / 1000.0,
+                      p.cavity_shape == BCS_CAVITY_ELLIPSOID ? " with these --axes" : "",
+                      BCS_CAVITY_SEMI_MIN_MM, need,
+                      p.cavity_shape == BCS_CAVITY_ELLIPSOID ? " and shape (or rounder --axes)"
+                                                              : "");
+    }
   }
   double t = first_fit(&g, p.semi_axes_mm);
   if (t < 0) {
@@ -510,9 +556,12 @@ static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char 
       if (!parse_number(v, &x))
         return bcs_fail(e, BCS_EINPUT, "%s '%s' is not a number: give the cavity-to-breast "
                         "volume percentage, e.g. 8.7", fn, v);
-      if (!(x > 0 && x < 100))
-        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted 0 < CBVP < 100 %% (cavity volume as a "
-                        "percentage of the breast volume; it must also fit in the breast)", fn, x);
+      if (!(x >= BCS_CBVP_MIN_PCT && x < 100))
+        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted %g <= CBVP < 100 %% (cavity volume as a "
+                        "percentage of the breast volume; it must also fit in the breast; below "
+                        "%g %% the cavity is far smaller than any breast-conserving excision "
+                        "(about 1 %% and up) and too small for the mesh to resolve)", fn, x,
+                        BCS_CBVP_MIN_PCT, BCS_CBVP_MIN_PCT);
       in->cbvp_pct = x;
       break;
     case BCS_IN_LOCATION: {
@@ -611,6 +660,14 @@ static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char 
         if (!(a[i] > 0) || !isfinite(a[i]))
           return bcs_fail(e, BCS_EINPUT, "%s '%s': every axis ratio must be positive (semi-axes "
                           "of the ellipsoid along x, y, z)", fn, v);
+      {
+        double amax = fmax(a[0], fmax(a[1], a[2])), amin = fmin(a[0], fmin(a[1], a[2]));
+        if (!(amax <= BCS_AXES_RATIO_MAX * amin))
+          return bcs_fail(e, BCS_EINPUT, "%s '%s': the largest axis is %.3g times the smallest; "
+                          "accepted at most %g:1 (a surgical cavity is not a needle or a sheet, "
+                          "and the mesh cannot resolve the rim of a thinner ellipsoid)", fn, v,
+                          amax / amin, BCS_AXES_RATIO_MAX);
+      }
       memcpy(in->axes, a, sizeof a);
       break;
     }
@@ -624,19 +681,21 @@ static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char 
       if (!parse_number(v, &x))
         return bcs_fail(e, BCS_EINPUT, "%s '%s' is not a number: give the end time in hours "
                         "(2688 = 16 weeks)", fn, v);
-      if (!(x > 0 && x <= BCS_UNTIL_MAX_H))
-        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted 0 < until <= %g h (the model is "
-                        "calibrated over 16 weeks = 2688 h; at most twice that)", fn, x,
-                        BCS_UNTIL_MAX_H);
+      if (!(x >= BCS_UNTIL_MIN_H && x <= BCS_UNTIL_MAX_H))
+        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted %g <= until <= %g h (the model is "
+                        "calibrated over 16 weeks = 2688 h; at most twice that; at least %g h, "
+                        "the solver's first step being 0.25 h)", fn, x, BCS_UNTIL_MIN_H,
+                        BCS_UNTIL_MAX_H, BCS_UNTIL_MIN_H);
       in->until_h = x;
       break;
     case BCS_IN_MAX_DT:
       if (!parse_number(v, &x))
         return bcs_fail(e, BCS_EINPUT, "%s '%s' is not a number: give the largest time step in "
                         "hours", fn, v);
-      if (!(x > 0))
-        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted > 0 h (cap on the time step; omit it "
-                        "for automatic steps)", fn, x);
+      if (!(x >= BCS_MAX_DT_MIN_H))
+        return bcs_fail(e, BCS_EINPUT, "%s %g: accepted >= %g h (cap on the time step; omit it "
+                        "for automatic steps; a smaller cap would force steps near the solver's "
+                        "smallest step of 1e-3 h, where it stops)", fn, x, BCS_MAX_DT_MIN_H);
       in->max_dt_h = x;
       break;
     case BCS_IN_INTACT:
@@ -682,6 +741,48 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
   }
   rc = BCS_OK;
   json_object_object_foreach(o, key, val) {
+    if (strcmp(key, "params") == 0) {
+      if (!json_object_is_type(val, json_type_string) || !*json_object_get_string(val) ||
+          strlen(json_object_get_string(val)) >= sizeof in->params) {
+        rc = bcs_fail(e, BCS_EINPUT, "\"params\" (%s) must be a parameter-set name (e.g. "
+                      "\"harbin2023\") or the path of a parameter file", path);
+        break;
+      }
+      snprintf(in->params, sizeof in->params, "%s", json_object_get_string(val));
+      in->params_from_file = 1;
+      continue;
+    }
+    if (strcmp(key, "set") == 0) {
+      if (!json_object_is_type(val, json_type_object)) {
+        rc = bcs_fail(e, BCS_EINPUT, "\"set\" (%s) must be an object of parameter overrides, "
+                      "e.g. {\"t_rho\": 3e-7}", path);
+        break;
+      }
+      char origin[64];
+      snprintf(origin, sizeof origin, "patient file");
+      json_object_object_foreach(val, pk, pv) {
+        enum json_type pt = json_object_get_type(pv);
+        if (pt != json_type_double && pt != json_type_int) {
+          rc = bcs_fail(e, BCS_EINPUT, "\"set\".%s (%s) = %s is not a number (accepted: a "
+                        "finite number, e.g. {\"%s\": 3e-7})", pk, path,
+                        json_object_to_json_string(pv), pk);
+          break;
+        }
+        if (in->noverrides >= BCS_PS_MAX) {
+          rc = bcs_fail(e, BCS_EINPUT, "\"set\" (%s): more than %d overrides", path, BCS_PS_MAX);
+          break;
+        }
+        rc = bcs_param_override_make(pk, json_object_get_double(pv), origin,
+                                     &in->overrides[in->noverrides], e);
+        if (rc) {
+          bcs_err_context(e, "\"set\" (%s)", path);
+          break;
+        }
+        in->noverrides++;
+      }
+      if (rc) break;
+      continue;
+    }
     const fdef *f = NULL;
     for (int i = 0; i < NFIELDS; i++)
       if (strcmp(key, FIELDS[i].key) == 0) f = &FIELDS[i];
@@ -692,7 +793,7 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
                      json_object_object_get_ex(o, "cbvp_pct", &tmp);
       rc = bcs_fail(e, BCS_EINPUT, "patient file %s: unknown key \"%s\"; accepted keys: cbvp, "
                     "location, clock, side, distance, depth, density, fibroglandular, "
-                    "breast_volume, cavity, axes, fidelity, until, max_dt, intact%s", path, key,
+                    "breast_volume, cavity, axes, fidelity, until, max_dt, intact, params, set%s", path, key,
                     resolved ? " (this looks like a run folder's resolved patient.json: re-run "
                     "its stages with `bcsplan solve DIR` / `bcsplan report DIR`, or write a "
                     "patient file with the keys above)" : "");
@@ -775,6 +876,13 @@ static void merge(bcs_patient_input *file, const bcs_patient_input *cli) {
   if (c & BCS_IN_INTACT) file->intact = cli->intact;
   file->set |= c;
   file->from_file = file->set & ~c;
+  if (cli->params[0]) {
+    memcpy(file->params, cli->params, sizeof file->params);
+    file->params_from_file = 0;
+  }
+  /* the file's overrides first, then the command line's (later wins) */
+  for (int k = 0; k < cli->noverrides && file->noverrides < BCS_PS_MAX; k++)
+    file->overrides[file->noverrides++] = cli->overrides[k];
 }
 
 /* ---- command line ---- */
@@ -790,7 +898,8 @@ const char *bcs_usage(void) {
          "\n"
          "patient options (patient-file: JSON with the same keys without dashes, e.g.\n"
          "{\"cbvp\": 12, \"location\": \"UOQ\", \"breast_volume\": 900}; options override it):\n"
-         "  --cbvp PCT              cavity volume / breast volume, percent (default 8.7)\n"
+         "  --cbvp PCT              cavity volume / breast volume, percent (default 8.7;\n"
+         "                          at least 0.1, and every cavity semi-axis >= 2 mm)\n"
          "  --location Q            UOQ | UIQ | LOQ | LIQ | central   (or --clock H:MM)\n"
          "  --clock H:MM            clock position, surgeon facing the patient (12 up, 3 to\n"
          "                          the patient's left)\n"
@@ -799,15 +908,27 @@ const char *bcs_usage(void) {
          "  --depth MM              centre depth below the skin (radially)\n"
          "  --density A|B|C|D       BI-RADS density (or --fibroglandular PCT, default 30)\n"
          "  --breast-volume CM3     100-3000 (default 1324)\n"
-         "  --cavity sphere|ellipsoid [--axes A:B:C]   cavity shape (axes along x, y, z)\n"
+         "  --cavity sphere|ellipsoid [--axes A:B:C]   cavity shape (axes along x, y, z;\n"
+         "                          largest / smallest at most 10)\n"
          "  --fidelity LEVEL        coarse | standard | fine, optional -p2 (tet10)\n"
-         "  --until H               end time in hours (default 2688 = 16 weeks)\n"
-         "  --max-dt H              cap on the time step (default automatic)\n"
+         "  --until H               end time in hours, 1-5376 (default 2688 = 16 weeks)\n"
+         "  --max-dt H              cap on the time step, >= 0.01 (default automatic)\n"
          "  --intact                no cavity (intact breast)\n"
+         "  --params NAME|FILE      model parameter set: harbin2023 (default, the calibrated\n"
+         "                          model), harbin2025, cbm2023-code (the 2023 code snapshot),\n"
+         "                          or a JSON file {\"extends\": \"harbin2023\", \"parameters\":\n"
+         "                          {\"t_rho\": 3e-7}}; sets are in the data folder's params/\n"
+         "  --set NAME=VALUE        override one parameter (repeatable, later wins), e.g.\n"
+         "                          --set t_rho=3e-7; derived values (K_phi_rho, tau_omega,\n"
+         "                          tau_kappa, ...) follow unless set themselves\n"
          "  -v, --verbose           let the stages print details\n"
          "With no patient values the reference patient of MODEL.md is used (CBVP 8.7 %, right\n"
          "breast, 1324 cm^3, UOQ cavity centred at (-17.5, 22.5, 35.5) mm, 30 %\n"
-         "fibroglandular).  Resolved inputs are written to DIR/patient.json.\n";
+         "fibroglandular).  Resolved inputs are written to DIR/patient.json and the resolved\n"
+         "parameter set to DIR/params.json; the set is fixed at plan/mesh time (`bcsplan solve`\n"
+         "uses DIR/params.json).  Patient-file keys \"params\" (string) and \"set\" (object\n"
+         "name -> number) do the same; the command line overrides them.  A value outside the\n"
+         "published calibration range is allowed, printed as a warning and recorded.\n";
 }
 
 static int copy_path(char *dst, size_t n, const char *src, const char *what, bcs_err *e) {
@@ -875,9 +996,15 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
     for (int k = 0; k < NFIELDS; k++)
       if (!strcmp(name, FIELDS[k].opt)) f = &FIELDS[k];
     int is_out = !strcmp(name, "--out"), is_resume = !strcmp(name, "--resume");
+    int is_params = !strcmp(name, "--params"), is_set = !strcmp(name, "--set");
+    if ((is_params || is_set) && cli->command == BCS_CMD_SOLVE)
+      return bcs_fail(e, BCS_EINPUT, "%s is not an option of `bcsplan solve`: the parameter set "
+                      "is fixed when the run folder is made (`bcsplan plan` / `bcsplan mesh` "
+                      "write DIR/params.json); re-run `bcsplan mesh ... %s ... --out DIR` to "
+                      "change it", name, name);
     /* which options each command takes */
     int allowed;
-    if (patient_cmd) allowed = f != NULL || is_out;
+    if (patient_cmd) allowed = f != NULL || is_out || is_params || is_set;
     else if (cli->command == BCS_CMD_SOLVE)
       allowed = is_resume || (f && (f->bit == BCS_IN_UNTIL || f->bit == BCS_IN_MAX_DT ||
                                     f->bit == BCS_IN_FIDELITY));
@@ -905,6 +1032,21 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
     }
     if (is_resume) {
       cli->resume = 1;
+      continue;
+    }
+    if (is_params) {
+      if (in.params[0]) return bcs_fail(e, BCS_EINPUT, "--params given more than once");
+      if (!*val || strlen(val) >= sizeof in.params)
+        return bcs_fail(e, BCS_EINPUT, "--params '%s': give a parameter-set name (harbin2023, "
+                        "harbin2025, cbm2023-code) or the path of a parameter file", val);
+      snprintf(in.params, sizeof in.params, "%s", val);
+      continue;
+    }
+    if (is_set) {
+      if (in.noverrides >= BCS_PS_MAX)
+        return bcs_fail(e, BCS_EINPUT, "--set given more than %d times", BCS_PS_MAX);
+      BCS_TRY(bcs_param_override_parse(val, "--set", &in.overrides[in.noverrides], e));
+      in.noverrides++;
       continue;
     }
     if (in.set & f->bit)
@@ -935,5 +1077,5 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
   } else {
     merged = in;
   }
-  return bcs_inputs_resolve(&merged, p, e);
+  return bcs_inputs_resolve_full(&merged, p, &cli->params, e);
 }

@@ -1,7 +1,7 @@
-/* main.c - the `bcsplan` driver: parse and validate every input first (bcs_inputs_parse),
- * then chain the stages on the run folder:
- *   plan : mkdir DIR -> DIR/patient.json -> mesh -> stiffness map -> solve -> report
- *   mesh : mkdir DIR -> DIR/patient.json -> mesh -> stiffness map
+/* main.c - the `bcsplan` driver: parse and validate every input first (bcs_inputs_parse,
+ * which also resolves the model parameter set), then chain the stages on the run folder:
+ *   plan : mkdir DIR -> DIR/params.json, patient.json -> mesh -> stiffness map -> solve -> report
+ *   mesh : mkdir DIR -> DIR/params.json, patient.json -> mesh -> stiffness map
  *   solve DIR / report DIR : one stage on an existing run folder.
  * This is the only place that ends the process; errors print "bcsplan: error: <msg>" on
  * stderr and the exit status is the bcs_status code (2 = input error).
@@ -54,6 +54,22 @@ static int write_patient(const bcs_patient *p, const char *dir, bcs_err *e) {
   return BCS_OK;
 }
 
+/* DIR/params.json, a line on stdout, and each calibration-range warning on stderr. */
+static int write_params(const bcs_paramset *ps, const char *dir, bcs_err *e) {
+  char path[4200];
+  BCS_TRY(bcs_paramset_write_json(ps, bcs_path(path, sizeof path, dir, "params.json"), e));
+  char ov[1024] = "";
+  size_t k = 0;
+  for (int i = 0; i < ps->noverrides && k < sizeof ov - 200; i++)
+    k += (size_t)snprintf(ov + k, sizeof ov - k, "%s%s = %.6g (%s)", i ? ", " : "",
+                          ps->ov[i].name, ps->ov[i].value, ps->ov[i].origin);
+  printf("bcsplan: parameters: %s%s%s (hash %016llx)%s%s -> %s/params.json\n", ps->name,
+         strcmp(ps->name, ps->base) ? " extending " : "", strcmp(ps->name, ps->base) ? ps->base : "",
+         ps->hash, k ? ", overrides: " : "", ov, dir);
+  for (int i = 0; i < ps->nwarnings; i++) fprintf(stderr, "bcsplan: warning: %s\n", ps->warnings[i]);
+  return BCS_OK;
+}
+
 static void print_patient(const bcs_patient *p, const char *dir) {
   int hh = (int)p->clock_h, mm = (int)(60.0 * (p->clock_h - hh) + 0.5);
   if (mm == 60) hh++, mm = 0;
@@ -100,7 +116,8 @@ static int run_solve(const bcs_cli *cli, bcs_err *e) {
 static int run_stiffness(const bcs_cli *cli, bcs_err *e) {
   int rc = bcs_stiffness_run(cli->dir, e);
   if (rc) return bcs_err_context(e, "stiffness stage");
-  printf("bcsplan: stiffness: rule of mixtures -> %s/stiffness.json, stiffness.xdmf\n", cli->dir);
+  printf("bcsplan: stiffness: the parameter set's stiffness rule -> %s/stiffness.json, "
+         "stiffness.xdmf\n", cli->dir);
   return BCS_OK;
 }
 
@@ -126,7 +143,7 @@ static int check_run_folder(const char *dir, bcs_err *e) {
 }
 
 int main(int argc, char **argv) {
-  bcs_cli cli;
+  static bcs_cli cli; /* holds the resolved parameter set (~70 kB) */
   bcs_patient p;
   bcs_err e;
   bcs_err_clear(&e);
@@ -143,6 +160,7 @@ int main(int argc, char **argv) {
     case BCS_CMD_MESH:
       /* every input is valid here: only now is anything written */
       if ((rc = bcs_mkdirs(cli.dir, &e))) return fail(&e, rc);
+      if ((rc = write_params(&cli.params, cli.dir, &e))) return fail(&e, rc);
       if ((rc = write_patient(&p, cli.dir, &e))) return fail(&e, rc);
       print_patient(&p, cli.dir);
       fflush(stdout);

@@ -39,9 +39,8 @@ typedef struct bcs_params {
   double phi_wound;        /* initial collagen in the cavity */
 } bcs_params;
 
-/* Reference values of MODEL.md section 5 (k0, k1 for f = 0.30, E = 19 kPa). */
-void bcs_params_reference(bcs_params *p);
-void bcs_params_harbin2023(bcs_params *p);
+/* A named set as bcs_params: bcs_params_named(name, p, e) in bcs_paramset.h
+ * ("harbin2023", "harbin2025", "cbm2023-code"; k0, k1 at the reference f = 0.30). */
 /* Set k0, k1 from Young's modulus E (MPa) and Poisson ratio nu. */
 void bcs_params_set_stiffness(bcs_params *p, double E, double nu);
 

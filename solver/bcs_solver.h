@@ -50,8 +50,14 @@ typedef struct bcs_solve_opts {
   int fbar;            /* tet4 F-bar-patch mechanics (bcs_mech_set_fbar): -1 = default (on for
                           tet4; env BCS_FBAR=0/1 replaces the default), 0 = off, 1 = on;
                           ignored for tet10 (no locking).  solve.json records "fbar". */
+  /* Parameters.  bcs_solver_run fills them from DIR/params.json (else the default set
+   * harbin2023, k0/k1 from patient.json) when params is NULL; with params_name set the
+   * per-region k0/k1 of DIR/stiffness.json replace params' k0/k1.  params_hash / params_name
+   * identify the set (for solve.json and for refusing a checkpoint of another set). */
+  const struct bcs_params *params; /* test hook: NULL = the run folder's set */
+  unsigned long long params_hash;  /* 0 = unknown (test hook params) */
+  const char *params_name;         /* NULL = test hook params (used as given) */
   /* Internal hooks for tests and benchmarks (not on the command line): */
-  const struct bcs_params *params; /* NULL = reference values with the patient's stiffness */
   int stop_after_steps; /* > 0: after this many accepted steps write the checkpoint and
                            return BCS_ESTATE as if killed (also env BCS_STOP_AFTER_STEPS) */
 } bcs_solve_opts;
@@ -60,10 +66,9 @@ void bcs_solve_opts_default(bcs_solve_opts *o);
 int bcs_solver_run(const char *dir, const bcs_solve_opts *o, bcs_err *e);
 
 /* ---- stiffness-map stage (solver/stiffness.c) ----
- * Rule of mixtures of MODEL.md section 5 for fibroglandular fraction f and Poisson ratio nu:
- * E = (1-f) 10 kPa + f 40 kPa (MPa out), k0 = E/(2(1+nu)), k1 = E/(3(1-2nu)). */
-void bcs_stiffness_rule(double f, double nu, double *E, double *k0, double *k1);
-/* Read DIR/patient.json and DIR/mesh.h5; write DIR/stiffness.h5 (per element E_MPa, k0_MPa,
+ * The stiffness rule is the run's parameter set's (DIR/params.json, else the default set;
+ * bcs_paramset_stiffness in bcs_paramset.h).
+ * Read DIR/patient.json and DIR/mesh.h5; write DIR/stiffness.h5 (per element E_MPa, k0_MPa,
  * k1_MPa, E_t0_MPa = initial collagen x E), DIR/stiffness.xdmf and DIR/stiffness.json
  * (per-region k0/k1 that the solver uses). */
 int bcs_stiffness_run(const char *dir, bcs_err *e);

@@ -46,6 +46,7 @@
 
 #include "bcs_fs.h"
 #include "bcs_mech.h"
+#include "bcs_paramset.h"
 #include "bcs_results.h"
 #include "bcs_solver.h"
 #include "bcs_transport.h"
@@ -1087,16 +1088,15 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   bcs_params base;
   if (o->params) {
     base = *o->params;
-  } else {
-    if (getenv("BCS_OLD_PARAMS")) bcs_params_reference(&base);
-    else bcs_params_harbin2023(&base);
-    if (p->E_MPa > 0) bcs_params_set_stiffness(&base, p->E_MPa, p->nu > 0 ? p->nu : 0.49);
+  } else { /* bcs_solver_run always passes the run's set; direct callers get the default */
+    BCS_TRY(bcs_params_named(BCS_PARAMS_DEFAULT, &base, e));
+    if (p->k0_MPa > 0 && p->k1_MPa > 0) base.k0 = p->k0_MPa, base.k1 = p->k1_MPa;
   }
   for (int r = 0; r < 3; r++) H->par[r] = base;
   /* Per-region moduli from the stiffness-map stage (DIR/stiffness.json) when it ran; the
-   * test hook o->params takes precedence. */
+   * test hook o->params (params_name NULL) takes precedence. */
   int rc = BCS_OK;
-  if (!o->params) {
+  if (!o->params || o->params_name) {
     double k0[3], k1[3];
     int found = 0;
     rc = bcs_stiffness_read(dir, k0, k1, &found, e);

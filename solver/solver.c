@@ -1,12 +1,15 @@
-/* solver.c - the solver stage entry point: read the run folder, run the healing simulation. */
+/* solver.c - the solver stage entry point: read the run folder (patient.json, params.json,
+ * mesh.h5), run the healing simulation. */
 #include "bcs_solver.h"
 
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "bcs_fs.h"
 #include "bcs_healing.h"
 #include "bcs_mesh.h"
+#include "bcs_paramset.h"
 #include "bcs_patient.h"
 
 void bcs_solve_opts_default(bcs_solve_opts *o) {
@@ -37,11 +40,37 @@ int bcs_solver_run(const char *dir, const bcs_solve_opts *o, bcs_err *e) {
   snprintf(path, sizeof path, "%s/mesh.h5", dir);
   if (!bcs_exists(path))
     return bcs_fail(e, BCS_ESTATE, "'%s' is missing: run `bcsplan mesh %s` first", path, dir);
+  /* The run's parameter set, unless the caller passes its own (test hook). */
+  bcs_solve_opts oo = *o;
+  bcs_params par;
+  bcs_paramset *ps = NULL;
+  if (!o->params) {
+    ps = malloc(sizeof *ps);
+    if (!ps) return bcs_fail(e, BCS_ENOMEM, "solver: out of memory");
+    int rc = bcs_paramset_for_run(dir, p.params_hash, o->verbose, ps, NULL, e);
+    if (!rc) rc = bcs_paramset_to_params(ps, p.fibro_frac, &par, e);
+    if (rc) {
+      free(ps);
+      return bcs_err_context(e, "solver");
+    }
+    /* the patient's resolved moduli (the inputs stage applied the same rule) */
+    if (p.k0_MPa > 0 && p.k1_MPa > 0) {
+      par.k0 = p.k0_MPa;
+      par.k1 = p.k1_MPa;
+    }
+    oo.params = &par;
+    oo.params_hash = ps->hash;
+    oo.params_name = ps->name;
+  }
   bcs_mesh m;
   memset(&m, 0, sizeof m);
   int rc = bcs_mesh_read_h5(&m, path, e);
-  if (rc) return bcs_err_context(e, "solver");
-  rc = bcs_healing_run(dir, &m, &p, o, e);
+  if (rc) {
+    free(ps);
+    return bcs_err_context(e, "solver");
+  }
+  rc = bcs_healing_run(dir, &m, &p, &oo, e);
   bcs_mesh_free(&m);
+  free(ps);
   return rc;
 }

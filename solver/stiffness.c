@@ -1,11 +1,13 @@
 /* stiffness.c - the stiffness-map stage (inputs -> mesh -> STIFFNESS MAP -> solver -> report).
  *
- * Maps the patient's breast composition to tissue stiffness per element by the rule of
- * mixtures of MODEL.md section 5:  E = (1 - f) 10 kPa + f 40 kPa  (f = fibroglandular
- * fraction), k0 = E / (2 (1 + nu)), k1 = E / (3 (1 - 2 nu)), nu = 0.49.
+ * Maps the patient's breast composition to tissue stiffness per element by the stiffness rule
+ * of the run's parameter set (DIR/params.json; bcs_paramset.h): the rule of mixtures of
+ * MODEL.md section 5, E = (1 - f) E_fat + f E_fibro (f = fibroglandular fraction),
+ * k0 = E / (2 (1 + nu)), k1 = E / (3 (1 - 2 nu)) (harbin2023: 10 kPa, 40 kPa, nu = 0.49), or
+ * fixed k0, k1 for every patient (cbm2023-code).
  * Regions: breast tissue and the cavity carry the tissue law with these moduli (the cavity's
- * initial softness comes from its collagen phi = 0.01, which scales the energy: its effective
- * modulus at t = 0 is phi0 E, written as E_t0_MPa); the chest-wall slab carries the same
+ * initial softness comes from its collagen phi_wound, which scales the energy: its effective
+ * modulus at t = 0 is phi_wound E, written as E_t0_MPa); the chest-wall slab carries the same
  * moduli (MODEL.md gives it no separate constants).
  *
  * Writes DIR/stiffness.h5 (per element E_MPa, k0_MPa, k1_MPa, E_t0_MPa), DIR/stiffness.xdmf
@@ -21,19 +23,9 @@
 #include "bcs_fs.h"
 #include "bcs_h5.h"
 #include "bcs_mesh.h"
+#include "bcs_paramset.h"
 #include "bcs_patient.h"
 #include "bcs_solver.h"
-
-#define E_FAT_MPA 0.010
-#define E_FIBRO_MPA 0.040
-#define PHI_CAVITY0 0.01
-
-void bcs_stiffness_rule(double f, double nu, double *E, double *k0, double *k1) {
-  double Ev = (1.0 - f) * E_FAT_MPA + f * E_FIBRO_MPA;
-  if (E) *E = Ev;
-  if (k0) *k0 = Ev / (2.0 * (1.0 + nu));
-  if (k1) *k1 = Ev / (3.0 * (1.0 - 2.0 * nu));
-}
 
 static int write_h5(const char *path, const bcs_mesh *m, double *const fields[4], bcs_err *e) {
   static const char *names[4] = {"E_MPa", "k0_MPa", "k1_MPa", "E_t0_MPa"};
@@ -76,9 +68,9 @@ static int write_xdmf(const char *path, const bcs_mesh *m, bcs_err *e) {
   return bcs_atomic_commit(&a, e);
 }
 
-static json_object *region_json(double f, double nu, double phi0, long long nelem) {
+static json_object *region_json(const bcs_paramset *ps, double f, double phi0, long long nelem) {
   double E, k0, k1;
-  bcs_stiffness_rule(f, nu, &E, &k0, &k1);
+  bcs_paramset_stiffness(ps, f, &E, NULL, &k0, &k1);
   json_object *o = json_object_new_object();
   json_object_object_add(o, "elements", json_object_new_int64(nelem));
   json_object_object_add(o, "fibroglandular_fraction", json_object_new_double(f));
@@ -98,18 +90,32 @@ int bcs_stiffness_run(const char *dir, bcs_err *e) {
     return bcs_err_context(e, "stiffness map");
   if (bcs_mesh_read_h5(&m, bcs_path(path, sizeof path, dir, "mesh.h5"), e))
     return bcs_err_context(e, "stiffness map");
-  const double nu = p.nu > 0 ? p.nu : 0.49, f = p.fibro_frac;
-  if (!(f >= 0.0 && f <= 1.0) || !(nu > 0.0 && nu < 0.5)) {
+  const double f = p.fibro_frac;
+  bcs_paramset *ps = malloc(sizeof *ps);
+  if (!ps) {
+    bcs_mesh_free(&m);
+    return bcs_fail(e, BCS_ENOMEM, "stiffness map: out of memory");
+  }
+  int prc = bcs_paramset_for_run(dir, p.params_hash, 0, ps, NULL, e);
+  if (prc) {
+    free(ps);
+    bcs_mesh_free(&m);
+    return bcs_err_context(e, "stiffness map");
+  }
+  double E, nu, k0, k1;
+  bcs_paramset_stiffness(ps, f, &E, &nu, &k0, &k1);
+  const double phi_cav = bcs_paramset_get(ps, "phi_wound");
+  if (!(f >= 0.0 && f <= 1.0) || !(E > 0 && k0 > 0 && k1 > 0)) {
+    free(ps);
     bcs_mesh_free(&m);
     return bcs_fail(e, BCS_EINPUT,
-                    "stiffness map: fibro_frac %g must be in [0, 1] and nu %g in (0, 0.5) "
-                    "(patient.json)", f, nu);
+                    "stiffness map: fibro_frac %g must be in [0, 1] and the set's moduli "
+                    "positive (E %g, k0 %g, k1 %g MPa)", f, E, k0, k1);
   }
-  double E, k0, k1;
-  bcs_stiffness_rule(f, nu, &E, &k0, &k1);
   size_t ne = (size_t)m.nelem;
   double *buf = malloc(sizeof(double) * 4 * (ne + 1));
   if (!buf) {
+    free(ps);
     bcs_mesh_free(&m);
     return bcs_fail(e, BCS_ENOMEM, "stiffness map: out of memory");
   }
@@ -117,7 +123,7 @@ int bcs_stiffness_run(const char *dir, bcs_err *e) {
   long long count[4] = {0, 0, 0, 0};
   for (size_t k = 0; k < ne; k++) {
     int r = m.region[k];
-    double phi0 = (r == BCS_REGION_CAVITY) ? PHI_CAVITY0 : 1.0;
+    double phi0 = (r == BCS_REGION_CAVITY) ? phi_cav : 1.0;
     fields[0][k] = E;
     fields[1][k] = k0;
     fields[2][k] = k1;
@@ -128,17 +134,18 @@ int bcs_stiffness_run(const char *dir, bcs_err *e) {
   if (!rc) rc = write_xdmf(bcs_path(path, sizeof path, dir, "stiffness.xdmf"), &m, e);
   if (!rc) {
     json_object *o = json_object_new_object();
-    json_object_object_add(o, "rule", json_object_new_string(
-        "E = (1 - f) 10 kPa + f 40 kPa; k0 = E/(2(1+nu)); k1 = E/(3(1-2nu))"));
-    json_object_object_add(o, "source", json_object_new_string(
-        "MODEL.md section 5 (rule of mixtures of fat and fibroglandular tissue moduli)"));
+    json_object_object_add(o, "params", json_object_new_string(ps->name));
+    json_object_object_add(o, "stiffness_rule",
+                           json_object_new_string(ps->rule.fixed ? "fixed" : "mixture"));
+    json_object_object_add(o, "rule", json_object_new_string(ps->rule_formula));
+    json_object_object_add(o, "source", json_object_new_string(ps->rule_source));
     json_object_object_add(o, "nu", json_object_new_double(nu));
     char band[2] = {p.birads ? p.birads : '?', 0};
     json_object_object_add(o, "birads_band", json_object_new_string(band));
     json_object *reg = json_object_new_object();
-    json_object_object_add(reg, "breast", region_json(f, nu, 1.0, count[1]));
-    json_object_object_add(reg, "cavity", region_json(f, nu, PHI_CAVITY0, count[2]));
-    json_object_object_add(reg, "chest_wall", region_json(f, nu, 1.0, count[3]));
+    json_object_object_add(reg, "breast", region_json(ps, f, 1.0, count[1]));
+    json_object_object_add(reg, "cavity", region_json(ps, f, phi_cav, count[2]));
+    json_object_object_add(reg, "chest_wall", region_json(ps, f, 1.0, count[3]));
     json_object_object_add(o, "regions", reg);
     const char *txt = json_object_to_json_string_ext(o, JSON_C_TO_STRING_PRETTY |
                                                             JSON_C_TO_STRING_NOSLASHESCAPE);
@@ -153,6 +160,7 @@ int bcs_stiffness_run(const char *dir, bcs_err *e) {
     json_object_put(o);
   }
   free(buf);
+  free(ps);
   bcs_mesh_free(&m);
   return rc;
 }

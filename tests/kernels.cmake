@@ -2,8 +2,9 @@
 # analytic and invariance checks.  Each runs in a few seconds.  The kernel sources are
 # compiled into the tests directly (they are pure functions depending only on bcs_common),
 # so these tests do not depend on the rest of the solver library.
-set(BCS_KERNEL_SRC ${CMAKE_SOURCE_DIR}/solver/params.c ${CMAKE_SOURCE_DIR}/solver/material.c
-                   ${CMAKE_SOURCE_DIR}/solver/biology.c)
+# paramset.c reads the parameter sets (data/params, found through BCS_DATA_DIR).
+set(BCS_KERNEL_SRC ${CMAKE_SOURCE_DIR}/solver/params.c ${CMAKE_SOURCE_DIR}/solver/paramset.c
+                   ${CMAKE_SOURCE_DIR}/solver/material.c ${CMAKE_SOURCE_DIR}/solver/biology.c)
 bcs_add_test(test_material SOURCES ${CMAKE_CURRENT_LIST_DIR}/test_material.c ${BCS_KERNEL_SRC}
              LIBS bcs_common TIMEOUT 120)
 target_include_directories(test_material PRIVATE ${CMAKE_SOURCE_DIR}/solver)

@@ -19,6 +19,7 @@
 
 #define TKU_SEED 0x243F6A8885A308D3ull
 #include "test_kernel_util.h"
+#include "test_params_util.h"
 static void rand_rot(double R[9]) {
   double q[4], n = 0;
   do {
@@ -81,7 +82,7 @@ static double orth_err(const bcs_ipstate *q) {
 static void test_D_rho(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double best = 0, arg = 0;
   for (int i = 0; i <= 100000; i++) {
     double phi = i * 1e-5, D = bcs_D_rho(&p, phi, 0.0, NULL, NULL);
@@ -110,7 +111,7 @@ static void test_D_rho(void **st) {
 static void test_H(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double dH;
   assert_true(fabs(bcs_H(&p, p.theta_e, &dH) - 0.5) < 1e-15);
   assert_true(fabs(dH - p.gamma_c / 4) < 1e-15);
@@ -131,7 +132,7 @@ static void test_H(void **st) {
 static void test_sources_jacobian(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double worst = 0;
   int wi = -1;
   for (int n = 0; n < 300; n++) {
@@ -183,7 +184,7 @@ static void test_sources_jacobian(void **st) {
 static void test_healthy_steady_state(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double rho = p.rho_phys;
   for (int k = 0; k < 2; k++) {
     double H = k == 0 ? 0.0 : bcs_H(&p, 1.0, NULL);
@@ -288,7 +289,7 @@ static double le_kink_dist(const bcs_ipstate *q, const double C[9]) {
 static void test_local_update_tangent(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double worst[8] = {0}, h = 1e-6;
   int tested = 0, skipped = 0, jumps = 0;
   for (int n = 0; n < 200 && tested < 100; n++) {
@@ -427,7 +428,7 @@ static void model_rates(const bcs_params *p, const bcs_ipstate *q, double rho, d
 static void test_local_update_rates(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double worst = 0;
   for (int n = 0; n < 100; n++) {
     bcs_ipstate q0, q1;
@@ -469,7 +470,7 @@ static double state_dist(const bcs_ipstate *a, const bcs_ipstate *b) {
 static void test_local_update_order(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   bcs_ipstate q0;
   rng_s = 12345;
   rand_q(&q0);
@@ -537,7 +538,7 @@ static void test_local_update_order(void **st) {
 static void test_local_update_large_dt(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   p.tau_lp = 0.00485;
   int fails = 0, n_all = 400;
   double worst_orth = 0, maxrot = 0;
@@ -590,7 +591,7 @@ static void test_local_update_large_dt(void **st) {
 static void test_local_update_cavity_like(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   rng_s = 777;
   int fails = 0, n_all = 1500;
   const double dts[3] = {2.0, 12.0, 48.0};
@@ -637,7 +638,7 @@ static void test_local_update_cavity_like(void **st) {
 static void test_local_update_guess(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   rng_s = 4242;
   int jg = 0, jn = 0, npath = 300;
   for (int n = 0; n < npath; n++) {
@@ -708,7 +709,7 @@ static void test_local_update_guess(void **st) {
 static void test_local_update_isotropic(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   for (int n = 0; n < 50; n++) {
     bcs_ipstate q0, q1, q2, q3;
     rand_q(&q0);
@@ -743,7 +744,7 @@ static void test_local_update_isotropic(void **st) {
 static void test_local_update_healthy(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   bcs_ipstate q, qn;
   bcs_ipstate_healthy(&q);
   double C[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
@@ -769,7 +770,7 @@ static double cpu_us(void) {
 static void test_local_update_cost(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double C[9] = {1.05, 0.02, 0.01, 0.02, 0.97, 0.0, 0.01, 0.0, 1.0}, D[81];
   const char *name[2] = {"healthy (lp = 1)", "cavity, lp_a = 0.93"};
   for (int k = 0; k < 2; k++) {
@@ -800,7 +801,7 @@ static void test_local_update_cost(void **st) {
 static void test_local_update_errors(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   bcs_ipstate q, qn;
   bcs_ipstate_healthy(&q);
   memset(&qn, 0x5A, sizeof qn);

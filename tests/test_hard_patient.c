@@ -40,6 +40,7 @@
 #include "bcs_mesher.h"
 #include "bcs_pipeline.h"
 #include "test_healing_util.h"
+#include "test_params_util.h"
 
 #define PI 3.14159265358979323846
 #define UNTIL_SHORT_H 500.0
@@ -276,7 +277,7 @@ static void run_case(const hard_case *hc, void (*check_patient)(const bcs_patien
 
   bcs_params par;
   if (hc->fast_params) {
-    bcs_params_reference(&par);
+    test_params_cbm2023(&par);
     bcs_params_set_stiffness(&par, p.E_MPa, p.nu);
     par.t_rho = 5.44947e-7;
     par.t_rho_c = 3.28571 * par.t_rho;

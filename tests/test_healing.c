@@ -15,6 +15,7 @@
 #include "bcs_kernels.h"
 #include "bcs_results.h"
 #include "test_healing_util.h"
+#include "test_params_util.h"
 
 static int file_equal(const char *a, const char *b) {
   char *ta = NULL, *tb = NULL;
@@ -192,7 +193,7 @@ static void test_intact_16_weeks(void **state) {
   int64_t E = read_h5_doubles(h5, name, &phi);
   assert_true(N > 0 && E > 0);
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double drho = 0, dc = 0, dphi = 0;
   for (int64_t i = 0; i < N; i++) {
     drho = fmax(drho, fabs(rho[i] / p.rho_phys - 1.0));

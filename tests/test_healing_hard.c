@@ -22,6 +22,7 @@
 
 #include "bcs_kernels.h"
 #include "test_healing_util.h"
+#include "test_params_util.h"
 
 static void check_run(const char *dir, double until) {
   char h5[4200], path[4200], *js = NULL;
@@ -139,7 +140,7 @@ static void test_fast_traction_plasticity(void **s) {
   box_case b;
   base(&b);
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double E = 0.7 * 0.010 + 0.3 * 0.040;
   bcs_params_set_stiffness(&p, E, 0.49);
   double ratio = p.t_rho_c / p.t_rho;

@@ -97,6 +97,18 @@ static void assert_patient_equal(const bcs_patient *a, const bcs_patient *b) {
   assert_true(a->until_h == b->until_h);
   assert_true(a->max_dt_h == b->max_dt_h);
   assert_int_equal(a->intact, b->intact);
+  assert_string_equal(a->params_name, b->params_name);
+  assert_true(a->params_hash == b->params_hash);
+}
+
+/* The reference patient as the parser resolves it: with the default parameter set. */
+static void reference_with_default_set(bcs_patient *p) {
+  static bcs_paramset ps;
+  bcs_err e;
+  bcs_patient_reference(p);
+  if (bcs_paramset_resolve(NULL, NULL, 0, &ps, &e)) fail_msg("%s", e.msg);
+  snprintf(p->params_name, sizeof p->params_name, "%s", ps.name);
+  p->params_hash = ps.hash;
 }
 
 /* ---- reference patient ---- */
@@ -104,8 +116,9 @@ static void assert_patient_equal(const bcs_patient *a, const bcs_patient *b) {
 static void test_reference_default(void **state) {
   (void)state;
   bcs_patient ref, p = must_parse("plan --out d");
-  bcs_patient_reference(&ref);
+  reference_with_default_set(&ref);
   assert_patient_equal(&p, &ref);
+  assert_string_equal(p.params_name, "harbin2023");
   /* MODEL.md section 2 values; tolerances 1e-9 mm / 1e-12 relative: the values are built
    * from the same literals, only rounding differs. */
   assert_string_equal(p.location, "reference");
@@ -481,9 +494,16 @@ static void test_bad_inputs(void **state) {
       {"plan --out d --cbvp abc", {"--cbvp", "not a number"}},
       {"plan --out d --cbvp 5x", {"--cbvp", "not a number"}},
       {"plan --out d --cbvp nan", {"--cbvp", "not a number"}},
-      {"plan --out d --cbvp 0", {"--cbvp", "0 < CBVP < 100"}},
-      {"plan --out d --cbvp -1", {"--cbvp", "0 < CBVP < 100"}},
-      {"plan --out d --cbvp 100", {"--cbvp", "0 < CBVP < 100"}},
+      {"plan --out d --cbvp 0", {"--cbvp", "0.1 <= CBVP < 100"}},
+      {"plan --out d --cbvp -1", {"--cbvp", "0.1 <= CBVP < 100"}},
+      {"plan --out d --cbvp 100", {"--cbvp", "0.1 <= CBVP < 100"}},
+      {"plan --out d --cbvp 1e-300", {"--cbvp", "0.1 <= CBVP < 100"}},
+      {"plan --out d --cbvp 0.05", {"--cbvp", "0.1 <= CBVP < 100"}},
+      {"plan --out d --cavity ellipsoid --axes 10:10:1 --cbvp 0.2 --breast-volume 100",
+       {"--cbvp", "semi-axis"}},
+      {"plan --out d --cavity ellipsoid --axes 1e-300:1:1", {"--axes", "10:1"}},
+      {"plan --out d --cavity ellipsoid --axes 1:1:1e300", {"--axes", "10:1"}},
+      {"plan --out d --cavity ellipsoid --axes 20:2:1", {"--axes", "10:1"}},
       {"plan --out d --cbvp 45", {"--cbvp", "largest CBVP"}},
       {"plan --out d --cbvp 5 --cbvp 6", {"--cbvp", "more than once"}},
       {"plan --out d --location XYZ", {"--location", "UOQ"}},
@@ -523,8 +543,44 @@ static void test_bad_inputs(void **state) {
       {"plan --out d --until 0", {"--until", "2688"}},
       {"plan --out d --until 6000", {"--until", "5376"}},
       {"plan --out d --until soon", {"--until", "not a number"}},
-      {"plan --out d --max-dt 0", {"--max-dt", "> 0"}},
-      {"plan --out d --max-dt -1", {"--max-dt", "> 0"}},
+      {"plan --out d --max-dt 0", {"--max-dt", ">= 0.01"}},
+      {"plan --out d --max-dt -1", {"--max-dt", ">= 0.01"}},
+      {"plan --out d --max-dt 1e-300", {"--max-dt", ">= 0.01"}},
+      {"plan --out d --until 1e-300", {"--until", "1 <= until"}},
+      {"plan --out d --until 0.5", {"--until", "1 <= until"}},
+      /* model parameters (bcs_paramset.h): the message names the parameter and the range */
+      {"plan --out d --set p_rh=1", {"p_rh", "did you mean p_rho"}},
+      {"plan --out d --set t_rho", {"--set", "NAME=VALUE"}},
+      {"plan --out d --set =1", {"--set", "NAME=VALUE"}},
+      {"plan --out d --set", {"--set", "missing value"}},
+      {"plan --out d --set t_rho=abc", {"t_rho", "not a number"}},
+      {"plan --out d --set t_rho=nan", {"t_rho", "not a number"}},
+      {"plan --out d --set t_rho=1e999", {"t_rho", "finite"}},
+      {"plan --out d --set p_rho=-1", {"p_rho", ">= 0"}},
+      {"plan --out d --set D_c=-0.1", {"D_c", "cannot be negative"}},
+      {"plan --out d --set d_phi=-1e-4", {"d_phi", "cannot be negative"}},
+      {"plan --out d --set K_t=0", {"K_t", "> 0"}},
+      {"plan --out d --set K_rho_rho=-5", {"K_rho_rho", "> 0"}},
+      {"plan --out d --set tau_lp=0", {"tau_lp", "> 0"}},
+      {"plan --out d --set tau_omega=-1", {"tau_omega", "> 0"}},
+      {"plan --out d --set lp_lo=1", {"lp_lo", "0 < lp_lo < 1"}},
+      {"plan --out d --set lp_hi=0.99", {"lp_hi", "lp_hi > 1"}},
+      {"plan --out d --set nu=0.5", {"nu", "0 < nu < 0.5"}},
+      {"plan --out d --set rho_phys=0", {"rho_phys", "> 0"}},
+      {"plan --out d --set c_max=-1", {"c_max", "> 0"}},
+      {"plan --out d --set phi_wound=0", {"phi_wound", "> 0"}},
+      {"plan --out d --set Delta=0.5", {"Delta", "not implemented"}},
+      {"plan --out d --set D_rho_chemo=1e-3", {"D_rho_chemo", "not implemented"}},
+      {"plan --out d --set k0=0.01", {"k0", "rule of mixtures"}},
+      {"plan --out d --set d_phi=1", {"K_phi_rho", "derived"}},
+      {"plan --out d --set p_phi=0", {"K_phi_rho", "> 0"}},
+      {"plan --out d --params harbin2024", {"--params", "harbin2023"}},
+      {"plan --out d --params ../x", {"--params", "does not exist"}},
+      {"plan --out d --params bad/name!", {"--params", NULL}},
+      {"plan --out d --params harbin2023 --params cbm2023-code", {"--params", "more than once"}},
+      {"mesh --out d --params cbm2023-code --set k0=-1", {"k0", "> 0"}},
+      {"solve d --params cbm2023-code", {"--params", "fixed"}},
+      {"solve d --set t_rho=3e-7", {"--set", "fixed"}},
       {"plan --out d --intact=yes", {"--intact", "no value"}},
       {"plan --out d --frobnicate 3", {"--frobnicate", "unknown option"}},
       {"plan a.json b.json --out d", {"b.json", "patient file"}},
@@ -654,7 +710,7 @@ static void test_patient_file(void **state) {
   /* an empty object is the reference patient */
   const char *f4 = tmpfile_with("empty.json", "{}");
   bcs_patient s = must_parse("plan %s --out d", f4), ref;
-  bcs_patient_reference(&ref);
+  reference_with_default_set(&ref);
   assert_patient_equal(&s, &ref);
 }
 
@@ -729,7 +785,8 @@ static void test_patient_json_roundtrip(void **state) {
         "cbvp_pct", "side", "location", "clock_h", "distance_mm", "height_mm", "depth_mm",
         "birads", "fibro_frac", "breast_volume_mm3", "cavity_shape", "axes_ratio", "fidelity",
         "breast_radius_mm", "cavity_volume_mm3", "semi_axes_mm", "centre_mm", "E_MPa", "nu",
-        "k0_MPa", "k1_MPa", "until_h", "max_dt_h", "intact", "bcsplan_version", "input_hash"};
+        "k0_MPa", "k1_MPa", "until_h", "max_dt_h", "intact", "params", "params_hash",
+        "bcsplan_version", "input_hash"};
     assert_int_equal(json_object_object_length(o), (int)(sizeof keys / sizeof keys[0]));
     for (size_t k = 0; k < sizeof keys / sizeof keys[0]; k++) {
       json_object *v;

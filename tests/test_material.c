@@ -16,6 +16,7 @@
 
 #define TKU_SEED 0x9E3779B97F4A7C15ull
 #include "test_kernel_util.h"
+#include "test_params_util.h"
 static void transpose(const double A[9], double B[9]) {
   for (int i = 0; i < 3; i++)
     for (int j = 0; j < 3; j++) B[j * 3 + i] = A[i * 3 + j];
@@ -89,7 +90,7 @@ static void perturb(const double C[9], int k, int l, double h, double Cp[9]) {
 static void test_dSdC_fd(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double worst = 0, h = 1e-5;
   for (int n = 0; n < NSTATES; n++) {
     bcs_ipstate q;
@@ -121,7 +122,7 @@ static void test_dSdC_fd(void **st) {
 static void test_dSdC_major_symmetry(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double worst = 0;
   for (int n = 0; n < NSTATES; n++) {
     bcs_ipstate q;
@@ -149,7 +150,7 @@ static void test_dSdC_major_symmetry(void **st) {
 static void test_energy_gradient(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double worst = 0, h = 1e-5;
   for (int n = 0; n < NSTATES; n++) {
     bcs_ipstate q;
@@ -178,7 +179,7 @@ static void test_energy_gradient(void **st) {
 static void test_dS_drho_dc(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double worst_r = 0, worst_c = 0;
   for (int n = 0; n < NSTATES; n++) {
     bcs_ipstate q;
@@ -223,7 +224,7 @@ static void rotate_frame(const bcs_ipstate *q, int r, double h, bcs_ipstate *o) 
 static void test_dS_dq(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double worst[9] = {0};
   for (int n = 0; n < NSTATES; n++) {
     bcs_ipstate q;
@@ -258,7 +259,7 @@ static void test_dS_dq(void **st) {
 static void test_objectivity(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double w1 = 0, w2 = 0;
   for (int n = 0; n < NSTATES; n++) {
     bcs_ipstate q;
@@ -304,7 +305,7 @@ static void test_objectivity(void **st) {
 static void test_stress_free_plastic(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   double worst = 0;
   for (int n = 0; n < NSTATES; n++) {
     bcs_ipstate q;
@@ -340,7 +341,7 @@ static void test_stress_free_plastic(void **st) {
 static void test_inverted(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   bcs_ipstate q;
   bcs_ipstate_healthy(&q);
   double C1[9] = {1, 0, 0, 0, 1, 0, 0, 0, -1}, C0[9] = {0}, S[9];
@@ -363,7 +364,7 @@ static void test_inverted(void **st) {
 static void test_params(void **st) {
   (void)st;
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   printf("k0 = %.10f  k1 = %.10f  K_phi_rho = %.8f  tau_omega = %.8f  tau_kappa = %.8f\n", p.k0,
          p.k1, p.K_phi_rho, p.tau_omega, p.tau_kappa);
   assert_true(fabs(p.k0 - 0.006375) < 1e-6);

@@ -29,6 +29,7 @@
 #include "bcs_fem.h"
 #include "bcs_fs.h"
 #include "test_mech_util.h"
+#include "test_params_util.h"
 
 static const double Ri = 10.0, Ro = 20.0, Ui = 2.0; /* mm: 20 % hoop stretch at the cavity */
 
@@ -135,7 +136,7 @@ static int setup_reference(void **st) {
   (void)st;
   gsl_set_error_handler_off();
   bcs_params p;
-  bcs_params_reference(&p);
+  test_params_cbm2023(&p);
   gp.k0 = p.k0;
   gp.k1 = getenv("TM_K1") ? atof(getenv("TM_K1")) : p.k1; /* experiments only */
   shoot_ctx a = {gp, gsl_odeiv2_step_rk8pd, 1e-13, NT, tR, tr, td};

@@ -10,6 +10,7 @@
 #include "bcs_kernels.h"
 #include "bcs_mech.h"
 #include "bcs_mesh.h"
+#include "test_params_util.h"
 
 #define TM_CHECK(call)                                                  \
   do {                                                                  \
@@ -19,7 +20,7 @@
   } while (0)
 
 static inline void tm_params3(bcs_params p[3]) {
-  for (int r = 0; r < 3; r++) bcs_params_reference(&p[r]);
+  for (int r = 0; r < 3; r++) test_params_cbm2023(&p[r]);
 }
 
 static inline bcs_ipstate *tm_states(const bcs_mesh *m, int nqp) {

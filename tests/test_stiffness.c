@@ -14,23 +14,38 @@
 
 #include "bcs_fs.h"
 #include "bcs_mesh.h"
+#include "bcs_paramset.h"
 #include "bcs_patient.h"
 #include "bcs_solver.h"
 
-/* MODEL.md section 5: f = 0.15 -> 14.5 kPa, 0.30 -> 19, 0.50 -> 25, 0.85 -> 35.5; reference
- * k0 = 0.006375 (printed truncated), k1 = 0.31666667 at nu = 0.49. */
+static bcs_paramset PS; /* large: not on the stack */
+
+/* MODEL.md section 5 under harbin2023 (the rule of mixtures): f = 0.15 -> 14.5 kPa, 0.30 -> 19,
+ * 0.50 -> 25, 0.85 -> 35.5; reference k0 = 0.006375 (printed truncated), k1 = 0.31666667 at
+ * nu = 0.49.  cbm2023-code: k0, k1 fixed for every f. */
 static void test_rule(void **st) {
   (void)st;
+  bcs_err e;
+  assert_int_equal(bcs_paramset_resolve("harbin2023", NULL, 0, &PS, &e), 0);
+  assert_int_equal(PS.rule.fixed, 0);
   const double f[4] = {0.15, 0.30, 0.50, 0.85}, E_kpa[4] = {14.5, 19.0, 25.0, 35.5};
   for (int i = 0; i < 4; i++) {
     double E;
-    bcs_stiffness_rule(f[i], 0.49, &E, NULL, NULL);
+    bcs_paramset_stiffness(&PS, f[i], &E, NULL, NULL, NULL);
     assert_true(fabs(E * 1e3 - E_kpa[i]) < 1e-12);
   }
-  double E, k0, k1;
-  bcs_stiffness_rule(0.30, 0.49, &E, &k0, &k1);
+  double E, nu, k0, k1;
+  bcs_paramset_stiffness(&PS, 0.30, &E, &nu, &k0, &k1);
+  assert_true(nu == 0.49);
   assert_true(fabs(k0 - 0.006375) < 1e-6);
   assert_true(fabs(k1 - 0.31666667) < 1e-8);
+  assert_int_equal(bcs_paramset_resolve("cbm2023-code", NULL, 0, &PS, &e), 0);
+  assert_int_equal(PS.rule.fixed, 1);
+  for (int i = 0; i < 4; i++) {
+    bcs_paramset_stiffness(&PS, f[i], &E, &nu, &k0, &k1);
+    assert_true(k0 == 0.006375 && k1 == 0.31666667);
+    assert_true(fabs(E - 0.019) < 1e-5 && fabs(nu - 0.49) < 1e-5);
+  }
 }
 
 static double read_first(const char *path, const char *ds, int64_t k) {
@@ -61,7 +76,8 @@ static void test_stage(void **st) {
   remove(bcs_path(path, sizeof path, dir, "mesh.h5"));
   bcs_patient p;
   bcs_patient_reference(&p);
-  bcs_patient_set_material(&p, 0.85);
+  assert_int_equal(bcs_paramset_resolve("harbin2023", NULL, 0, &PS, &e), 0);
+  bcs_patient_set_material(&p, 0.85, &PS.rule);
   assert_int_equal(bcs_patient_write_json(&p, bcs_path(path, sizeof path, dir, "patient.json"), &e), 0);
   /* no mesh yet: clear error, nothing written */
   assert_int_not_equal(bcs_stiffness_run(dir, &e), 0);

@@ -8,6 +8,7 @@
 #include <cmocka.h>
 
 #include "test_transport_util.h"
+#include "test_params_util.h"
 
 static void make_box(bcs_mesh *m, double half, int n, int order) {
   bcs_err e;
@@ -43,7 +44,7 @@ static void test_decay_order(void **state) {
     bcs_mesh m;
     make_box(&m, 5.0, 2, order);
     bcs_params p;
-    bcs_params_reference(&p);
+    test_params_cbm2023(&p);
     bcs_transport *T = make_T(&m, &p);
     bcs_err e;
     assert_int_equal(bcs_transport_set_dirichlet(T, NULL, NULL, &e), 0);
@@ -114,7 +115,7 @@ typedef struct cavity {
 static void cavity_setup(cavity *cv, int n, int order) {
   memset(cv, 0, sizeof *cv);
   make_box(&cv->m, 20.0, n, order);
-  bcs_params_reference(&cv->p);
+  test_params_cbm2023(&cv->p);
   cv->T = make_T(&cv->m, &cv->p);
   int nqp = bcs_transport_nqp(cv->T);
   cv->nn = cv->m.nnodes;
@@ -480,7 +481,7 @@ static void test_projections(void **state) {
     bcs_mesh m;
     make_box(&m, 3.0, 2, order);
     bcs_params p;
-    bcs_params_reference(&p);
+    test_params_cbm2023(&p);
     bcs_transport *T = make_T(&m, &p);
     int nqp = bcs_transport_nqp(T);
     int64_t nq = m.nelem * nqp, nn = m.nnodes;

@@ -14,10 +14,11 @@
 #include "bcs_kernels.h"
 #include "bcs_mesh.h"
 #include "bcs_transport.h"
+#include "test_params_util.h"
 
 /* Reference parameters with every source rate zero and constant diffusivities. */
 static inline void tt_params_pure_diffusion(bcs_params *p, double D_rho, double D_c) {
-  bcs_params_reference(p);
+  test_params_cbm2023(p);
   p->p_rho = p->p_rho_c = p->p_rho_e = p->d_rho = 0.0;
   p->p_c_rho = p->p_c_e = p->d_c = 0.0;
   p->d_rho_phi = 0.0; /* D_rho(phi) = d_rho_0 */
