@@ -5,5 +5,7 @@ bcs_add_test(test_inputs SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_inputs.c
              ${CMAKE_SOURCE_DIR}/pipeline/inputs.c ${CMAKE_SOURCE_DIR}/solver/paramset.c
              LIBS bcs_common TIMEOUT 60)
 target_include_directories(test_inputs PRIVATE ${CMAKE_SOURCE_DIR}/pipeline ${CMAKE_SOURCE_DIR}/solver)
-bcs_add_test(test_cli SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.c LIBS bcs_common TIMEOUT 300)
+bcs_add_test(test_cli SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.c
+             ${CMAKE_SOURCE_DIR}/solver/paramset.c LIBS bcs_common TIMEOUT 300)
+target_include_directories(test_cli PRIVATE ${CMAKE_SOURCE_DIR}/solver)
 add_dependencies(test_cli bcsplan)

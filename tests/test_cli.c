@@ -1,7 +1,11 @@
 /* test_cli.c - the real `bcsplan` binary ($BCSPLAN): bad inputs exit with status 2, print
  * "bcsplan: error: <msg naming the field>" and create no run folder; --help/--version; the
  * mesh command writes patient.json (the resolved reference patient) and the mesh; a
- * different patient in the same folder removes the stale stage outputs.
+ * different patient in the same folder removes the stale stage outputs.  Parameter sets
+ * (issue 8): every class of bad parameter input exits with status 2 naming the parameter and
+ * leaves no run folder; `bcsplan mesh` writes DIR/params.json (warnings recorded, overrides
+ * listed), patient.json records the set, an override changes the input hash but not the
+ * geometry hash (the cached mesh is reused), --params cbm2023-code fixes k0/k1.
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -10,6 +14,7 @@
 #include <cmocka.h>
 
 #include <fcntl.h>
+#include <json-c/json.h>
 #include <spawn.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -18,6 +23,7 @@
 #include <unistd.h>
 
 #include "bcs_fs.h"
+#include "bcs_paramset.h"
 #include "bcs_patient.h"
 
 extern char **environ;
@@ -167,6 +173,149 @@ static void test_mesh_command(void **state) {
   assert_true(p.cbvp_pct == 5);
 }
 
+/* Bad parameter inputs (command line, parameter files, patient file) and the size floors of
+ * the other inputs: status 2, the parameter or option named, no run folder. */
+static void test_bad_params_no_folder(void **state) {
+  (void)state;
+  char dir[4200];
+  snprintf(dir, sizeof dir, "%s/run_params_should_not_exist", TMP);
+  char f[8][4200];
+  static const char *text[8] = {
+      "{\"extends\": \"harbin2023\", \"parameters\": {\"K_phi_rho\": {\"derived\": \"tau_omega * 2\"}}}",
+      "{\"extends\": \"harbin2023\",\n \"parameters\": {\"d_c\": 0.1,,}}",
+      "{\"extends\": \"harbin2023\", \"parameters\": {\"K_c_c\": 0}}",
+      "{\"cbvp\": 5, \"set\": {\"t_rho\": \"fast\"}}",
+      "{\"cbvp\": 5, \"set\": {\"p_rh\": 1}}",
+      "{\"cbvp\": 5, \"params\": \"harbin2099\"}",
+      "{\"cbvp\": 5, \"set\": {\"tau_kappa\": 0}}",
+      "{\"extends\": \"harbin2023\", \"parameters\": {\"d_rho\": -1e-4}}"};
+  static const char *names[8] = {"cycle_params.json", "bad_params.json", "zero_sat.json",
+                                 "p_nonnum.json", "p_unknown.json", "p_set.json",
+                                 "p_tau.json", "neg_rate.json"};
+  bcs_err e;
+  for (int i = 0; i < 8; i++) {
+    snprintf(f[i], sizeof f[i], "%s/%s", TMP, names[i]);
+    assert_int_equal(bcs_write_text(f[i], text[i], &e), BCS_OK);
+  }
+  struct {
+    const char *args[12];
+    const char *want[2];
+  } B[] = {
+      {{"mesh", "--set", "p_rh=1", "--out", dir}, {"p_rh", "did you mean p_rho"}},
+      {{"mesh", "--set", "t_rho=abc", "--out", dir}, {"t_rho", "not a number"}},
+      {{"mesh", "--set", "p_rho=-1", "--out", dir}, {"p_rho", ">= 0"}},
+      {{"mesh", "--set", "K_rho_c=0", "--out", dir}, {"K_rho_c", "> 0"}},
+      {{"mesh", "--set", "tau_lp=0", "--out", dir}, {"tau_lp", "> 0"}},
+      {{"plan", "--set", "Delta=1", "--out", dir}, {"Delta", "not implemented"}},
+      {{"plan", "--params", "harbin2099", "--out", dir}, {"--params", "harbin2023"}},
+      {{"mesh", "--params", f[0], "--out", dir}, {"K_phi_rho", "cycle"}},
+      {{"mesh", "--params", f[1], "--out", dir}, {"bad_params.json:2:", "malformed JSON"}},
+      {{"mesh", "--params", f[2], "--out", dir}, {"K_c_c", "> 0"}},
+      {{"mesh", "--params", f[7], "--out", dir}, {"d_rho", ">= 0"}},
+      {{"mesh", f[3], "--out", dir}, {"t_rho", "not a number"}},
+      {{"mesh", f[4], "--out", dir}, {"p_rh", "did you mean p_rho"}},
+      {{"mesh", f[5], "--out", dir}, {"\"params\" (patient file)", "harbin2099"}},
+      {{"mesh", f[6], "--out", dir}, {"tau_kappa", "> 0"}},
+      /* a bad file value is reported even when the command line overrides another value */
+      {{"mesh", f[6], "--set", "t_rho=3e-7", "--out", dir}, {"tau_kappa", NULL}},
+      /* inputs the later stages could not take */
+      {{"plan", "--cbvp", "1e-300", "--out", dir}, {"--cbvp", "0.1"}},
+      {{"plan", "--max-dt", "1e-300", "--out", dir}, {"--max-dt", "0.01"}},
+      {{"plan", "--until", "1e-300", "--out", dir}, {"--until", NULL}},
+      {{"plan", "--cavity", "ellipsoid", "--axes", "1e-300:1:1", "--out", dir}, {"--axes", "10:1"}},
+      {{"plan", "--cavity", "ellipsoid", "--axes", "10:10:1", "--cbvp", "0.2", "--breast-volume",
+        "100", "--out", dir}, {"--cbvp", "semi-axis"}},
+  };
+  for (size_t i = 0; i < sizeof B / sizeof B[0]; i++) {
+    int st = run(B[i].args);
+    if (st != BCS_EINPUT) fail_msg("case %zu: status %d, expected %d; stderr: %s", i, st, BCS_EINPUT, ERR);
+    if (strncmp(ERR, "bcsplan: error: ", 16) != 0)
+      fail_msg("case %zu: stderr does not start with 'bcsplan: error: ': %s", i, ERR);
+    for (int k = 0; k < 2; k++)
+      if (B[i].want[k] && !strstr(ERR, B[i].want[k]))
+        fail_msg("case %zu: stderr '%s' does not name '%s'", i, ERR, B[i].want[k]);
+    if (bcs_exists(dir)) fail_msg("case %zu: run folder %s was created", i, dir);
+  }
+}
+
+static void read_patient(const char *dir, bcs_patient *p) {
+  char path[4300];
+  bcs_err e;
+  if (bcs_patient_read_json(p, bcs_path(path, sizeof path, dir, "patient.json"), &e))
+    fail_msg("%s", e.msg);
+}
+
+static bcs_paramset PS;
+
+static void read_params(const char *dir) {
+  char path[4300];
+  bcs_err e;
+  if (bcs_paramset_read_json(bcs_path(path, sizeof path, dir, "params.json"), &PS, &e))
+    fail_msg("%s", e.msg);
+}
+
+/* `bcsplan mesh` writes the resolved set; an override enters the input hash, not the mesh. */
+static void test_params_mesh(void **state) {
+  (void)state;
+  char cache[4200], a[4200], b[4200], c[4200];
+  snprintf(cache, sizeof cache, "%s/cache", TMP);
+  setenv("BCS_CACHE_DIR", cache, 1);
+  snprintf(a, sizeof a, "%s/run_params_default", TMP);
+  snprintf(b, sizeof b, "%s/run_params_override", TMP);
+  snprintf(c, sizeof c, "%s/run_params_cbm", TMP);
+  /* default: harbin2023 */
+  const char *aa[] = {"mesh", "--fidelity", "coarse", "--out", a, NULL};
+  int st = run(aa);
+  if (st != 0) fail_msg("bcsplan mesh failed (%d): %s", st, ERR);
+  assert_non_null(strstr(OUT, "bcsplan: parameters: harbin2023"));
+  read_params(a);
+  assert_string_equal(PS.name, "harbin2023");
+  assert_int_equal(PS.noverrides, 0);
+  assert_int_equal(PS.nwarnings, 0);
+  bcs_patient pa, pb, pc;
+  read_patient(a, &pa);
+  assert_string_equal(pa.params_name, "harbin2023");
+  assert_true(pa.params_hash == PS.hash);
+  unsigned long long ha = PS.hash;
+  /* an override outside the calibration range: allowed, warned, recorded */
+  const char *bb[] = {"mesh", "--fidelity", "coarse", "--set", "t_rho=6e-7", "--out", b, NULL};
+  st = run(bb);
+  if (st != 0) fail_msg("bcsplan mesh --set failed (%d): %s", st, ERR);
+  assert_non_null(strstr(ERR, "bcsplan: warning: t_rho = 6e-07"));
+  assert_non_null(strstr(OUT, "overrides: t_rho = 6e-07 (--set)"));
+  assert_non_null(strstr(OUT, "cached,")); /* the mesh is shared between sets */
+  read_params(b);
+  assert_int_equal(PS.noverrides, 1);
+  assert_string_equal(PS.ov[0].name, "t_rho");
+  assert_string_equal(PS.ov[0].origin, "--set");
+  assert_true(PS.ov[0].value == 6e-7);
+  assert_int_equal(PS.nwarnings, 1);
+  assert_non_null(strstr(PS.warnings[0], "calibration range"));
+  assert_true(PS.hash != ha);
+  read_patient(b, &pb);
+  assert_true(pb.params_hash == PS.hash);
+  assert_true(bcs_patient_input_hash(&pa) != bcs_patient_input_hash(&pb));
+  assert_true(bcs_patient_geometry_hash(&pa) == bcs_patient_geometry_hash(&pb));
+  /* the 2023 snapshot set: fixed moduli in patient.json and the stiffness map */
+  const char *cc[] = {"mesh", "--fidelity", "coarse", "--params", "cbm2023-code", "--out", c, NULL};
+  st = run(cc);
+  if (st != 0) fail_msg("bcsplan mesh --params cbm2023-code failed (%d): %s", st, ERR);
+  read_params(c);
+  assert_string_equal(PS.name, "cbm2023-code");
+  assert_int_equal(PS.rule.fixed, 1);
+  read_patient(c, &pc);
+  assert_true(pc.k0_MPa == 0.006375 && pc.k1_MPa == 0.31666667);
+  char path[4300];
+  json_object *o = json_object_from_file(bcs_path(path, sizeof path, c, "stiffness.json")), *r, *v;
+  assert_non_null(o);
+  assert_true(json_object_object_get_ex(o, "regions", &r) &&
+              json_object_object_get_ex(r, "breast", &r) &&
+              json_object_object_get_ex(r, "k0_MPa", &v));
+  assert_true(json_object_get_double(v) == 0.006375);
+  json_object_put(o);
+  assert_true(bcs_patient_geometry_hash(&pa) == bcs_patient_geometry_hash(&pc));
+}
+
 int main(void) {
   BIN = getenv("BCSPLAN");
   if (!BIN) {
@@ -184,6 +333,8 @@ int main(void) {
       cmocka_unit_test(test_bad_inputs_no_folder),
       cmocka_unit_test(test_help_version),
       cmocka_unit_test(test_mesh_command),
+      cmocka_unit_test(test_bad_params_no_folder),
+      cmocka_unit_test(test_params_mesh),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -756,6 +756,80 @@ static void test_patient_file_bad(void **state) {
   }
 }
 
+/* ---- parameter set: --params/--set and the patient file's "params"/"set" ---- */
+
+static void test_params_inputs(void **state) {
+  (void)state;
+  static bcs_cli cli; /* holds the resolved set */
+  bcs_patient p, q;
+  bcs_err e;
+  /* default */
+  assert_int_equal(parse("plan --out d", &cli, &p, &e), 0);
+  assert_string_equal(cli.params.name, "harbin2023");
+  assert_string_equal(p.params_name, "harbin2023");
+  assert_true(p.params_hash == cli.params.hash);
+  unsigned long long h0 = cli.params.hash, in0 = bcs_patient_input_hash(&p);
+  unsigned long long g0 = bcs_patient_geometry_hash(&p);
+  /* an override: input hash changes, geometry hash (mesh cache key) does not */
+  assert_int_equal(parse("plan --out d --set t_rho=3e-7 --set d_c=0.006 --set t_rho=4e-7", &cli, &q, &e), 0);
+  assert_true(q.params_hash != h0);
+  assert_true(bcs_patient_input_hash(&q) != in0);
+  assert_true(bcs_patient_geometry_hash(&q) == g0);
+  assert_true(bcs_paramset_get(&cli.params, "t_rho") == 4e-7); /* later wins */
+  assert_int_equal(cli.params.noverrides, 2);
+  /* the patient file's keys; the command line overrides them */
+  const char *f = tmpfile_with("pset.json", "{\"cbvp\": 5, \"params\": \"harbin2025\", "
+                                            "\"set\": {\"t_rho\": 3e-7, \"d_c\": 0.006}}");
+  char line[4400];
+  snprintf(line, sizeof line, "plan %s --out d", f);
+  assert_int_equal(parse(line, &cli, &p, &e), 0);
+  assert_string_equal(cli.params.name, "harbin2025");
+  const bcs_ps_value *v = bcs_paramset_find(&cli.params, "t_rho");
+  assert_true(v && v->value == 3e-7);
+  assert_string_equal(v->origin, "patient file");
+  snprintf(line, sizeof line, "plan %s --out d --params cbm2023-code --set t_rho=5e-7", f);
+  assert_int_equal(parse(line, &cli, &p, &e), 0);
+  assert_string_equal(cli.params.name, "cbm2023-code");
+  v = bcs_paramset_find(&cli.params, "t_rho");
+  assert_true(v && v->value == 5e-7);
+  assert_string_equal(v->origin, "--set");
+  v = bcs_paramset_find(&cli.params, "d_c");
+  assert_true(v && v->value == 0.006);
+  assert_string_equal(v->origin, "patient file");
+  /* the set's stiffness rule gives the patient's material */
+  assert_true(p.k0_MPa == 0.006375 && p.k1_MPa == 0.31666667);
+  assert_true(fabs(p.E_MPa - 0.019) < 1e-5);
+  assert_int_equal(parse("plan --out d --fibroglandular 85 --set E_fibro=0.05", &cli, &p, &e), 0);
+  assert_true(fabs(p.E_MPa - (0.15 * 0.010 + 0.85 * 0.05)) < 1e-15);
+  /* a user's file */
+  const char *u = tmpfile_with("my_set.json", "{\"extends\": \"harbin2023\", \"parameters\": "
+                                              "{\"tau_lp\": 0.1}}");
+  snprintf(line, sizeof line, "mesh --out d --params %s", u);
+  assert_int_equal(parse(line, &cli, &p, &e), 0);
+  assert_string_equal(p.params_name, "my_set.json");
+  assert_string_equal(cli.params.base, "harbin2023");
+  /* bad patient-file values */
+  struct {
+    const char *name, *text, *want[2];
+  } B[] = {
+      {"ps1.json", "{\"params\": 5}", {"\"params\"", "parameter-set name"}},
+      {"ps2.json", "{\"set\": [1]}", {"\"set\"", "object"}},
+      {"ps3.json", "{\"set\": {\"t_rho\": \"x\"}}", {"\"set\".t_rho", "not a number"}},
+      {"ps4.json", "{\"set\": {\"p_rh\": 1}}", {"p_rh", "did you mean p_rho"}},
+      {"ps5.json", "{\"set\": {\"p_rho\": -1}}", {"p_rho", "patient file"}},
+      {"ps6.json", "{\"params\": \"nosuchset\"}", {"\"params\" (patient file)", "nosuchset"}},
+  };
+  for (size_t i = 0; i < sizeof B / sizeof B[0]; i++) {
+    const char *g = tmpfile_with(B[i].name, B[i].text);
+    snprintf(line, sizeof line, "plan %s --out d", g);
+    int rc = parse(line, &cli, &p, &e);
+    if (rc != BCS_EINPUT) fail_msg("%s: status %d (%s)", B[i].name, rc, e.msg);
+    for (int k = 0; k < 2; k++)
+      if (B[i].want[k] && !strstr(e.msg, B[i].want[k]))
+        fail_msg("%s: message '%s' does not name '%s'", B[i].name, e.msg, B[i].want[k]);
+  }
+}
+
 /* ---- patient.json ---- */
 
 static void test_patient_json_roundtrip(void **state) {
@@ -939,6 +1013,7 @@ int main(void) {
       cmocka_unit_test(test_commands),
       cmocka_unit_test(test_patient_file),
       cmocka_unit_test(test_patient_file_bad),
+      cmocka_unit_test(test_params_inputs),
       cmocka_unit_test(test_patient_json_roundtrip),
       cmocka_unit_test(test_patient_json_hash_and_validation),
   };
