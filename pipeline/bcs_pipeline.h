@@ -45,7 +45,8 @@
  *   nowhere is an input error naming the largest CBVP that fits at that location.
  * - Density: BI-RADS letter -> band midpoint (A 12.5 %, B 37.5 %, C 63 %, D 87.5 %) unless a
  *   fibroglandular percentage is given; the letter is always recomputed from f.
- *   E = (1 - f) 10 kPa + f 40 kPa, nu = 0.49.
+ *   E, nu, k0, k1 from the parameter set's stiffness rule (harbin2023: the rule of mixtures
+ *   E = (1 - f) 10 kPa + f 40 kPa, nu = 0.49; cbm2023-code: fixed k0, k1).
  *
  * - Size limits that the later stages need (checked here, so that no run folder is left by
  *   an input the mesher or solver cannot take): CBVP >= BCS_CBVP_MIN_PCT, every cavity
