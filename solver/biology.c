@@ -79,7 +79,7 @@ double bcs_D_rho(const bcs_params *p, double phi, double c, double *dD_dphi, dou
   if (p->d_rho_cyt != 0.0) {
     double cc = c > 0.0 ? c : 0.0, den = p->K_rho_cyt + cc;
     cyt = p->d_rho_cyt * cc / den;
-    if (dD_dc) *dD_dc = c > 0.0 ? p->d_rho_cyt * p->K_rho_cyt / (den * den) : 0.0;
+    if (dD_dc) *dD_dc = c >= 0.0 ? p->d_rho_cyt * p->K_rho_cyt / (den * den) : 0.0; /* right derivative at 0 */
   } else if (dD_dc) {
     *dD_dc = 0.0;
   }

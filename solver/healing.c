@@ -199,12 +199,16 @@ typedef struct hctx {
   bcs_ipstate *qg; /* condensed local update: last result per point (root continuity) */
   int cond_mode; /* 0 = staggered local update, 1 = condensed where plastic (default), 2 = everywhere */
   int64_t ncond, ncondK;
+  double *lu_chg;          /* per point: change of q in the last stagger iteration */
+  unsigned char *lu_frozen; /* per point: 1 = frozen for the rest of the step (cycling) */
+  double frozen_points;    /* statistics: point-steps frozen */
   double t_mass, t_mfac, t_msol, n_lu; /* condensed stress evaluations (statistics) */
   double dt_cond;  /* step of the condensed local update inside the mechanics */
   double *C, *phi_qp, *Je_qp, *Je_nod, *rho_qp, *c_qp;
   double *ur; /* previous stagger residual u~ - u (Aitken) */
   double *ephi, *ekap, *eJp, *eJe, *ea0;
   unsigned char *cav_node;
+  unsigned char *wall_elem; /* element with a face on the cavity surface (jp_wall_mean) */
   int64_t centre_node, centre_elem;
   double V0_cav, V0_breast;
   int has_cavity;
@@ -331,6 +335,10 @@ static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
       H->qt[i] = H->q[i];
       continue;
     }
+    if (H->lu_frozen[i]) { /* cycling point, see freeze_cycling */
+      H->qt[i] = H->qk[i];
+      continue;
+    }
     /* Lazy update (see LAZY_FRAC): inputs unchanged since the last evaluation at this point
      * in this step -> keep its result (qt still holds it). */
     double *Cl = H->C_lu + 9 * i;
@@ -349,7 +357,7 @@ static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
     bcs_err e;
     bcs_err_clear(&e);
     int s = bcs_local_update_guess(par, L->dt, H->rho_qp[i], H->c_qp[i], H->C + 9 * i, &H->q[i],
-                                   &H->qg[i], &H->qt[i], NULL, &e);
+                                   &H->qk[i], &H->qt[i], NULL, &e);
     if (s && H->lu_bad[tid] < 0) {
       H->lu_bad[tid] = i;
       H->lu_err[tid] = e;
@@ -475,6 +483,21 @@ static double jp_cavity_mean(const hctx *H, const bcs_ipstate *qs) {
   return w > 0 ? s / w : NAN;
 }
 
+/* Volume-weighted mean J^p over the elements with a face on the cavity surface (both sides:
+ * the wall of the healing cavity, where the paper reports J^p ~ 0.85 at 1 week). */
+static double jp_wall_mean(const hctx *H, const bcs_ipstate *qs) {
+  double w = 0, s = 0;
+  for (int64_t k = 0; k < H->E; k++) {
+    if (!H->wall_elem[k]) continue;
+    for (int g = 0; g < H->nqp; g++) {
+      int64_t i = k * H->nqp + g;
+      w += H->qw[i];
+      s += H->qw[i] * qs[i].lp[0] * qs[i].lp[1] * qs[i].lp[2];
+    }
+  }
+  return w > 0 ? s / w : NAN;
+}
+
 static int write_curve_row(hctx *H, double dt, int newton, int stagger) {
   double vc = H->has_cavity ? bcs_mech_volume(H->M, H->u, BCS_REGION_CAVITY) / H->V0_cav : NAN;
   double vb = (bcs_mech_volume(H->M, H->u, BCS_REGION_BREAST) +
@@ -493,8 +516,9 @@ static int write_curve_row(hctx *H, double dt, int newton, int stagger) {
     H->rho_peak_t = H->t;
   }
   char line[512];
-  snprintf(line, sizeof line, "%.12g,%.12g,%.12g,%.12g,%.12g,%.12g,%.12g,%.12g,%d,%d\n", H->t, dt,
-           vc, vb, rc, cc, pc, jp_cavity_mean(H, H->q), newton, stagger);
+  snprintf(line, sizeof line, "%.12g,%.12g,%.12g,%.12g,%.12g,%.12g,%.12g,%.12g,%d,%d,%.12g\n",
+           H->t, dt, vc, vb, rc, cc, pc, jp_cavity_mean(H, H->q), newton, stagger,
+           jp_wall_mean(H, H->q));
   return curves_append(H, line) ? -1 : 0;
 }
 
@@ -515,7 +539,7 @@ static int write_text_file(const char *dir, const char *name, const char *text, 
 
 static const char *CURVES_HEADER =
     "time_h,dt_h,cavity_volume_fraction,breast_volume_fraction,rho_centre,c_centre,phi_centre,"
-    "jp_cavity_mean,newton_iterations,stagger_iterations\n";
+    "jp_cavity_mean,newton_iterations,stagger_iterations,jp_wall_mean\n";
 
 static double curve_value_at(const hctx *H, double t, int col, int *found) {
   /* value of column col in the curves row with time_h == t (exact save times) */
@@ -539,7 +563,11 @@ static double curve_value_at(const hctx *H, double t, int col, int *found) {
 }
 
 static int write_solve_json(hctx *H, const char *status, bcs_err *e) {
-  char buf[8192];
+  char buf[8192], pname[160];
+  /* the set's name may be a user's file name: keep it a plain JSON string */
+  snprintf(pname, sizeof pname, "%s", H->o->params_name ? H->o->params_name : "(test hook)");
+  for (char *c = pname; *c; c++)
+    if (*c == '"' || *c == '\\' || (unsigned char)*c < 0x20) *c = '_';
   int n = 0;
   double wall = H->wall_before + (bcs_wtime() - H->wall0);
   n += snprintf(buf + n, sizeof buf - n,
@@ -559,11 +587,12 @@ static int write_solve_json(hctx *H, const char *status, bcs_err *e) {
                 "  \"wall_s_transport\": %.3f,\n  \"wall_s_mechanics\": %.3f,\n"
                 "  \"fidelity\": \"%s\",\n  \"nnodes\": %lld,\n"
                 "  \"nelem\": %lld,\n  \"ndof\": %lld,\n  \"order\": %d,\n  \"fbar\": %s,\n"
-                "  \"nthreads\": %d,\n",
+                "  \"nthreads\": %d,\n  \"params\": \"%s\",\n  \"params_hash\": \"%016llx\",\n",
                 H->newton, H->stagger, H->factorizations, H->tr_iters, wall, H->t_local,
                 H->t_transport, H->t_mech, H->fidelity,
                 (long long)H->N, (long long)H->E, (long long)(5 * H->N), H->m->order,
-                H->fbar ? "true" : "false", H->nthreads);
+                H->fbar ? "true" : "false", H->nthreads,
+                pname, H->o->params_hash);
   char tmp[64];
 #define JNUM(x, f) (f && isfinite(x) ? (snprintf(tmp, sizeof tmp, "%.8g", x), tmp) : "null")
   n += snprintf(buf + n, sizeof buf - n, "  \"cavity_volume_fraction_168h\": %s,\n",
@@ -577,6 +606,8 @@ static int write_solve_json(hctx *H, const char *status, bcs_err *e) {
   for (int i = 0; i < 16; i++) skipped += H->lu_skipped[i];
   n += snprintf(buf + n, sizeof buf - n, "  \"local_update_skipped_fraction\": %.4f,\n",
                 H->lu_evals > 0 ? skipped / H->lu_evals : 0.0);
+  n += snprintf(buf + n, sizeof buf - n, "  \"local_update_frozen_points\": %.0f,\n",
+                H->frozen_points);
   n += snprintf(buf + n, sizeof buf - n, "  \"rho_centre_peak\": %s,\n", JNUM(H->rho_peak, 1));
   n += snprintf(buf + n, sizeof buf - n, "  \"rho_centre_peak_time_h\": %s\n}\n",
                 JNUM(H->rho_peak_t, 1));
@@ -619,6 +650,9 @@ static int checkpoint_io(hctx *H, int write, bcs_err *e) {
     sc[j++] = (double)H->E;
     for (int r = 0; r < BCS_CUT_NREASONS; r++) sc[j++] = H->cuts[r];
     sc[j++] = H->fbar + 1; /* 0 in checkpoints older than the F-bar option */
+    /* parameter-set hash in two exact 32-bit halves, +1 so that 0 means "not recorded" */
+    sc[j++] = (double)(H->o->params_hash >> 32) + 1.0;
+    sc[j++] = (double)(H->o->params_hash & 0xffffffffULL) + 1.0;
     pack_q(H->q, H->nq, qa);
     pack_q(H->q1, H->nq, qb);
   }
@@ -667,6 +701,16 @@ static int checkpoint_io(hctx *H, int write, bcs_err *e) {
                       "the same setting (BCS_FBAR=%d) or start again without --resume", H->dir,
                       (int)sc[j] == 2 ? "on" : "off", (int)sc[j] - 1);
       j++;
+      if (!rc && sc[j] != 0) {
+        unsigned long long h = ((unsigned long long)(sc[j] - 1.0) << 32) |
+                               (unsigned long long)(sc[j + 1] - 1.0);
+        if (h != H->o->params_hash)
+          rc = bcs_fail(e, BCS_ESTATE, "checkpoint of '%s' was written with another parameter "
+                        "set (hash %016llx, this run %s %016llx); start again without --resume",
+                        H->dir, h, H->o->params_name ? H->o->params_name : "(unnamed)",
+                        H->o->params_hash);
+      }
+      j += 2;
       unpack_q(qa, H->nq, H->q);
       unpack_q(qb, H->nq, H->q1);
     }
@@ -728,6 +772,31 @@ static void q_change(const hctx *H, const bcs_ipstate *a, const bcs_ipstate *b, 
   }
 }
 
+/* Points whose local update does not contract under the stagger.  Where the backward-Euler
+ * frame equations have several roots (bcs_kernels.h: largest eigenvalues of Ce nearly equal
+ * while Fp is anisotropic, seen in the strongly contracted cavity) the root returned can
+ * switch between two neighbours from one stagger iteration to the next, so the iteration
+ * cycles with a fixed amplitude at those few points and never meets the tolerance.  From the
+ * third iteration on, a point whose change of (phi, lp, kappa) stays above the stagger
+ * tolerance and shrank by less than 10 % since the previous iteration keeps its current
+ * state for the rest of the step (one of the two alternating roots, each a converged local
+ * update at a C within the cycle's amplitude).  Deterministic; the number of such
+ * point-steps is counted (solve.json "local_update_frozen_points"). */
+static void freeze_cycling(hctx *H, int k) {
+  const double tol = H->tol.stagger_tol;
+  for (int64_t i = 0; i < H->nq; i++) {
+    const bcs_ipstate *a = &H->qt[i], *b = &H->qk[i];
+    double d = fabs(a->phi - b->phi);
+    for (int j = 0; j < 3; j++) d = fmax(d, fabs(a->lp[j] - b->lp[j]));
+    d = fmax(d, fabs(a->kappa - b->kappa));
+    if (k >= 3 && !H->lu_frozen[i] && d > tol && d > 0.9 * H->lu_chg[i]) {
+      H->lu_frozen[i] = 1;
+      H->frozen_points += 1;
+    }
+    H->lu_chg[i] = d;
+  }
+}
+
 /* Try the step t -> t + dt.  Returns -1 if the step may be accepted (info filled), else
  * the cut reason (info->why says what happened). */
 static int try_step(hctx *H, double dt, step_info *si) {
@@ -743,6 +812,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
   memcpy(H->ct, H->c, (size_t)N * sizeof(double));
   memcpy(H->qk, H->q, (size_t)nq * sizeof(bcs_ipstate));
   memcpy(H->qg, H->q, (size_t)nq * sizeof(bcs_ipstate));
+  memset(H->lu_frozen, 0, (size_t)nq);
   int converged = 0;
   double hist[4] = {0, 0, 0, 0}, omega = 1.0;
   for (int k = 1; k <= H->tol.stagger_max; k++) {
@@ -810,7 +880,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
       return mech_reason(&e);
     }
     for (int i = 0; i < 16; i++) H->lu_bad[i] = -1;
-    lu_ctx L = {H, dt, 0.0};
+    lu_ctx L = {H, dt, k > 1 ? LAZY_FRAC * H->tol.stagger_tol : 0.0};
     H->lu_evals += (double)nq;
     double tw = bcs_wtime();
     parfor(H->nthreads, nq, lu_range, &L);
@@ -827,6 +897,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
                (long long)(bad / H->nqp), H->m->region[bad / H->nqp], k, H->lu_err[bt].msg);
       return BCS_CUT_LOCAL;
     }
+    freeze_cycling(H, k);
     double dq[3];
     q_change(H, H->qt, H->qk, dq);
     memcpy(H->qk, H->qt, (size_t)nq * sizeof(bcs_ipstate));
@@ -1086,7 +1157,7 @@ static void hctx_free(hctx *H) {
                   H->q1,     H->ut,     H->rhot,   H->ct,    H->qt,    H->uk,    H->rhok,
                   H->ck,     H->qk,     H->C,      H->phi_qp, H->Je_qp, H->Je_nod, H->rho_qp,
                   H->c_qp,   H->ephi,   H->ekap,   H->eJp,   H->eJe,   H->ea0,   H->cav_node,
-                  H->curves, H->qg, H->C_lu, H->rho_lu, H->c_lu, H->ur};
+                  H->curves, H->qg, H->wall_elem, H->lu_chg, H->lu_frozen, H->C_lu, H->rho_lu, H->c_lu, H->ur};
   for (size_t i = 0; i < sizeof ptrs / sizeof ptrs[0]; i++) free(ptrs[i]);
   if (H->R) bcs_results_destroy(H->R);
   if (H->M) bcs_mech_destroy(H->M);
@@ -1236,6 +1307,9 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
     H->qt = xcalloc(nq, sizeof(bcs_ipstate), &bad);
     H->qk = xcalloc(nq, sizeof(bcs_ipstate), &bad);
     H->qg = xcalloc(nq, sizeof(bcs_ipstate), &bad);
+    H->lu_chg = xcalloc(nq, sizeof(double), &bad);
+    H->lu_frozen = xcalloc(nq, 1, &bad);
+    H->wall_elem = xcalloc(E, 1, &bad);
     H->C = xcalloc(9 * nq, sizeof(double), &bad);
     H->ur = xcalloc(3 * N, sizeof(double), &bad);
     H->C_lu = xcalloc(9 * nq, sizeof(double), &bad);
@@ -1260,6 +1334,23 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   if (rc) goto done;
   for (int64_t k = 0; k < H->E; k++)
     if (m->region[k] == BCS_REGION_CAVITY) H->has_cavity = 1;
+  {
+    /* wall elements: three corner nodes on the cavity surface (a face on it) */
+    unsigned char *on = calloc((size_t)H->N, 1);
+    if (!on) {
+      rc = bcs_fail(e, BCS_ENOMEM, "out of memory for the cavity-wall flags");
+      goto done;
+    }
+    for (int64_t t = 0; t < m->ntri; t++)
+      if (m->tri_tag[t] == BCS_FACE_CAVITY)
+        for (int i = 0; i < 3; i++) on[m->tris[(int64_t)m->tri_npe * t + i]] = 1;
+    for (int64_t k = 0; k < H->E; k++) {
+      int n = 0;
+      for (int i = 0; i < 4; i++) n += on[m->cells[(int64_t)m->npe * k + i]];
+      H->wall_elem[k] = n >= 3 && m->region[k] != BCS_REGION_CHEST;
+    }
+    free(on);
+  }
   H->centre_node = nearest_node(m, p->centre_mm);
   H->centre_elem = containing_element(m, p->centre_mm);
   H->V0_cav = H->has_cavity ? bcs_mech_volume(H->M, H->u, BCS_REGION_CAVITY) : 0;
