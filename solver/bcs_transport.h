@@ -1,7 +1,7 @@
 /* bcs_transport.h - finite-element transport of fibroblasts rho and cytokine c (issue 4).
  *
  * Solves, in the reference configuration (MODEL.md section 4),
- *   rho_dot = -Div Q_rho + s_rho,  Q_rho = -D_rho(phi) C^-1 Grad rho
+ *   rho_dot = -Div Q_rho + s_rho,  Q_rho = -D_rho(phi, c) C^-1 Grad rho
  *   c_dot   = -Div Q_c   + s_c,    Q_c   = -D_c C^-1 Grad c
  * on a tet4 / tet10 bcs_mesh with backward Euler in time and Newton on the coupled nonlinear
  * system (the sources couple rho and c).  Inside one step C (right Cauchy-Green), phi and
@@ -20,19 +20,27 @@
  *     and undershoots unresolved fronts (measured: rho = -1.5 % rho_phys after one 24 h step
  *     of pure diffusion across a cavity edge, growing with proliferation); opts.tet10_p2 = 1
  *     selects P2 Galerkin.  Both are O(h^2) in L2 with the lumped mass (tests).
+ *   D_rho(phi, c) (bcs_D_rho) takes c at the integration point from the current Newton
+ *     iterate (element shape functions, clipped at 0); the tet10 sub-tets use c like D C^-1
+ *     (nearest point on a corner sub-tet, D(phi_g, c_g) C_g^-1 averaged on the octahedron,
+ *     whose diagonal is fixed per step from c at t_n).  Only when p->d_rho_cyt != 0 (the
+ *     harbin2025 set): then K_rho depends on c, is re-assembled at every Newton residual,
+ *     and d(R_rho)/dc enters the Jacobian (below).
  *   Non-negativity then holds when the stiffness is an M-matrix (non-obtuse (sub-)tets and
  *   C^-1 not too anisotropic; e.g. Kuhn box meshes with diagonal C) and dt * (proliferation
  *   rate) < 1; on general meshes callers must still check stats.min_rho / stats.min_c.
  *
  * Unknowns are solved in scaled form (rho/rho_phys, c/c_max); all arrays in this API are in
  * physical units (cells/mm^3, g/mm^3).  Linear algebra: the coupled Newton system has two
- * symmetric diagonal blocks on the node graph (rho-rho, c-c) and cross-field terms only at
- * the nodes (the sources); each block is factored with bcs_linsolve (CHOLMOD + METIS,
+ * symmetric diagonal blocks on the node graph (rho-rho, c-c) and cross-field terms at the
+ * nodes (the sources) plus, when d_rho_cyt != 0, the non-symmetric sparse block
+ * d(R_rho)/dc on the element graph; each block is factored with bcs_linsolve (CHOLMOD + METIS,
  * symbolic analysis once per mesh, UMFPACK fallback) and the coupled update is solved by
  * block Gauss-Seidel (inexact-Newton accuracy, usually one sweep).  Factors are reused across
  * the Newton iterations of one step while the residual falls >= 10x per iteration, and
  * across calls only with opts.reuse_factor.  bcs_transport_step itself allocates
- * nothing (the factorisation library reallocates its numeric factor internally).
+ * nothing (the factorisation library reallocates its numeric factor internally), except
+ * G and its graph once, at the first step with d_rho_cyt != 0.
  *
  * Dirichlet (default): every node of a BCS_FACE_CLAMP triangle has rho = rho_phys, c = 0;
  * zero flux elsewhere.  bcs_transport_set_dirichlet replaces that set (per node and field).
@@ -158,5 +166,33 @@ int bcs_transport_boundary_flux(bcs_transport *T, double dt, const double *rho_o
                                 const double *c_old, const double *C_qp, const double *phi_qp,
                                 const double *Je_nodal, const double *rho, const double *c,
                                 double out[2], bcs_err *e);
+
+/* ---------------------------------------------------------------- test-only
+ * For the tests of the Newton linearisation (tests/test_transport_cyt.c); not part of the
+ * solver API, do not call from production code. */
+
+/* force = 1: take the c-dependent D_rho(phi, c) path (K[0] re-assembled at every residual
+ * evaluation, G = d(R_rho)/dc in the Newton Jacobian) even when d_rho_cyt == 0 (it must then
+ * give the same bits as the default path).  offdiag = 0: leave G out of the Jacobian (an
+ * inexact Newton, to measure what G buys).  Defaults: force 0, offdiag 1.  Drops the factor. */
+void bcs_transport_test_cyt_path(bcs_transport *T, int force, int offdiag);
+
+/* on = 1: refactor the blocks at every Newton iteration (plain Newton, to see its quadratic
+ * convergence; the default reuses a factor after an iteration that reduced the residual
+ * >= 10x, which converges linearly at a rate ~1e-2). */
+void bcs_transport_test_full_newton(bcs_transport *T, int on);
+
+/* At the state (rho, c) with the inputs of bcs_transport_step (no Dirichlet values imposed):
+ * R[2 nnodes] the full residual in transport.c's scaling (row 2a+f of field f at node a:
+ * m_a (u_a - uold_a)/dt + (K_f u)_a - m_a s_f(a)/scale_f with u = (rho/rho_phys, c/c_max);
+ * Dirichlet rows not modified), and, if Jd != NULL, the Newton Jacobian the step linearises
+ * with there, dense row-major [(2 nnodes)^2] in the same ordering, Jd[i*2nn + j] ~ dR_i/du_j:
+ * the diagonal blocks as factored, the nodal source cross terms, and (c-dependent path) G.
+ * Rows and columns of Dirichlet DOFs hold the identity (the update vanishes there); the
+ * free-free part is the exact derivative of R.  Either output may be NULL. */
+int bcs_transport_test_linearize(bcs_transport *T, double dt, const double *rho_old,
+                                 const double *c_old, const double *C_qp, const double *phi_qp,
+                                 const double *Je_nodal, const double *rho, const double *c,
+                                 double *R, double *Jd, bcs_err *e);
 
 #endif

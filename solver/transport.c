@@ -1,5 +1,5 @@
 /* transport.c - FE transport of rho and c: lumped mass, nodal sources, degree-2 diffusion,
- * backward Euler + Newton.  See bcs_transport.h.
+ * backward Euler + Newton; D_rho(phi, c) on the harbin2025 path.  See bcs_transport.h.
  *
  * Linear algebra.  The Newton Jacobian is
  *     [ J_rr  D_rc ]   J_ff = M/dt + K_f - M diag(ds_ff)   (symmetric: K_f is)
@@ -22,6 +22,22 @@
  * with K^f_ab = int D_f grad N_a . C^-1 grad N_b (4-point rule), m_a the lumped mass and s_f
  * evaluated at node a.  Since sum_b K_ab = 0, summing the free rows gives the discrete
  * balance  rate = source + (sum of the residuals of the Dirichlet rows)  exactly.
+ *
+ * Cytokine-enhanced migration (harbin2025, MODEL.md 5b: d_rho_cyt != 0).  D_rho(phi, c) is
+ * evaluated at each integration point with c_g = max(0, sum_b N_b(xi_g) c_b) from the current
+ * Newton iterate, so K^rho = K^rho(c) and R_rho is nonlinear in c.  On this path residual()
+ * re-assembles K^rho (and nothing else: K^c, the sources' nodal quadrature and the factor
+ * policy are unchanged) at every evaluation, together with
+ *     G_ab = d R_rho,a / d u_c,b = sum_g w_g (dD/dc)(xi_g) c_max N_b(xi_g) (C_g^-1 grad u_rho . grad N_a)
+ * (non-symmetric, on the full element graph; tet10 sub-tets: see assemble()).  G joins the
+ * off-diagonal block of the Gauss-Seidel sweep, D_rc = -M diag(ds_rc) + G (only the rho
+ * right-hand side sees it: the c block is solved first, and G is multiplied, never
+ * factored), so the Newton update is exact and plain Newton converges quadratically.  With
+ * d_rho_cyt == 0 (harbin2023, the default) none of this runs: the step is the same code
+ * and gives the same bits as before the term existed (forcing the path with amplitude 0
+ * also gives the same bits; tests/test_transport_cyt.c).  Cost of the path: one assembly of
+ * K^rho + G per residual evaluation (about one step-level assembly each), G's storage
+ * (nnz of the element graph) and one sparse product per sweep.
  */
 #include "bcs_transport.h"
 
@@ -66,6 +82,17 @@ struct bcs_transport {
   bcs_linsolve *L[2];
   unsigned char *fix;              /* [2nn] */
   double *fixval;                  /* [2nn] scaled */
+  /* c-dependent D_rho(phi, c) (harbin2025: d_rho_cyt != 0).  K[0] then depends on the c
+   * iterate: residual() re-assembles it with G = d(R_rho)/d(u_c) at every evaluation. */
+  int cyt;                         /* the current call takes the c-dependent path */
+  int force_cyt, use_G;            /* test-only knobs (bcs_transport_test_cyt_path) */
+  int full_newton;                 /* test-only: refactor at every iteration */
+  const double *Cq, *phiq;         /* the call's C_qp, phi_qp (valid during one call) */
+  int64_t *rpG, *ciG, nnzG;        /* graph of G: the full element graph (aliases rp/ci
+                                      when pattern_full) */
+  double *G;                       /* [nnzG] */
+  unsigned char *diag;             /* [ne] tet10 sub-tets: octahedron diagonal of the step */
+  double t_reasm;                  /* re-assembly time of the current call */
   /* workspace */
   double *u, *uold, *R, *du, *ut, *Hn, *ds;  /* ds [4nn] */
   double *b, *x, *xo;              /* [nn] block right-hand side, solution, previous sweep */
@@ -86,16 +113,21 @@ static int cmp_i64(const void *a, const void *b) {
   return (x > y) - (x < y);
 }
 
-/* Position of column b in node-CSR row a (binary search; present by construction). */
-static int64_t find_k(const bcs_transport *T, int64_t a, int64_t b) {
-  int64_t lo = T->rp[a], hi = T->rp[a + 1] - 1;
+/* Position of column b in CSR row a (binary search; present by construction). */
+static int64_t find_in(const int64_t *rp, const int64_t *ci, int64_t a, int64_t b) {
+  int64_t lo = rp[a], hi = rp[a + 1] - 1;
   while (lo <= hi) {
     int64_t mid = (lo + hi) / 2;
-    if (T->ci[mid] < b) lo = mid + 1;
-    else if (T->ci[mid] > b) hi = mid - 1;
+    if (ci[mid] < b) lo = mid + 1;
+    else if (ci[mid] > b) hi = mid - 1;
     else return mid;
   }
   return -1;
+}
+
+/* Position of column b in node-graph row a. */
+static int64_t find_k(const bcs_transport *T, int64_t a, int64_t b) {
+  return find_in(T->rp, T->ci, a, b);
 }
 
 static void elem_coords(const bcs_mesh *m, int64_t k, double X[10][3]) {
@@ -187,16 +219,20 @@ static int subtet_coupled(int i, int j) {
   return edge[j - 4][0] == i || edge[j - 4][1] == i;
 }
 
-/* Node graph: nodes sharing an element (coupled in it), sorted rows, diagonal included. */
-static int build_graph(bcs_transport *T, bcs_err *e) {
+/* Node graph: nodes sharing an element (coupled in it: all element nodes when full, else
+ * the tet10 sub-tet couplings), sorted rows, diagonal included, into *rpo, *cio, *nnzo. */
+static int build_graph_into(bcs_transport *T, int full, int64_t **rpo, int64_t **cio,
+                            int64_t *nnzo, bcs_err *e) {
   const bcs_mesh *m = T->m;
   int64_t nn = T->nn, ne = T->ne;
   int npe = T->npe;
   int64_t *ep = calloc((size_t)nn + 1, sizeof *ep);
   int64_t *el = malloc(sizeof *el * (size_t)(ne * npe > 0 ? ne * npe : 1));
   int64_t *mark = malloc(sizeof *mark * (size_t)nn);
-  T->rp = calloc((size_t)nn + 1, sizeof *T->rp);
-  if (!ep || !el || !mark || !T->rp) {
+  int64_t *rp = calloc((size_t)nn + 1, sizeof *rp), *ci = NULL;
+  *rpo = rp;
+  *cio = NULL;
+  if (!ep || !el || !mark || !rp) {
     free(ep); free(el); free(mark);
     return bcs_fail(e, BCS_ENOMEM, "transport: out of memory building the node graph (%lld nodes)",
                     (long long)nn);
@@ -218,42 +254,47 @@ static int build_graph(bcs_transport *T, bcs_err *e) {
   for (int64_t a = 0; a < nn; a++) mark[a] = -1;
   for (int pass = 0; pass < 2; pass++) {
     for (int64_t a = 0; a < nn; a++) {
-      int64_t cnt = 0, base = pass ? T->rp[a] : 0;
+      int64_t cnt = 0, base = pass ? rp[a] : 0;
       for (int64_t q = ep[a]; q < ep[a + 1]; q++) {
         const int64_t *cell = m->cells + npe * el[q];
         int ia = 0;
         while (ia < npe - 1 && cell[ia] != a) ia++;
         for (int j = 0; j < npe; j++) {
           int64_t b = cell[j];
-          if (!T->pattern_full && !subtet_coupled(ia, j)) continue;
+          if (!full && !subtet_coupled(ia, j)) continue;
           if (mark[b] != a) {
             mark[b] = a;
-            if (pass) T->ci[base + cnt] = b;
+            if (pass) ci[base + cnt] = b;
             cnt++;
           }
         }
       }
       if (cnt == 0) { /* isolated node: keep a diagonal so the matrix stays regular */
-        if (pass) T->ci[base] = a;
+        if (pass) ci[base] = a;
         cnt = 1;
       }
-      if (!pass) T->rp[a + 1] = cnt;
-      else qsort(T->ci + base, (size_t)cnt, sizeof *T->ci, cmp_i64);
+      if (!pass) rp[a + 1] = cnt;
+      else qsort(ci + base, (size_t)cnt, sizeof *ci, cmp_i64);
     }
     if (!pass) {
-      for (int64_t a = 0; a < nn; a++) T->rp[a + 1] += T->rp[a];
-      T->nnzn = T->rp[nn];
-      T->ci = malloc(sizeof *T->ci * (size_t)T->nnzn);
-      if (!T->ci) {
+      for (int64_t a = 0; a < nn; a++) rp[a + 1] += rp[a];
+      *nnzo = rp[nn];
+      ci = malloc(sizeof *ci * (size_t)*nnzo);
+      *cio = ci;
+      if (!ci) {
         free(ep); free(el); free(mark);
         return bcs_fail(e, BCS_ENOMEM, "transport: out of memory (node graph, %lld entries)",
-                        (long long)T->nnzn);
+                        (long long)*nnzo);
       }
       for (int64_t a = 0; a < nn; a++) mark[a] = -1;
     }
   }
   free(ep); free(el); free(mark);
   return BCS_OK;
+}
+
+static int build_graph(bcs_transport *T, bcs_err *e) {
+  return build_graph_into(T, T->pattern_full, &T->rp, &T->ci, &T->nnzn, e);
 }
 
 /* int pattern of the node graph for bcs_linsolve (symmetric: CSR == CSC), diagonal map. */
@@ -281,7 +322,20 @@ static int build_blocks(bcs_transport *T, bcs_err *e) {
   return BCS_OK;
 }
 
+/* Storage of the c-dependent path (G and its graph, the sub-tet diagonals). */
+static void free_cyt(bcs_transport *T) {
+  if (T->rpG != T->rp) free(T->rpG);
+  if (T->ciG != T->ci) free(T->ciG);
+  free(T->G);
+  free(T->diag);
+  T->rpG = T->ciG = NULL;
+  T->G = NULL;
+  T->diag = NULL;
+  T->nnzG = 0;
+}
+
 static void free_pattern(bcs_transport *T) {
+  free_cyt(T); /* first: G's graph may alias rp/ci */
   bcs_linsolve_destroy(T->L[0]);
   bcs_linsolve_destroy(T->L[1]);
   T->L[0] = T->L[1] = NULL;
@@ -310,6 +364,33 @@ static int ensure_pattern(bcs_transport *T, bcs_err *e) {
   int want = (T->npe == 4 || T->o.tet10_p2);
   if (T->rp && want == T->pattern_full) return BCS_OK;
   return setup_pattern(T, e);
+}
+
+/* Allocate the c-dependent path's storage on first use (after ensure_pattern): G lives on
+ * the full element graph (every node of an element depends on every c of it through the
+ * shape functions at the integration points), which for the tet10 sub-tet diffusion is
+ * wider than the node graph of the factored blocks; G is only multiplied, never factored. */
+static int ensure_cyt(bcs_transport *T, bcs_err *e) {
+  if (T->G) return BCS_OK;
+  if (T->pattern_full) {
+    T->rpG = T->rp;
+    T->ciG = T->ci;
+    T->nnzG = T->nnzn;
+  } else {
+    int s = build_graph_into(T, 1, &T->rpG, &T->ciG, &T->nnzG, e);
+    if (s) {
+      free_cyt(T);
+      return s;
+    }
+  }
+  T->G = calloc((size_t)T->nnzG, sizeof *T->G);
+  T->diag = calloc((size_t)T->ne, 1);
+  if (!T->G || !T->diag) {
+    free_cyt(T);
+    return bcs_fail(e, BCS_ENOMEM, "transport: out of memory (cytokine-migration block, "
+                    "%lld entries)", (long long)T->nnzG);
+  }
+  return BCS_OK;
 }
 
 /* Lumped masses (row-sum tet4, HRZ tet10), w*detJ at the diffusion points. */
@@ -366,6 +447,7 @@ int bcs_transport_create(bcs_transport **Tp, const bcs_mesh *m, const bcs_params
   T->m = m;
   T->p = *p;
   bcs_transport_opts_default(&T->o);
+  T->use_G = 1;
   T->npe = m->npe;
   T->nn = m->nnodes;
   T->ne = m->nelem;
@@ -485,8 +567,9 @@ static const int SUB_CORNER[4][4] = {{0, 4, 6, 7}, {4, 1, 5, 8}, {6, 5, 2, 9}, {
 static const int OCT_DIAG[3][2] = {{4, 9}, {5, 7}, {6, 8}};
 static const int OCT_RING[3][4] = {{5, 6, 7, 8}, {4, 6, 9, 8}, {4, 5, 9, 7}};
 
-/* Add the P1 stiffness of sub-tet nodes sub[4] with coefficient tensors A[2][9] into Ke. */
-static int subtet_add(const double X[10][3], const int sub[4], const double A[2][9],
+/* Add the P1 stiffness of sub-tet nodes sub[4] with coefficient tensors A[f][9] into Ke,
+ * for the fields f < nf. */
+static int subtet_add(const double X[10][3], const int sub[4], const double A[2][9], int nf,
                       double Ke[2][10][10]) {
   static const double dL[4][3] = {{-1, -1, -1}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
   double Xs[4][3], G[4][3];
@@ -495,7 +578,7 @@ static int subtet_add(const double X[10][3], const int sub[4], const double A[2]
   double dj = bcs_grad_tet(4, (const double(*)[3])Xs, dL, G);
   if (!(fabs(dj) > 0.0) || !isfinite(dj)) return -1;
   double w = fabs(dj) / 6.0;
-  for (int f = 0; f < 2; f++)
+  for (int f = 0; f < nf; f++)
     for (int i = 0; i < 4; i++) {
       double v[3];
       for (int r = 0; r < 3; r++)
@@ -506,42 +589,104 @@ static int subtet_add(const double X[10][3], const int sub[4], const double A[2]
   return 0;
 }
 
-/* Diffusion matrices K[0] (D_rho(phi) C^-1), K[1] (D_c C^-1) in the node graph.
+/* The P1 diffusion of the sub-tet sub[4] applied to the element-local field ul[10] with the
+ * (symmetric) tensor A: out[sub[i]] += w_s (A grad_s u) . grad_s L_i, i.e. the sub-tet's
+ * part of (K(A) u)_a.  Used for d(R_rho)/dc (the coefficient D multiplies it). */
+static void subtet_flux(const double X[10][3], const int sub[4], const double A[9],
+                        const double ul[10], double out[10]) {
+  static const double dL[4][3] = {{-1, -1, -1}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+  double Xs[4][3], G[4][3];
+  for (int i = 0; i < 4; i++)
+    for (int d = 0; d < 3; d++) Xs[i][d] = X[sub[i]][d];
+  double dj = bcs_grad_tet(4, (const double(*)[3])Xs, dL, G);
+  double w = fabs(dj) / 6.0, gu[3] = {0.0, 0.0, 0.0}, v[3];
+  for (int i = 0; i < 4; i++)
+    for (int d = 0; d < 3; d++) gu[d] += G[i][d] * ul[sub[i]];
+  for (int r = 0; r < 3; r++) v[r] = A[3 * r] * gu[0] + A[3 * r + 1] * gu[1] + A[3 * r + 2] * gu[2];
+  for (int i = 0; i < 4; i++) out[sub[i]] += w * (v[0] * G[i][0] + v[1] * G[i][1] + v[2] * G[i][2]);
+}
+
+/* What assemble() builds: both diffusion matrices (once per call of the step), or K[0] and
+ * G at a Newton iterate (the c-dependent path, from residual()). */
+enum { ASM_BOTH = 0, ASM_RHO_G = 1 };
+
+/* Diffusion matrices K[0] (D_rho(phi, c) C^-1), K[1] (D_c C^-1) in the node graph, from the
+ * call's C (T->Cq) and phi (T->phiq) at the integration points.
+ *   u == NULL: D_rho(phi) = bcs_D_rho(phi, c = 0) (d_rho_cyt == 0: the default path);
+ *   u != NULL: D_rho(phi, c_g) with c_g = max(0, sum_b N_b(xi_g) c_b) interpolated from
+ *              the scaled iterate u (interleaved, 2 nn) with the element's shape functions.
+ *   what == ASM_RHO_G (needs u): K[0] only, and G = d(R_rho)/d(u_c) on the full element
+ *              graph: G_ab = sum_g dD/dc(xi_g) c_max N_b(xi_g) [(K_g(C^-1) u_rho)]_a, where
+ *              K_g(C^-1) u_rho is the element's diffusion at g with unit coefficient.
  * tet4, and tet10 with opts.tet10_p2: Galerkin with the 4-point rule.  tet10 default: P1
  * on the 8 sub-tets through the 10 nodes (an M-matrix on non-obtuse sub-tets, so rho, c
  * stay non-negative; P2 Galerkin has positive off-diagonal entries and undershoots
  * unresolved fronts by several % of rho_phys), with D C^-1 of the nearest integration
- * point on each corner sub-tet and the weighted mean of the 4 points on the octahedron. */
-static int assemble_K(bcs_transport *T, const double *C_qp, const double *phi_qp, bcs_err *e) {
+ * point on each corner sub-tet and the weighted mean of the 4 points on the octahedron;
+ * c enters D the same way (c at the nearest point on a corner sub-tet, D(phi_g, c_g) C_g^-1
+ * averaged on the octahedron), so G couples each sub-tet node with all 10 element nodes.
+ * The octahedron diagonal is chosen from the rho coefficient: with u == NULL from D(phi);
+ * with u != NULL at ASM_BOTH (called with u = the step's old values) from D(phi, c_old),
+ * stored per element and reused by every ASM_RHO_G of the step, so that the residual stays
+ * smooth in c within a step (a data-dependent diagonal switching between Newton iterates
+ * would make it discontinuous).  With d_rho_cyt = 0 every path gives the same bits. */
+static int assemble(bcs_transport *T, const double *u, int what, bcs_err *e) {
   const bcs_mesh *m = T->m;
+  const double *C_qp = T->Cq, *phi_qp = T->phiq;
+  const double sc = T->p.c_max;
   int npe = T->npe, nqp = T->nqp;
   int subtet = (npe == 10 && !T->o.tet10_p2);
+  int nf = what == ASM_RHO_G ? 1 : 2; /* fields assembled */
+  int wantG = what == ASM_RHO_G;
   memset(T->K[0], 0, sizeof(double) * (size_t)T->nnzn);
-  memset(T->K[1], 0, sizeof(double) * (size_t)T->nnzn);
+  if (nf == 2) memset(T->K[1], 0, sizeof(double) * (size_t)T->nnzn);
+  if (wantG) memset(T->G, 0, sizeof(double) * (size_t)T->nnzG);
   for (int64_t k = 0; k < T->ne; k++) {
     double X[10][3], dNdX[10][3], Ke[2][10][10], Aq[NQP_MAX][2][9];
+    double Ci[NQP_MAX][9], dDc[NQP_MAX], ur[10], Ge[10][10];
+    const int64_t *cell = m->cells + (int64_t)npe * k;
+    int anyG = 0;
     memset(Ke, 0, sizeof Ke);
     elem_coords(m, k, X);
+    if (wantG) {
+      memset(Ge, 0, sizeof Ge);
+      for (int i = 0; i < npe; i++) ur[i] = u[2 * cell[i]];
+    }
     for (int g = 0; g < nqp; g++) {
       int64_t ig = (int64_t)nqp * k + g;
-      double Ci[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-      if (C_qp && inv3(C_qp + 9 * ig, Ci))
+      double *Cig = Ci[g];
+      for (int r = 0; r < 9; r++) Cig[r] = (r % 4 == 0) ? 1.0 : 0.0;
+      if (C_qp && inv3(C_qp + 9 * ig, Cig))
         return bcs_fail(e, BCS_ENUM, "transport: C at element %lld point %d (region %d) has "
                         "det <= 0 or is not finite: inverted element", (long long)k, g,
                         m->region[k]);
       double phi = phi_qp ? phi_qp[ig] : 1.0;
-      double Dr = bcs_D_rho(&T->p, phi, 0.0, NULL, NULL), Dc = T->p.D_c;
+      double Dr, Dc = T->p.D_c;
+      dDc[g] = 0.0;
+      if (u) {
+        double cg = 0.0;
+        for (int i = 0; i < npe; i++) cg += T->N[g][i] * u[2 * cell[i] + 1];
+        cg *= sc;
+        if (cg < 0.0) cg = 0.0;
+        Dr = bcs_D_rho(&T->p, phi, cg, NULL, &dDc[g]);
+        dDc[g] *= sc; /* per scaled c */
+        if (dDc[g] != 0.0) anyG = 1;
+      } else {
+        Dr = bcs_D_rho(&T->p, phi, 0.0, NULL, NULL);
+      }
       if (!isfinite(Dr) || Dr < 0.0)
         return bcs_fail(e, BCS_ENUM, "transport: D_rho(phi = %g) = %g at element %lld point %d "
                         "is negative or not finite", phi, Dr, (long long)k, g);
       for (int r = 0; r < 9; r++) {
-        Aq[g][0][r] = Dr * Ci[r];
-        Aq[g][1][r] = Dc * Ci[r];
+        Aq[g][0][r] = Dr * Cig[r];
+        Aq[g][1][r] = Dc * Cig[r];
       }
       if (subtet) continue;
-      bcs_grad_tet(npe, (const double(*)[3])X, (const double(*)[3])T->dN[g], dNdX);
+      /* tet4: constant gradients (dN[g] is the same for every g: same bits) */
+      if (npe != 4 || g == 0)
+        bcs_grad_tet(npe, (const double(*)[3])X, (const double(*)[3])T->dN[g], dNdX);
       double w = T->wdet[ig];
-      for (int f = 0; f < 2; f++)
+      for (int f = 0; f < nf; f++)
         for (int i = 0; i < npe; i++) {
           const double *A = Aq[g][f];
           double v[3];
@@ -550,31 +695,47 @@ static int assemble_K(bcs_transport *T, const double *C_qp, const double *phi_qp
           for (int j = 0; j < npe; j++)
             Ke[f][i][j] += w * (v[0] * dNdX[j][0] + v[1] * dNdX[j][1] + v[2] * dNdX[j][2]);
         }
+      if (wantG && dDc[g] != 0.0) {
+        double gu[3] = {0.0, 0.0, 0.0}, v[3];
+        for (int j = 0; j < npe; j++)
+          for (int d = 0; d < 3; d++) gu[d] += dNdX[j][d] * ur[j];
+        for (int r = 0; r < 3; r++)
+          v[r] = Cig[3 * r] * gu[0] + Cig[3 * r + 1] * gu[1] + Cig[3 * r + 2] * gu[2];
+        for (int i = 0; i < npe; i++) {
+          double fa = w * dDc[g] * (v[0] * dNdX[i][0] + v[1] * dNdX[i][1] + v[2] * dNdX[i][2]);
+          for (int j = 0; j < npe; j++) Ge[i][j] += fa * T->N[g][j];
+        }
+      }
     }
     if (subtet) {
       int bad = 0;
       for (int i = 0; i < 4; i++)
         bad |= subtet_add((const double(*)[3])X, SUB_CORNER[i],
-                          (const double(*)[9])Aq[T->gcorner[i]], Ke);
+                          (const double(*)[9])Aq[T->gcorner[i]], nf, Ke);
       double Am[2][9] = {{0}}, ws = 0.0;
       for (int g = 0; g < nqp; g++) ws += T->wdet[(int64_t)nqp * k + g];
       for (int g = 0; g < nqp; g++) {
         double wg = T->wdet[(int64_t)nqp * k + g] / ws;
-        for (int f = 0; f < 2; f++)
+        for (int f = 0; f < nf; f++)
           for (int r = 0; r < 9; r++) Am[f][r] += wg * Aq[g][f][r];
       }
       /* diagonal: the one whose octahedron stiffness (field rho) has the smallest positive
        * off-diagonal entry (most M-matrix-like; on Kuhn meshes it restores the congruent
-       * red refinement), then the shortest, then the first */
+       * red refinement), then the shortest, then the first; at ASM_RHO_G the step's */
       double Ko[3][2][10][10];
-      int dbest = 0;
+      int dbest = 0, d0 = 0, d1 = 3;
+      if (what == ASM_RHO_G) {
+        dbest = d0 = T->diag[k];
+        d1 = d0 + 1;
+      }
       double pbest = INFINITY, lbest = INFINITY;
-      for (int d = 0; d < 3; d++) {
+      for (int d = d0; d < d1; d++) {
         memset(Ko[d], 0, sizeof Ko[d]);
         for (int r = 0; r < 4; r++) {
           int sub[4] = {OCT_DIAG[d][0], OCT_DIAG[d][1], OCT_RING[d][r], OCT_RING[d][(r + 1) % 4]};
-          bad |= subtet_add((const double(*)[3])X, sub, (const double(*)[9])Am, Ko[d]);
+          bad |= subtet_add((const double(*)[3])X, sub, (const double(*)[9])Am, nf, Ko[d]);
         }
+        if (what == ASM_RHO_G) continue;
         double pos = 0.0, dscale = 0.0, l2 = 0.0;
         for (int i = 4; i < 10; i++) {
           if (Ko[d][0][i][i] > dscale) dscale = Ko[d][0][i][i];
@@ -592,23 +753,67 @@ static int assemble_K(bcs_transport *T, const double *C_qp, const double *phi_qp
           dbest = d;
         }
       }
-      for (int f = 0; f < 2; f++)
+      if (u && what == ASM_BOTH) T->diag[k] = (unsigned char)dbest;
+      for (int f = 0; f < nf; f++)
         for (int i = 4; i < 10; i++)
           for (int j = 4; j < 10; j++) Ke[f][i][j] += Ko[dbest][f][i][j];
       if (bad)
         return bcs_fail(e, BCS_EMESH, "transport: element %lld (region %d) has a degenerate "
                         "sub-tetrahedron: fix the mesh", (long long)k, m->region[k]);
+      if (wantG && anyG) {
+        /* corner sub-tets: coefficient of point gcorner[i] */
+        for (int i = 0; i < 4; i++) {
+          int g = T->gcorner[i];
+          if (dDc[g] == 0.0) continue;
+          double rv[10] = {0};
+          subtet_flux((const double(*)[3])X, SUB_CORNER[i], Ci[g], ur, rv);
+          for (int a = 0; a < 10; a++) {
+            if (rv[a] == 0.0) continue;
+            double fa = dDc[g] * rv[a];
+            for (int b = 0; b < 10; b++) Ge[a][b] += fa * T->N[g][b];
+          }
+        }
+        /* octahedron: weighted mean of the 4 points */
+        for (int g = 0; g < nqp; g++) {
+          if (dDc[g] == 0.0) continue;
+          double wg = T->wdet[(int64_t)nqp * k + g] / ws, rv[10] = {0};
+          for (int r = 0; r < 4; r++) {
+            int sub[4] = {OCT_DIAG[dbest][0], OCT_DIAG[dbest][1], OCT_RING[dbest][r],
+                          OCT_RING[dbest][(r + 1) % 4]};
+            subtet_flux((const double(*)[3])X, sub, Ci[g], ur, rv);
+          }
+          for (int a = 4; a < 10; a++) {
+            double fa = wg * dDc[g] * rv[a];
+            for (int b = 0; b < 10; b++) Ge[a][b] += fa * T->N[g][b];
+          }
+        }
+      }
     }
-    const int64_t *cell = m->cells + (int64_t)npe * k;
+    int Gsame = wantG && anyG && T->pattern_full; /* G on the node graph: same positions */
     for (int i = 0; i < npe; i++)
       for (int j = 0; j < npe; j++) {
         if (!T->pattern_full && !subtet_coupled(i, j)) continue; /* Ke is 0 there */
         int64_t kk = find_k(T, cell[i], cell[j]);
         T->K[0][kk] += Ke[0][i][j];
-        T->K[1][kk] += Ke[1][i][j];
+        if (nf == 2) T->K[1][kk] += Ke[1][i][j];
+        if (Gsame) T->G[kk] += Ge[i][j];
       }
+    if (wantG && anyG && !Gsame)
+      for (int i = 0; i < npe; i++)
+        for (int j = 0; j < npe; j++)
+          T->G[find_in(T->rpG, T->ciG, cell[i], cell[j])] += Ge[i][j];
   }
   return BCS_OK;
+}
+
+/* Per call: the diffusion matrices from the call's C and phi (and, on the c-dependent path,
+ * with c from the old values, which fixes the tet10 octahedron diagonals of the step). */
+static int assemble_K(bcs_transport *T, const double *C_qp, const double *phi_qp, bcs_err *e) {
+  T->Cq = C_qp;
+  T->phiq = phi_qp;
+  T->cyt = (T->p.d_rho_cyt != 0.0 || T->force_cyt);
+  if (T->cyt) BCS_TRY(ensure_cyt(T, e));
+  return assemble(T, T->cyt ? T->uold : NULL, ASM_BOTH, e);
 }
 
 static void nodal_H(bcs_transport *T, const double *Je) {
@@ -620,6 +825,16 @@ static void nodal_H(bcs_transport *T, const double *Je) {
 static void residual(bcs_transport *T, double dt, const double *u, double res[2], double *n2) {
   const double sr = T->p.rho_phys, sc = T->p.c_max;
   res[0] = res[1] = 0.0;
+  if (T->cyt) { /* K[0] = K_rho(c(u)) and G at this iterate */
+    double t0 = bcs_wtime();
+    int s = assemble(T, u, ASM_RHO_G, NULL); /* cannot fail after the call's ASM_BOTH
+                                                  (same C, phi; D(phi, c) >= D(phi, 0)) */
+    T->t_reasm += bcs_wtime() - t0;
+    if (s) {
+      res[0] = res[1] = *n2 = NAN; /* the Newton loop stops on NaN */
+      return;
+    }
+  }
   double s2 = 0.0;
   for (int64_t a = 0; a < T->nn; a++) {
     double s[2], ds[4];
@@ -699,9 +914,16 @@ static int solve(bcs_transport *T, double dt, bcs_err *e) {
       if (d > chg) chg = d;
       du[2 * a + 1] = x[a];
     }
-    /* rho: J_rr x_r = -R_r - D_rc x_c */
+    /* rho: J_rr x_r = -R_r - D_rc x_c,  D_rc = -M ds_rc (+ G on the c-dependent path) */
     for (int64_t a = 0; a < nn; a++)
       b[a] = T->fix[2 * a] ? 0.0 : -T->R[2 * a] + T->mass[a] * T->ds[4 * a + 1] * du[2 * a + 1];
+    if (T->cyt && T->use_G)
+      for (int64_t a = 0; a < nn; a++) {
+        if (T->fix[2 * a]) continue;
+        double gx = 0.0;
+        for (int64_t k = T->rpG[a]; k < T->rpG[a + 1]; k++) gx += T->G[k] * du[2 * T->ciG[k] + 1];
+        b[a] -= gx;
+      }
     if (bcs_linsolve_solve(T->L[0], b, x, e)) return -1;
     /* The c equation is now violated only by D_cr (x_r - x_r,prev); relative to its mass
      * diagonal that is delta = max dt |ds_cr| |change of x_r|, which bounds the next c
@@ -785,6 +1007,7 @@ int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const
   }
   for (int64_t i = 0; i < 2 * nn; i++)
     if (T->fix[i]) T->u[i] = T->fixval[i];
+  T->t_reasm = 0.0;
   int s = ensure_pattern(T, e);
   if (!s) s = assemble_K(T, C_qp, phi_qp, e);
   if (s) return bcs_err_context(e, "in transport step (dt = %g h)", dt);
@@ -868,7 +1091,8 @@ int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const
     memcpy(T->u, T->ut, sizeof(double) * (size_t)(2 * nn));
     res[0] = res_t[0];
     res[1] = res_t[1];
-    if (!(n2t <= 0.01 * n2) || alpha < 1.0) need_factor = 1; /* < 10x in the 2-norm */
+    if (!(n2t <= 0.01 * n2) || alpha < 1.0 || T->full_newton)
+      need_factor = 1; /* < 10x in the 2-norm */
     n2 = n2t;
     if (T->o.verbose)
       fprintf(stderr, "transport: Newton %d  res rho %.3e c %.3e  |du| rho %.3e c %.3e  alpha %g\n",
@@ -882,7 +1106,7 @@ int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const
   if (st) {
     st->factorizations = nfac;
     st->gs_sweeps = sweeps;
-    st->t_assemble = t_asm;
+    st->t_assemble = t_asm + T->t_reasm; /* c-dependent path: + the re-assemblies */
     st->t_factor = t_fac;
     st->t_solve = t_sol;
   }
@@ -914,6 +1138,57 @@ int bcs_transport_boundary_flux(bcs_transport *T, double dt, const double *rho_o
   out[0] = out[1] = 0.0;
   for (int64_t i = 0; i < 2 * T->nn; i++)
     if (T->fix[i]) out[i & 1] += T->R[i] * ((i & 1) ? sc : sr);
+  return BCS_OK;
+}
+
+/* ---------------------------------------------------------------- test-only access */
+
+void bcs_transport_test_cyt_path(bcs_transport *T, int force, int offdiag) {
+  T->force_cyt = force != 0;
+  T->use_G = offdiag != 0;
+  T->have_factor = 0;
+}
+
+void bcs_transport_test_full_newton(bcs_transport *T, int on) { T->full_newton = on != 0; }
+
+int bcs_transport_test_linearize(bcs_transport *T, double dt, const double *rho_old,
+                                 const double *c_old, const double *C_qp, const double *phi_qp,
+                                 const double *Je_nodal, const double *rho, const double *c,
+                                 double *R, double *Jd, bcs_err *e) {
+  const double sr = T->p.rho_phys, sc = T->p.c_max;
+  const int64_t nn = T->nn, N = 2 * nn;
+  if (!(dt > 0.0))
+    return bcs_fail(e, BCS_EINPUT, "transport: linearize needs dt > 0 (dt = %g h)", dt);
+  for (int64_t a = 0; a < nn; a++) {
+    T->uold[2 * a] = rho_old[a] / sr;
+    T->uold[2 * a + 1] = c_old[a] / sc;
+    T->u[2 * a] = rho[a] / sr;
+    T->u[2 * a + 1] = c[a] / sc;
+  }
+  BCS_TRY(ensure_pattern(T, e));
+  BCS_TRY(assemble_K(T, C_qp, phi_qp, e));
+  nodal_H(T, Je_nodal);
+  double res[2], n2;
+  residual(T, dt, T->u, res, &n2);
+  if (R) memcpy(R, T->R, sizeof(double) * (size_t)N);
+  if (!Jd) return BCS_OK;
+  fill_jacobian(T, dt);
+  memset(Jd, 0, sizeof(double) * (size_t)(N * N));
+  for (int f = 0; f < 2; f++)
+    for (int64_t a = 0; a < nn; a++)
+      for (int64_t k = T->rp[a]; k < T->rp[a + 1]; k++)
+        Jd[(2 * a + f) * N + 2 * T->ci[k] + f] = T->J[f][k];
+  for (int64_t a = 0; a < nn; a++) {
+    if (T->fix[2 * a] || T->fix[2 * a + 1]) continue;
+    Jd[(2 * a) * N + 2 * a + 1] = -T->mass[a] * T->ds[4 * a + 1];
+    Jd[(2 * a + 1) * N + 2 * a] = -T->mass[a] * T->ds[4 * a + 2];
+  }
+  if (T->cyt && T->use_G)
+    for (int64_t a = 0; a < nn; a++) {
+      if (T->fix[2 * a]) continue;
+      for (int64_t k = T->rpG[a]; k < T->rpG[a + 1]; k++)
+        if (!T->fix[2 * T->ciG[k] + 1]) Jd[(2 * a) * N + 2 * T->ciG[k] + 1] += T->G[k];
+    }
   return BCS_OK;
 }
 

@@ -1,4 +1,6 @@
-/* Timing of bcs_transport_step on a cube (not a test): test_transport_bench N order [tet10_p2 [reuse_factor]] */
+/* Timing of bcs_transport_step on a cube (not a test):
+ *   test_transport_bench N order [tet10_p2 [reuse_factor [set]]]   (set: default cbm2023-code) */
+#include "bcs_paramset.h"
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -6,12 +8,13 @@
 #include "bcs_fs.h"
 #include "test_params_util.h"
 int main(int argc, char **argv) {
-  if (argc < 3) { fprintf(stderr, "usage: test_transport_bench N order [tet10_p2 [reuse_factor]]\n"); return 2; }
+  if (argc < 3) { fprintf(stderr, "usage: test_transport_bench N order [tet10_p2 [reuse_factor [set]]]\n"); return 2; }
   int N = atoi(argv[1]), order = atoi(argv[2]);
   bcs_err e; bcs_mesh m; memset(&m, 0, sizeof m);
   double lo[3] = {0,0,0}, hi[3] = {8,8,8}; int n[3] = {N,N,N};
   bcs_mesh_box(&m, lo, hi, n, order, &e);
   bcs_params p; test_params_cbm2023(&p);
+  if (argc > 5 && bcs_params_named(argv[5], &p, &e)) { printf("%s\n", e.msg); return 1; }
   double t0 = bcs_wtime();
   bcs_transport *T; if (bcs_transport_create(&T, &m, &p, &e)) { printf("%s\n", e.msg); return 1; }
   if (argc > 3) { bcs_transport_opts o; bcs_transport_opts_default(&o); o.tet10_p2 = atoi(argv[3]); if (argc > 4) o.reuse_factor = atoi(argv[4]); bcs_transport_set_opts(T, &o); }
