@@ -92,6 +92,8 @@ struct bcs_transport {
                                       when pattern_full) */
   double *G;                       /* [nnzG] */
   unsigned char *diag;             /* [ne] tet10 sub-tets: octahedron diagonal of the step */
+  int32_t *posK, *posG;            /* [ne*npe*npe] positions of element entries in K (node
+                                      graph; -1 if not coupled) and G (NULL if the same) */
   double t_reasm;                  /* re-assembly time of the current call */
   /* workspace */
   double *u, *uold, *R, *du, *ut, *Hn, *ds;  /* ds [4nn] */
@@ -328,9 +330,12 @@ static void free_cyt(bcs_transport *T) {
   if (T->ciG != T->ci) free(T->ciG);
   free(T->G);
   free(T->diag);
+  free(T->posK);
+  free(T->posG);
   T->rpG = T->ciG = NULL;
   T->G = NULL;
   T->diag = NULL;
+  T->posK = T->posG = NULL;
   T->nnzG = 0;
 }
 
@@ -383,12 +388,32 @@ static int ensure_cyt(bcs_transport *T, bcs_err *e) {
       return s;
     }
   }
+  if (T->nnzG > 2147483647) {
+    free_cyt(T);
+    return bcs_fail(e, BCS_EINPUT, "transport: mesh too large for 32-bit sparse indices "
+                    "(%lld element-graph entries)", (long long)T->nnzG);
+  }
+  size_t npe2 = (size_t)T->npe * (size_t)T->npe;
   T->G = calloc((size_t)T->nnzG, sizeof *T->G);
   T->diag = calloc((size_t)T->ne, 1);
-  if (!T->G || !T->diag) {
+  T->posK = malloc(sizeof *T->posK * npe2 * (size_t)T->ne);
+  if (!T->pattern_full) T->posG = malloc(sizeof *T->posG * npe2 * (size_t)T->ne);
+  if (!T->G || !T->diag || !T->posK || (!T->pattern_full && !T->posG)) {
     free_cyt(T);
     return bcs_fail(e, BCS_ENOMEM, "transport: out of memory (cytokine-migration block, "
                     "%lld entries)", (long long)T->nnzG);
+  }
+  /* the re-assembly runs at every Newton residual: no binary searches there */
+  const bcs_mesh *m = T->m;
+  for (int64_t k = 0; k < T->ne; k++) {
+    const int64_t *cell = m->cells + (int64_t)T->npe * k;
+    int32_t *pk = T->posK + npe2 * (size_t)k, *pg = T->posG ? T->posG + npe2 * (size_t)k : NULL;
+    for (int i = 0; i < T->npe; i++)
+      for (int j = 0; j < T->npe; j++) {
+        int coupled = T->pattern_full || subtet_coupled(i, j);
+        pk[T->npe * i + j] = coupled ? (int32_t)find_k(T, cell[i], cell[j]) : -1;
+        if (pg) pg[T->npe * i + j] = (int32_t)find_in(T->rpG, T->ciG, cell[i], cell[j]);
+      }
   }
   return BCS_OK;
 }
@@ -646,10 +671,17 @@ static int assemble(bcs_transport *T, const double *u, int what, bcs_err *e) {
     double Ci[NQP_MAX][9], dDc[NQP_MAX], ur[10], Ge[10][10];
     const int64_t *cell = m->cells + (int64_t)npe * k;
     int anyG = 0;
-    memset(Ke, 0, sizeof Ke);
+    if (npe == 4) { /* only the 4x4 part is used */
+      for (int f = 0; f < 2; f++)
+        for (int i = 0; i < 4; i++)
+          for (int j = 0; j < 4; j++) Ke[f][i][j] = 0.0;
+    } else {
+      memset(Ke, 0, sizeof Ke);
+    }
     elem_coords(m, k, X);
     if (wantG) {
-      memset(Ge, 0, sizeof Ge);
+      for (int i = 0; i < npe; i++)
+        for (int j = 0; j < npe; j++) Ge[i][j] = 0.0;
       for (int i = 0; i < npe; i++) ur[i] = u[2 * cell[i]];
     }
     for (int g = 0; g < nqp; g++) {
@@ -677,10 +709,9 @@ static int assemble(bcs_transport *T, const double *u, int what, bcs_err *e) {
       if (!isfinite(Dr) || Dr < 0.0)
         return bcs_fail(e, BCS_ENUM, "transport: D_rho(phi = %g) = %g at element %lld point %d "
                         "is negative or not finite", phi, Dr, (long long)k, g);
-      for (int r = 0; r < 9; r++) {
-        Aq[g][0][r] = Dr * Cig[r];
-        Aq[g][1][r] = Dc * Cig[r];
-      }
+      for (int r = 0; r < 9; r++) Aq[g][0][r] = Dr * Cig[r];
+      if (nf == 2)
+        for (int r = 0; r < 9; r++) Aq[g][1][r] = Dc * Cig[r];
       if (subtet) continue;
       /* tet4: constant gradients (dN[g] is the same for every g: same bits) */
       if (npe != 4 || g == 0)
@@ -790,18 +821,20 @@ static int assemble(bcs_transport *T, const double *u, int what, bcs_err *e) {
       }
     }
     int Gsame = wantG && anyG && T->pattern_full; /* G on the node graph: same positions */
+    const int32_t *pk = T->posK ? T->posK + (int64_t)npe * npe * k : NULL;
     for (int i = 0; i < npe; i++)
       for (int j = 0; j < npe; j++) {
         if (!T->pattern_full && !subtet_coupled(i, j)) continue; /* Ke is 0 there */
-        int64_t kk = find_k(T, cell[i], cell[j]);
+        int64_t kk = pk ? pk[npe * i + j] : find_k(T, cell[i], cell[j]);
         T->K[0][kk] += Ke[0][i][j];
         if (nf == 2) T->K[1][kk] += Ke[1][i][j];
         if (Gsame) T->G[kk] += Ge[i][j];
       }
-    if (wantG && anyG && !Gsame)
+    if (wantG && anyG && !Gsame) {
+      const int32_t *pg = T->posG + (int64_t)npe * npe * k;
       for (int i = 0; i < npe; i++)
-        for (int j = 0; j < npe; j++)
-          T->G[find_in(T->rpG, T->ciG, cell[i], cell[j])] += Ge[i][j];
+        for (int j = 0; j < npe; j++) T->G[pg[npe * i + j]] += Ge[i][j];
+    }
   }
   return BCS_OK;
 }
