@@ -32,10 +32,11 @@
  * (non-symmetric, on the full element graph; tet10 sub-tets: see assemble()).  G joins the
  * off-diagonal block of the Gauss-Seidel sweep, D_rc = -M diag(ds_rc) + G (only the rho
  * right-hand side sees it: the c block is solved first, and G is multiplied, never
- * factored), so the Newton update is exact and plain Newton converges quadratically.  With
- * d_rho_cyt == 0 (harbin2023, the default) none of this runs: the step is the same code
- * and gives the same bits as before the term existed (forcing the path with amplitude 0
- * also gives the same bits; tests/test_transport_cyt.c).  Cost of the path: one assembly of
+ * factored), so the Newton update is exact: plain Newton converges quadratically (the
+ * default factor reuse below is unchanged).  With d_rho_cyt == 0 (harbin2023, the default)
+ * none of this runs and the step gives the same bits as before the term existed (checked
+ * against the previous transport.c; forcing the path with amplitude 0 also gives the same
+ * bits: tests/test_transport_cyt.c).  Cost of the path: one assembly of
  * K^rho + G per residual evaluation (about one step-level assembly each), G's storage
  * (nnz of the element graph) and one sparse product per sweep.
  */
