@@ -141,16 +141,6 @@ int bcs_local_update_guess(const bcs_params *p, double dt, double rho, double c,
                            const double C[9], const bcs_ipstate *qold, const bcs_ipstate *qguess,
                            bcs_ipstate *qnew, double *dq_dC, bcs_err *e);
 
-/* The plastic-stretch equations of the local update alone: backward Euler over dt from lpn at
- * a fixed collagen production rate r (phi_dot_plus) and fixed frame (frame->a0, s0, n0):
- *   lp_i = lpn_i + dt r/tau_lp g(sqrt(e_i.C e_i)/lp_i),  g the dead zone,
- * in closed form per branch (fixed by the stretch at lpn), and optionally dlp_dC[i*9 + kl] =
- * d lp_i / d C_kl (symmetric in kl).  With r and the frame of the converged local update it
- * returns that update's lp.  Used to condense the stiff plastic coupling into the mechanics.
- * BCS_ENUM on a non-positive stretch or lpn. */
-int bcs_lp_update(const bcs_params *p, double dt, double r, const bcs_ipstate *frame,
-                  const double lpn[3], const double C[9], double lp[3], double dlp_dC[27]);
-
 /* Symmetric 3x3 eigen-decomposition (cyclic Jacobi, deterministic): lam[0] >= lam[1] >=
  * lam[2], row i of V is the unit eigenvector of lam[i], signed so that its largest-magnitude
  * component is positive.  Returns BCS_ENUM on non-finite input. */

@@ -502,41 +502,6 @@ static double lp_of_r(const ctx *X, const inner *I, int i, double r) {
   return b >= 0.0 ? 0.5 * (b + disc) : 2.0 * beta * sig / (disc - b);
 }
 
-/* Backward-Euler plastic stretches at a given collagen production rate r and frame (the
- * lp equations of the local update with r and the frame held fixed), with dlp/dC. */
-int bcs_lp_update(const bcs_params *p, double dt, double r, const bcs_ipstate *frame,
-                  const double lpn[3], const double C[9], double lp[3], double dlp_dC[27]) {
-  const double *e[3] = {frame->a0, frame->s0, frame->n0};
-  double beta = dt * r / p->tau_lp;
-  for (int i = 0; i < 3; i++) {
-    double s2 = 0.0;
-    for (int k = 0; k < 3; k++)
-      for (int l = 0; l < 3; l++) s2 += e[i][k] * C[k * 3 + l] * e[i][l];
-    if (!(s2 > 0.0) || !(lpn[i] > 0.0)) return BCS_ENUM;
-    double sig = sqrt(s2), le0 = sig / lpn[i], t;
-    if (dlp_dC) memset(dlp_dC + 9 * i, 0, 9 * sizeof(double));
-    if (le0 > p->lp_hi) t = p->lp_hi;
-    else if (le0 < p->lp_lo) t = p->lp_lo;
-    else t = 0.0;
-    if (t == 0.0 || !(beta > 0.0)) {
-      lp[i] = lpn[i];
-      continue;
-    }
-    double b = lpn[i] - t * beta;
-    double disc = sqrt(b * b + 4.0 * beta * sig);
-    double x = b >= 0.0 ? 0.5 * (b + disc) : 2.0 * beta * sig / (disc - b);
-    lp[i] = x;
-    if (dlp_dC) {
-      /* F(x, sig) = x - lpn - beta (sig/x - t): dx/dsig = (beta/x)/(1 + beta sig/x^2),
-       * dsig/dC_kl = e_k e_l/(2 sig) */
-      double dxs = (beta / x) / (1.0 + beta * sig / (x * x)) / (2.0 * sig);
-      for (int k = 0; k < 3; k++)
-        for (int l = 0; l < 3; l++) dlp_dC[9 * i + 3 * k + l] = dxs * e[i][k] * e[i][l];
-    }
-  }
-  return BCS_OK;
-}
-
 static double jp_residual(const ctx *X, const inner *I, double Jp, double out[5]) {
   double H = logistic(X->p->gamma_c * (I->J / Jp - X->p->theta_e));
   double r, phi = phi_of_P(X, I, I->P0 + I->Pe * H, &r);

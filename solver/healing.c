@@ -66,6 +66,7 @@ extern void openblas_set_num_threads(int num_threads);
  * the fixed point is still met to the stagger tolerance, and far from the cavity (where
  * nothing moves between iterations) most points are skipped. */
 #define LAZY_FRAC 0.1
+#define STALL_ACCEPT 10.0 /* see try_step: stalled stagger accepted within this x tolerance */
 #define CK_BOUNDARY 5 /* steps between the points where a checkpoint may be taken */
 /* Negative rho or c beyond -NEG_TOL (scaled) cut the step.  Smaller undershoots are clamped
  * to 0 on acceptance: they come from the Newton tolerance (1e-10) and, on Delaunay meshes
@@ -196,14 +197,12 @@ typedef struct hctx {
   bcs_ipstate *qt;
   double *uk, *rhok, *ck;
   bcs_ipstate *qk;
-  bcs_ipstate *qg; /* condensed local update: last result per point (root continuity) */
-  int cond_mode; /* 0 = staggered local update, 1 = condensed where plastic (default), 2 = everywhere */
-  int64_t ncond, ncondK;
   double *lu_chg;          /* per point: change of q in the last stagger iteration */
   unsigned char *lu_frozen; /* per point: 1 = frozen for the rest of the step (cycling) */
   double frozen_points;    /* statistics: point-steps frozen */
-  double t_mass, t_mfac, t_msol, n_lu; /* condensed stress evaluations (statistics) */
-  double dt_cond;  /* step of the condensed local update inside the mechanics */
+  double omega_last; /* final Aitken factor of the last accepted step (0 = none) */
+  double stalled_n, stalled_max; /* steps accepted with a small stall, largest change */
+  double t_mass, t_mfac; /* mechanics: assembly and factorisation seconds (this session) */
   double *C, *phi_qp, *Je_qp, *Je_nod, *rho_qp, *c_qp;
   double *ur; /* previous stagger residual u~ - u (Aitken) */
   double *ephi, *ekap, *eJp, *eJe, *ea0;
@@ -364,50 +363,6 @@ static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
     }
   }
   H->lu_skipped[tid] += skipped;
-}
-
-/* Mechanics with the local update condensed (see try_step): the stress law seen by the
- * mechanics Newton is S(C, q(C)) with q(C) the implicit local update from q_n over dt_cond at
- * the point's (rho, c), and its tangent the consistent one, dS/dC + dS/dq dq/dC (bcs_kernels.h),
- * symmetrised (the exact tangent is not symmetric; its symmetric part keeps the CHOLMOD
- * solves, and Newton then converges linearly at a rate set by the skew part, while the
- * residual stays exact).  The mechanics is called with q = H->q (the state at t_n), so the
- * point index is q - H->q.  The chest-wall slab does not remodel: plain law.  Each call
- * records its result in H->qg[i], the starting guess of the next call at that point (keeps
- * the root selection continuous across Newton iterations; deterministic, as the assembly
- * visits points in a fixed order per thread count). */
-static int cond_stress(void *vc, const bcs_params *p, const bcs_ipstate *q, double rho, double c,
-                       const double C[9], double S[9], double dSdC[81]) {
-  hctx *H = vc;
-  int64_t i = q - H->q;
-  if (i < 0 || i >= H->nq || H->m->region[i / H->nqp] == BCS_REGION_CHEST)
-    return bcs_stress(p, q, rho, c, C, S, dSdC, NULL, NULL);
-  bcs_ipstate qm = H->qk[i]; /* frame, phi, kappa of the last stagger iterate */
-  if (H->cond_mode == 0) return bcs_stress(p, &qm, rho, c, C, S, dSdC, NULL, NULL);
-  double detC = C[0] * (C[4] * C[8] - C[5] * C[7]) - C[1] * (C[3] * C[8] - C[5] * C[6]) +
-                C[2] * (C[3] * C[7] - C[4] * C[6]);
-  if (!(detC > 0.0)) return BCS_ENUM;
-  double Jp = qm.lp[0] * qm.lp[1] * qm.lp[2];
-  double r = bcs_phi_dot_plus(p, rho, c, bcs_H(p, sqrt(detC) / Jp, NULL), qm.phi);
-  double dlp[27], dSdq[81];
-  int s = bcs_lp_update(p, H->dt_cond, r, &qm, q->lp, C, qm.lp, dSdC ? dlp : NULL);
-  if (s) return s;
-  s = bcs_stress(p, &qm, rho, c, C, S, dSdC, NULL, NULL);
-  if (s || !dSdC) return s;
-  s = bcs_stress_dq(p, &qm, rho, c, C, dSdq);
-  if (s) return s;
-  for (int d = 0; d < 3; d++) {
-    const double *a = dSdq + 9 * (BCS_Q_LP + d), *b = dlp + 9 * d;
-    if (b[0] == 0.0 && b[4] == 0.0 && b[8] == 0.0) continue;
-    for (int ij = 0; ij < 9; ij++)
-      for (int kl = 0; kl < 9; kl++) dSdC[9 * ij + kl] += a[ij] * b[kl];
-  }
-  for (int a = 0; a < 9; a++)
-    for (int b = a + 1; b < 9; b++) {
-      double m = 0.5 * (dSdC[9 * a + b] + dSdC[9 * b + a]);
-      dSdC[9 * a + b] = dSdC[9 * b + a] = m;
-    }
-  return BCS_OK;
 }
 
 /* Je and phi at the points of (C, qs) into Je_qp, phi_qp. */
@@ -608,6 +563,8 @@ static int write_solve_json(hctx *H, const char *status, bcs_err *e) {
                 H->lu_evals > 0 ? skipped / H->lu_evals : 0.0);
   n += snprintf(buf + n, sizeof buf - n, "  \"local_update_frozen_points\": %.0f,\n",
                 H->frozen_points);
+  n += snprintf(buf + n, sizeof buf - n, "  \"stagger_stalled_accepted\": %.0f,\n"
+                "  \"stagger_stalled_max\": %.3g,\n", H->stalled_n, H->stalled_max);
   n += snprintf(buf + n, sizeof buf - n, "  \"rho_centre_peak\": %s,\n", JNUM(H->rho_peak, 1));
   n += snprintf(buf + n, sizeof buf - n, "  \"rho_centre_peak_time_h\": %s\n}\n",
                 JNUM(H->rho_peak_t, 1));
@@ -653,6 +610,10 @@ static int checkpoint_io(hctx *H, int write, bcs_err *e) {
     /* parameter-set hash in two exact 32-bit halves, +1 so that 0 means "not recorded" */
     sc[j++] = (double)(H->o->params_hash >> 32) + 1.0;
     sc[j++] = (double)(H->o->params_hash & 0xffffffffULL) + 1.0;
+    sc[j++] = H->frozen_points;
+    sc[j++] = H->stalled_n;
+    sc[j++] = H->stalled_max;
+    sc[j++] = H->omega_last;
     pack_q(H->q, H->nq, qa);
     pack_q(H->q1, H->nq, qb);
   }
@@ -711,6 +672,10 @@ static int checkpoint_io(hctx *H, int write, bcs_err *e) {
                         H->o->params_hash);
       }
       j += 2;
+      H->frozen_points = sc[j++];
+      H->stalled_n = sc[j++];
+      H->stalled_max = sc[j++];
+      H->omega_last = sc[j++];
       unpack_q(qa, H->nq, H->q);
       unpack_q(qb, H->nq, H->q1);
     }
@@ -749,6 +714,9 @@ typedef struct step_info {
   int stagger, newton, factorizations, transport_its;
   double err;   /* error estimate / tolerance (0 if no estimate) */
   double bound; /* max change / bound */
+  const char *err_field, *bound_field; /* which quantity set err / bound */
+  double omega;   /* last Aitken factor of the step */
+  double stalled; /* > 0: accepted as a small stall, with this change (see try_step) */
   char why[BCS_ERR_MSG + 256];
 } step_info;
 
@@ -811,10 +779,9 @@ static int try_step(hctx *H, double dt, step_info *si) {
   memcpy(H->rhot, H->rho, (size_t)N * sizeof(double));
   memcpy(H->ct, H->c, (size_t)N * sizeof(double));
   memcpy(H->qk, H->q, (size_t)nq * sizeof(bcs_ipstate));
-  memcpy(H->qg, H->q, (size_t)nq * sizeof(bcs_ipstate));
   memset(H->lu_frozen, 0, (size_t)nq);
-  int converged = 0;
-  double hist[4] = {0, 0, 0, 0}, omega = 1.0;
+  int converged = 0, loose = 0;
+  double hist[4] = {0, 0, 0, 0}, omega = 1.0, du_prev_abs = 0.0;
   for (int k = 1; k <= H->tol.stagger_max; k++) {
     si->stagger = k;
     memcpy(H->uk, H->ut, (size_t)(3 * N) * sizeof(double));
@@ -850,20 +817,28 @@ static int try_step(hctx *H, double dt, step_info *si) {
                ts.min_rho, ts.min_c);
       return BCS_CUT_NEGATIVE;
     }
-    /* 2. mechanics with the local update condensed: equilibrium u^{k+1} with q(C) the
-     *    implicit update from q_n at (rho, c)^{k+1} */
+    /* 2. mechanics: equilibrium u^{k+1} with the point states of the last iterate and
+     *    rho, c at t_{n+1} */
     bcs_transport_nodes_to_qp(H->T, H->rhot, 1, H->rho_qp);
     bcs_transport_nodes_to_qp(H->T, H->ct, 1, H->c_qp);
     bcs_newton_stats ms;
     memset(&ms, 0, sizeof ms);
     tw0 = bcs_wtime();
-    H->dt_cond = dt;
-    s = bcs_mech_solve(H->M, H->q, H->rhot, H->ct, H->ut, &H->nopt, &ms, &e);
+    /* Inexact stagger: from the second iteration on, the mechanics only needs to be solved
+     * well below the change the coupling still makes (its update to 5 % of the last stagger
+     * change of u, the residual down by 1e-2), since the next iteration moves u again; the
+     * accepted state gets a full-tolerance solve below. */
+    bcs_newton_opts nk = H->nopt;
+    if (k > 1 && du_prev_abs > 0) {
+      nk.utol = fmax(H->nopt.utol, 0.05 * du_prev_abs);
+      nk.rtol = fmax(H->nopt.rtol, 1e-2);
+      nk.atol = fmax(H->nopt.atol, 0.05 * du_prev_abs * H->nopt.atol / H->nopt.utol);
+    }
+    loose = nk.utol > H->nopt.utol;
+    s = bcs_mech_solve(H->M, H->q, H->rhot, H->ct, H->ut, &nk, &ms, &e);
     H->t_mech += bcs_wtime() - tw0;
     H->t_mass += ms.t_assemble;
     H->t_mfac += ms.t_factor;
-    H->t_msol += ms.t_solve;
-    H->n_lu += ms.lu_fallback;
     si->newton += ms.iterations;
     si->factorizations += ms.factorizations;
     if (s) {
@@ -901,7 +876,8 @@ static int try_step(hctx *H, double dt, step_info *si) {
     double dq[3];
     q_change(H, H->qt, H->qk, dq);
     memcpy(H->qk, H->qt, (size_t)nq * sizeof(bcs_ipstate));
-    double du = vmaxdiff(H->ut, H->uk, 3 * N) / fmax(1.0, vmaxabs(H->ut, 3 * N));
+    du_prev_abs = vmaxdiff(H->ut, H->uk, 3 * N);
+    double du = du_prev_abs / fmax(1.0, vmaxabs(H->ut, 3 * N));
     double drho = vmaxdiff(H->rhot, H->rhok, N) / rp;
     double dc = vmaxdiff(H->ct, H->ck, N) / cm;
     double ch = fmax(fmax(du, drho), fmax(dc, fmax(dq[0], fmax(dq[1], dq[2]))));
@@ -917,12 +893,29 @@ static int try_step(hctx *H, double dt, step_info *si) {
       converged = 1;
       break;
     }
-    /* Give up early on a stalled iteration (the step is then cut). */
+    /* A stalled iteration: no progress over the last iterations.  Where the plastic flow is
+     * saturated (beta = dt r/tau_lp >> 1 the condensed law is nearly perfectly plastic, so the
+     * equilibrium is ill-conditioned along the flow) and at the few points whose local update
+     * alternates between roots below the freeze threshold, the iterates keep moving by a small
+     * fixed amount.  If that amount is within STALL_ACCEPT x the stagger tolerance (and so at
+     * least 10x below the step's error tolerance), the step is accepted: its state is one of
+     * the iterates, within that amount of the others.  Counted and the largest such change
+     * recorded (solve.json "stagger_stalled_accepted", "stagger_stalled_max").  A larger
+     * stall cuts the step. */
     hist[k % 4] = ch;
-    if (k >= 8 && ch > 0.3 * hist[(k - 4) % 4]) {
-      snprintf(si->why, sizeof si->why, "staggered coupling stalled: change %.2e at iteration "
-               "%d, %.2e four iterations earlier", ch, k, hist[(k - 4) % 4]);
-      return BCS_CUT_STAGGER;
+    if (k >= 6) {
+      double best = fmin(hist[(k - 1) % 4], fmin(hist[(k - 2) % 4], hist[(k - 3) % 4]));
+      if (ch > 0.5 * best) {
+        if (ch <= STALL_ACCEPT * H->tol.stagger_tol &&
+            ch <= 0.1 * H->tol.err_tol * H->tol_scale) {
+          si->stalled = ch;
+          converged = 1;
+          break;
+        }
+        snprintf(si->why, sizeof si->why, "staggered coupling stalled: change %.2e at iteration "
+                 "%d, best of the three before %.2e", ch, k, best);
+        return BCS_CUT_STAGGER;
+      }
     }
     /* Aitken dynamic relaxation of the fixed point u -> u~ (Irons-Tuck / Kuettler-Wall):
      * r_k = u~_k - u_k, omega_k = -omega_{k-1} r_{k-1}.(r_k - r_{k-1}) / |r_k - r_{k-1}|^2,
@@ -941,14 +934,32 @@ static int try_step(hctx *H, double dt, step_info *si) {
       }
       H->ur[i] = ri;
     }
+    /* the first relaxation starts from the factor the previous step ended with (the slow
+     * mode of the coupling changes little from step to step), at most 1 */
     if (k > 1 && den > 0) omega = fmin(10.0, fmax(0.1, -omega * num / den));
-    else omega = 1.0;
+    else omega = k == 1 && H->omega_last > 0 ? fmin(1.0, fmax(0.1, H->omega_last)) : 1.0;
+    si->omega = omega;
     for (int64_t i = 0; i < 3 * N; i++) H->ut[i] = H->uk[i] + omega * H->ur[i];
   }
   if (!converged) {
     snprintf(si->why, sizeof si->why, "staggered coupling not converged in %d iterations",
              H->tol.stagger_max);
     return BCS_CUT_STAGGER;
+  }
+  if (loose) {
+    /* the accepted u (the last iterate's unrelaxed u~) is made an equilibrium to the full
+     * mechanics tolerance, with that iterate's rho, c and point states */
+    bcs_newton_stats ms;
+    memset(&ms, 0, sizeof ms);
+    double tw0 = bcs_wtime();
+    int s = bcs_mech_solve(H->M, H->qk, H->rhot, H->ct, H->ut, &H->nopt, &ms, &e);
+    H->t_mech += bcs_wtime() - tw0;
+    si->newton += ms.iterations;
+    si->factorizations += ms.factorizations;
+    if (s) {
+      snprintf(si->why, sizeof si->why, "mechanics (final solve): %s", e.msg);
+      return mech_reason(&e);
+    }
   }
   /* admissibility */
   for (int64_t i = 0; i < nq; i++) {
@@ -984,6 +995,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
       worst = f;
     }
   }
+  si->bound_field = fname[worst];
   if (si->bound > 1.0) {
     snprintf(si->why, sizeof si->why, "change of %s = %.3g above its bound %.3g", fname[worst],
              ch[worst], H->tol.bound[worst] * ts);
@@ -1019,6 +1031,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
         we = f;
       }
     }
+    si->err_field = ename[we];
     if (si->err > 1.0) {
       snprintf(si->why, sizeof si->why, "estimated error of %s %.3g above tolerance %.3g",
                ename[we], si->err * H->tol.err_tol * ts, H->tol.err_tol * ts);
@@ -1157,7 +1170,7 @@ static void hctx_free(hctx *H) {
                   H->q1,     H->ut,     H->rhot,   H->ct,    H->qt,    H->uk,    H->rhok,
                   H->ck,     H->qk,     H->C,      H->phi_qp, H->Je_qp, H->Je_nod, H->rho_qp,
                   H->c_qp,   H->ephi,   H->ekap,   H->eJp,   H->eJe,   H->ea0,   H->cav_node,
-                  H->curves, H->qg, H->wall_elem, H->lu_chg, H->lu_frozen, H->C_lu, H->rho_lu, H->c_lu, H->ur};
+                  H->curves, H->wall_elem, H->lu_chg, H->lu_frozen, H->C_lu, H->rho_lu, H->c_lu, H->ur};
   for (size_t i = 0; i < sizeof ptrs / sizeof ptrs[0]; i++) free(ptrs[i]);
   if (H->R) bcs_results_destroy(H->R);
   if (H->M) bcs_mech_destroy(H->M);
@@ -1209,9 +1222,6 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   if (H->nthreads > 16) H->nthreads = 16;
   H->ck_every = CK_BOUNDARY;
   H->tol_scale = o->tol_scale > 0 ? o->tol_scale : 1.0;
-  H->cond_mode = 1;
-  const char *cme = getenv("BCS_COND");
-  if (cme && *cme) H->cond_mode = atoi(cme);
   const char *tse = getenv("BCS_TOL_SCALE"); /* refinement studies through the CLI */
   if (tse && atof(tse) > 0) H->tol_scale *= atof(tse);
   int stop_after = o->stop_after_steps;
@@ -1268,7 +1278,6 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
    * deterministically at every checkpoint boundary (steps % checkpoint_every == 0), the only
    * places a checkpoint can be written, so that a resumed run repeats the same solves. */
   H->nopt.reuse_factor = 1;
-  if (getenv("BCS_REUSE_RATIO")) H->nopt.reuse_ratio = atof(getenv("BCS_REUSE_RATIO"));
   /* Mechanics tolerances: inside a step the first residual of a stagger iteration is already
    * small, so the relative test alone would ask for ever tighter absolute accuracy.  Absolute
    * residual atol (N) and update utol (mm) per fidelity keep the displacement error (~ res /
@@ -1306,7 +1315,6 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
     H->q1 = xcalloc(nq, sizeof(bcs_ipstate), &bad);
     H->qt = xcalloc(nq, sizeof(bcs_ipstate), &bad);
     H->qk = xcalloc(nq, sizeof(bcs_ipstate), &bad);
-    H->qg = xcalloc(nq, sizeof(bcs_ipstate), &bad);
     H->lu_chg = xcalloc(nq, sizeof(double), &bad);
     H->lu_frozen = xcalloc(nq, 1, &bad);
     H->wall_elem = xcalloc(E, 1, &bad);
@@ -1418,8 +1426,6 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   /* ---- time loop ---- */
   double dt_user = H->max_dt > 0 ? H->max_dt : INFINITY;
   int steps_session = 0;
-  /* from here on the mechanics sees the condensed plastic law (cond_stress) */
-  bcs_mech_set_stress(H->M, cond_stress, H);
   while (H->t < H->until - 1e-9 * fmax(1.0, H->until)) {
     double dt_nat = fmin(fmin(H->dt, H->tol.dt_max_h), dt_user);
     double tgt = next_target(H);
@@ -1490,6 +1496,11 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
     H->last_stagger = si.stagger;
     H->last_newton = si.newton;
     H->last_err = si.err;
+    if (si.omega > 0) H->omega_last = si.omega;
+    if (si.stalled > 0) {
+      H->stalled_n += 1;
+      H->stalled_max = fmax(H->stalled_max, si.stalled);
+    }
     /* next step size */
     double fac = 2.0;
     if (si.err > 0) fac = fmin(fac, 0.9 / sqrt(si.err));
@@ -1506,11 +1517,13 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
       goto done;
     }
     if (H->o->verbose)
-      fprintf(stderr, "%sbcsplan solve: t = %.6g h dt = %.4g h stagger %d newton %d err %.2f "
-              "bound %.2f V/V0 %.4f  [wall %.1f s: local %.1f transport %.1f mech %.1f; "
-              "cond calls %.3g (K %.3g), factor %d; ass %.1f fac %.1f sol %.1f lu %.0f]\n", H->progress_shown ? "\r\033[K" : "", H->t, dt,
-              si.stagger, si.newton, si.err, si.bound, H->Vc, bcs_wtime() - H->wall0, H->t_local,
-              H->t_transport, H->t_mech, (double)H->ncond, (double)H->ncondK, si.factorizations, H->t_mass, H->t_mfac, H->t_msol, H->n_lu);
+      fprintf(stderr, "%sbcsplan solve: t = %.6g h dt = %.4g h stagger %d newton %d err %.2f (%s) "
+              "bound %.2f (%s) V/V0 %.4f  [factorisations %d; wall %.1f s: local %.1f transport "
+              "%.1f mechanics %.1f (assembly %.1f, factor %.1f)]\n",
+              H->progress_shown ? "\r\033[K" : "", H->t, dt,
+              si.stagger, si.newton, si.err, si.err_field ? si.err_field : "-", si.bound,
+              si.bound_field ? si.bound_field : "-", H->Vc, si.factorizations,
+              bcs_wtime() - H->wall0, H->t_local, H->t_transport, H->t_mech, H->t_mass, H->t_mfac);
     if (is_save_time(H, H->t)) {
       rc = save_fields(H, e);
       if (rc) goto done;
