@@ -5,10 +5,19 @@
  * last accepted states, rho, c, q from t_n):
  *   1. transport: rho, c at t_{n+1} (bcs_transport_step) with C(u^k), phi(q^k) and the nodal
  *      projection of Je(u^k, q^k) frozen;
- *   2. local update at every integration point (bcs_local_update, implicit backward Euler
- *      from q_n with C(u^k), rho, c at t_{n+1}); the chest-wall slab (region 3) keeps its
- *      initial microstructure;
- *   3. mechanics: equilibrium u^{k+1} with the new q, rho, c (bcs_mech_solve, Newton).
+ *   2. mechanics: equilibrium u^{k+1} with q^k and the new rho, c (bcs_mech_solve, Newton);
+ *      from the second iteration on only to 5 % of the last stagger change of u (inexact
+ *      stagger), with a full-tolerance solve of the accepted state;
+ *   3. local update at every integration point (bcs_local_update_guess, implicit backward
+ *      Euler from q_n with C(u^{k+1}), rho, c at t_{n+1}, started from q^k); the chest-wall
+ *      slab (region 3) keeps its initial microstructure.  Points whose update alternates
+ *      between roots are frozen for the rest of the step (freeze_cycling), and a stall within
+ *      STALL_ACCEPT x the tolerance is accepted (try_step); both are counted in solve.json.
+ * (Tried and measured, then removed: condensing the plastic stretches into the mechanics with
+ * a closed-form lp(C) and its consistent tangent.  Fewer stagger iterations early, but where
+ * the plastic flow saturates the condensed law is nearly perfectly plastic, the tangent nearly
+ * singular, and the mechanics needed 50-75 Newton iterations per step: coarse 16 weeks slower
+ * than this scheme.)  Env BCS_STAGGER_LOG=1 prints the changes of every stagger iteration.
  * until the scaled changes between two iterations of u (|du|_inf / max(1 mm, |u|_inf)),
  * rho/rho_phys, c/c_max and of the internal variables (phi, kappa, lp) are all below
  * tols.stagger_tol.  The fixed point of this iteration is the fully coupled backward-Euler
