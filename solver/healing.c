@@ -67,7 +67,7 @@
 extern void openblas_set_num_threads(int num_threads);
 
 #define NQV 14 /* doubles per packed bcs_ipstate */
-#define NSCAL 40
+#define NSCAL 48
 /* Lazy local update: from the second stagger iteration of a step on, a point whose inputs
  * (C, rho/rho_phys, c/c_max) changed by at most LAZY_FRAC * stagger_tol since its last
  * evaluation keeps that result.  The local update is Lipschitz in its inputs with a constant
@@ -76,6 +76,12 @@ extern void openblas_set_num_threads(int num_threads);
  * nothing moves between iterations) most points are skipped. */
 #define LAZY_FRAC 0.1
 #define STALL_ACCEPT 10.0 /* see try_step: stalled stagger accepted within this x tolerance */
+/* After a step is cut for its error estimate, a stalled stagger or a change bound, the next
+ * FAIL_MEMORY accepted steps stay below 0.9 x the failed dt.  The error estimate against the
+ * linear predictor is noisy where V/V0 turns (1-3 weeks): the plain controller doubled dt
+ * after every small estimate and had a third of those steps cut (standard fidelity, 330-370 h:
+ * accepted at 2.7 h, cut at 5.4 h, every other step). */
+#define FAIL_MEMORY 5
 #define CK_BOUNDARY 5 /* steps between the points where a checkpoint may be taken */
 /* Negative rho or c beyond -NEG_TOL (scaled) cut the step.  Smaller undershoots are clamped
  * to 0 on acceptance: they come from the Newton tolerance (1e-10) and, on Delaunay meshes
@@ -210,6 +216,8 @@ typedef struct hctx {
   unsigned char *lu_frozen; /* per point: 1 = frozen for the rest of the step (cycling) */
   double frozen_points;    /* statistics: point-steps frozen */
   double omega_last; /* final Aitken factor of the last accepted step (0 = none) */
+  double dt_failed;  /* last step cut for error, stagger or bound, and for how many more */
+  int failed_left;   /* accepted steps the next dt stays below 0.9 dt_failed */
   double stalled_n, stalled_max; /* steps accepted with a small stall, largest change */
   double t_mass, t_mfac; /* mechanics: assembly and factorisation seconds (this session) */
   double *C, *phi_qp, *Je_qp, *Je_nod, *rho_qp, *c_qp;
@@ -623,6 +631,8 @@ static int checkpoint_io(hctx *H, int write, bcs_err *e) {
     sc[j++] = H->stalled_n;
     sc[j++] = H->stalled_max;
     sc[j++] = H->omega_last;
+    sc[j++] = H->dt_failed;
+    sc[j++] = H->failed_left;
     pack_q(H->q, H->nq, qa);
     pack_q(H->q1, H->nq, qb);
   }
@@ -685,6 +695,8 @@ static int checkpoint_io(hctx *H, int write, bcs_err *e) {
       H->stalled_n = sc[j++];
       H->stalled_max = sc[j++];
       H->omega_last = sc[j++];
+      H->dt_failed = sc[j++];
+      H->failed_left = (int)sc[j++];
       unpack_q(qa, H->nq, H->q);
       unpack_q(qb, H->nq, H->q1);
     }
@@ -1463,6 +1475,11 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
       if (reason == BCS_CUT_BOUND) fac = fmin(0.5, fmax(0.1, 0.9 / si.bound));
       H->dt = dt * fac;
       H->after_cut = 1;
+      /* remember the step that failed: the next steps stay below it (see FAIL_MEMORY) */
+      if (reason == BCS_CUT_ERROR || reason == BCS_CUT_STAGGER || reason == BCS_CUT_BOUND) {
+        H->dt_failed = dt;
+        H->failed_left = FAIL_MEMORY;
+      }
       if (H->dt < H->tol.dt_min_h) {
         rc = bcs_fail(e, BCS_ENUM, "the time step fell below %g h at t = %.6g h (last cut: %s: "
                       "%s); the run stops here with status partial", H->tol.dt_min_h, H->t,
@@ -1520,6 +1537,10 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
     H->after_cut = 0;
     double dnext = dt * fac;
     if (clipped && fac >= 1.0) dnext = fmax(dnext, dt_nat);
+    if (H->failed_left > 0) {
+      dnext = fmin(dnext, 0.9 * H->dt_failed);
+      H->failed_left--;
+    }
     H->dt = dnext;
     if (write_curve_row(H, dt, si.newton, si.stagger)) {
       rc = bcs_fail(e, BCS_ENOMEM, "out of memory for curves");
