@@ -63,8 +63,11 @@ static bcs_transport *make_T(const bcs_mesh *m, const bcs_params *p, int p2) {
  * f' is h^2/(K + c)^2 = 1e-8 exactly at leading order; rounding adds eps |D|/(h f') <=
  * 2.2e-16 * 0.028 * (K + c_max)/(1e-4 d K) ~ 1.1e-10.  Tolerance 1e-7 relative.
  * Also: D(phi, c) - D(phi, 0) = d c/(K + c) (the c term does not touch the phi part),
- * dD/dphi does not depend on c, c <= 0 gives D(phi, 0) and dD/dc = 0 (the clip), and
- * harbin2023 (d_rho_cyt = 0) has dD/dc = 0 and D independent of c, bit for bit. */
+ * dD/dphi does not depend on c, c < 0 gives D(phi, 0) and dD/dc = 0 (the clip), c = 0
+ * exactly gives the right derivative d K/K^2 = d/K (the c >= 0 branch: the transport Newton
+ * starts from c = 0 outside the cavity, where the one-sided derivative into c > 0 is the one
+ * that matters), and harbin2023 (d_rho_cyt = 0) has dD/dc = 0 and D independent of c, bit for
+ * bit. */
 static void test_kernel_dDdc(void **state) {
   (void)state;
   bcs_params p, p23;
@@ -93,7 +96,7 @@ static void test_kernel_dDdc(void **state) {
     }
     assert_true(dc > 0.0);
     assert_true(dphi == dphi0);
-    assert_true(dc0 == 0.0);
+    assert_true(dc0 == d * K / (K * K)); /* right derivative at c = 0, as the kernel forms it */
     double split = fabs((D - D0) - d * c / (K + c)) / (d * c / (K + c));
     if (split > worst_split) worst_split = split;
     /* clip: c <= 0 is c = 0 */
