@@ -856,7 +856,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
       nk.atol = fmax(H->nopt.atol, 0.05 * du_prev_abs * H->nopt.atol / H->nopt.utol);
     }
     loose = nk.utol > H->nopt.utol;
-    s = bcs_mech_solve(H->M, H->q, H->rhot, H->ct, H->ut, &nk, &ms, &e);
+    s = bcs_mech_solve(H->M, H->qk, H->rhot, H->ct, H->ut, &nk, &ms, &e);
     H->t_mech += bcs_wtime() - tw0;
     H->t_mass += ms.t_assemble;
     H->t_mfac += ms.t_factor;
