@@ -5,9 +5,9 @@
  * last accepted states, rho, c, q from t_n):
  *   1. transport: rho, c at t_{n+1} (bcs_transport_step) with C(u^k), phi(q^k) and the nodal
  *      projection of Je(u^k, q^k) frozen;
- *   2. mechanics: equilibrium u^{k+1} with q^k and the new rho, c (bcs_mech_solve, Newton);
- *      from the second iteration on only to 5 % of the last stagger change of u (inexact
- *      stagger), with a full-tolerance solve of the accepted state;
+ *   2. mechanics: equilibrium u^{k+1} with the point states q_n of t_n and the new rho, c
+ *      (bcs_mech_solve, Newton); from the second iteration on only to 5 % of the last stagger
+ *      change of u (inexact stagger);
  *   3. local update at every integration point (bcs_local_update_guess, implicit backward
  *      Euler from q_n with C(u^{k+1}), rho, c at t_{n+1}, started from q^k); the chest-wall
  *      slab (region 3) keeps its initial microstructure.  Points whose update alternates
@@ -20,11 +20,25 @@
  * than this scheme.)  Env BCS_STAGGER_LOG=1 prints the changes of every stagger iteration.
  * until the scaled changes between two iterations of u (|du|_inf / max(1 mm, |u|_inf)),
  * rho/rho_phys, c/c_max and of the internal variables (phi, kappa, lp) are all below
- * tols.stagger_tol.  The fixed point of this iteration is the fully coupled backward-Euler
- * solution (every equation is evaluated at t_{n+1}); monolithic Newton would converge in
- * fewer iterations but needs a non-symmetric coupled matrix (no CHOLMOD, and the mechanics
- * factor could no longer be reused), so the staggered form is cheaper here: the coupling
- * rho/c -> u is one-way inside a step except through C^-1 and H(Je), both weak.
+ * tols.stagger_tol.  Then the accepted u_{n+1} is re-solved to the full mechanics tolerance
+ * with the converged point states q_{n+1} (always, so that every accepted state is an
+ * equilibrium of its own q, rho, c and the next step starts from a residual that vanishes
+ * with dt).  So transport and the local update are backward Euler at t_{n+1}, but the plastic
+ * state enters the mechanics ONE-PASS: q_{n+1} is computed at the equilibrium of q_n, and
+ * u_{n+1} is the equilibrium of q_{n+1} (a first-order splitting of the u-q coupling).
+ * Iterating that coupling too (q^k instead of q_n in step 2: the fully coupled backward-Euler
+ * fixed point) was measured on the coarse reference patient (nthreads 1, two runs side by
+ * side): 16 weeks with --max-dt 48 take 496 s instead of 190 s (852 stagger iterations
+ * instead of 283; the u-q fixed-point map expands unrelaxed, Aitken needs ~5 iterations, and
+ * 85k point-steps freeze, 55 steps are accepted as stalls) for V/V0 0.8495 / 0.2729 / 0.3818
+ * at 168 / 384 / 672 h instead of 0.8497 / 0.2791 / 0.3763; the fast case of the hard tests
+ * (t_rho at its maximum, tau_lp at its minimum, 500 h) 671 s instead of 140 s (one-pass,
+ * measured before the final solve was made unconditional), V/V0 within 0.7 points.  The splitting error (<= 0.7 points of V/V0 there) is below the coarse error
+ * tolerance; the 3-5x cost is not affordable for the 16-week standard run (issue 8: under
+ * 10 minutes).  Monolithic Newton would converge in fewer iterations but needs a
+ * non-symmetric coupled matrix (no CHOLMOD, and the mechanics factor could no longer be
+ * reused); the coupling rho/c -> u is one-way inside a step except through C^-1 and H(Je),
+ * both weak.
  *
  * Time-step control: a step is REJECTED and retried with a smaller dt (x0.5, or less when
  * the error estimate asks for it) when any sub-solve fails, the stagger does not converge,
@@ -801,7 +815,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
   memcpy(H->ct, H->c, (size_t)N * sizeof(double));
   memcpy(H->qk, H->q, (size_t)nq * sizeof(bcs_ipstate));
   memset(H->lu_frozen, 0, (size_t)nq);
-  int converged = 0, loose = 0;
+  int converged = 0;
   double hist[4] = {0, 0, 0, 0}, omega = 1.0, du_prev_abs = 0.0;
   for (int k = 1; k <= H->tol.stagger_max; k++) {
     si->stagger = k;
@@ -855,8 +869,7 @@ static int try_step(hctx *H, double dt, step_info *si) {
       nk.rtol = fmax(H->nopt.rtol, 1e-2);
       nk.atol = fmax(H->nopt.atol, 0.05 * du_prev_abs * H->nopt.atol / H->nopt.utol);
     }
-    loose = nk.utol > H->nopt.utol;
-    s = bcs_mech_solve(H->M, H->qk, H->rhot, H->ct, H->ut, &nk, &ms, &e);
+    s = bcs_mech_solve(H->M, H->q, H->rhot, H->ct, H->ut, &nk, &ms, &e);
     H->t_mech += bcs_wtime() - tw0;
     H->t_mass += ms.t_assemble;
     H->t_mfac += ms.t_factor;
@@ -967,9 +980,15 @@ static int try_step(hctx *H, double dt, step_info *si) {
              H->tol.stagger_max);
     return BCS_CUT_STAGGER;
   }
-  if (loose) {
-    /* the accepted u (the last iterate's unrelaxed u~) is made an equilibrium to the full
-     * mechanics tolerance, with that iterate's rho, c and point states */
+  {
+    /* the accepted u (the last iterate's unrelaxed u~, an equilibrium of q_n) is made an
+     * equilibrium of the converged point states q_{n+1} (and that iterate's rho, c) to the
+     * full mechanics tolerance.  Unconditional: skipping it when the last solve was already
+     * at full tolerance left u_{n+1} an equilibrium of q_n, so the next step started from
+     * the residual of a whole step's plastic change whatever its dt (20 % CBVP skin case:
+     * ~1.5 N at dt = 0.03 h near 405 h, where that run ended with dt < 1e-3 h; with this
+     * solve it ends near 366 h instead, where the model's compressed tissue collapses: see
+     * tests/test_hard_patient.c). */
     bcs_newton_stats ms;
     memset(&ms, 0, sizeof ms);
     double tw0 = bcs_wtime();
