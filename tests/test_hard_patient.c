@@ -1,8 +1,12 @@
 /* test_hard_patient.c - the hard cases of issue 4 on REAL patient geometry (hemisphere breast +
  * chest-wall slab + cavity from the gmsh mesher, coarse fidelity), through the real pipeline:
- * bcs_inputs_parse on an argv array (as `bcsplan mesh` would see it) -> DIR/patient.json ->
- * bcs_mesher_run -> bcs_stiffness_run -> bcs_solver_run, all in-process.  The box analogues
- * are in test_healing_hard.c.
+ * bcs_inputs_parse on an argv array (as `bcsplan mesh` would see it) -> DIR/patient.json and
+ * DIR/params.json -> bcs_mesher_run -> bcs_stiffness_run -> bcs_solver_run (the run folder's
+ * parameter set), all in-process.  The box analogues are in test_healing_hard.c.
+ *
+ * Parameter set: the calibrated default harbin2023 (issue 8) for every case, read by the
+ * solver from DIR/params.json; checked: params.json names harbin2023 with the hash patient.json
+ * records, and solve.json reports that name and hash (check_params).
  *
  * Cases (issue 4):
  *   cbvp20_skin : --cbvp 20 --location UOQ; a 20 % cavity (r = 39.8 mm in an 85.8 mm
@@ -12,18 +16,32 @@
  *                 height is r + 3 mm (cavity ~3 mm above the chest wall)
  *   flat        : --cavity ellipsoid --axes 2:2:0.6 (reference volume, nearest fitting point)
  *   soft        : --fibroglandular 5 (E = 11.5 kPa)
- *   fast        : reference patient, opts.params with t_rho = 5.44947e-7 MPa (top of its
- *                 range), t_rho_c = 3.28571 t_rho, tau_lp = 0.00485 (bottom of its range)
+ *   fast        : reference patient, --set t_rho=5.44947e-7 (MPa mm^3/cell, top of its
+ *                 calibration range) --set tau_lp=0.00485 (bottom of its range); t_rho_c =
+ *                 3.28571 t_rho follows from harbin2023's derivation (checked in params.json)
  *   maxdt48     : reference patient, --max-dt 48, the full 16 weeks (2688 h)
- * The first five run to 500 h: past the early dynamics (c decays with d_c = 0.01 /h, so at
- * 500 h it is below 1 % of its peak, and the proliferation peak is before 384 h).
+ * The first five run to 500 h: past the largest contraction of the calibrated model (the
+ * reference cavity's V/V0 has its minimum, ~0.27, near 384-400 h and is back at ~0.38 by
+ * 672 h), with the cytokine (d_c = 0.005 /h in harbin2023) down to about 8 % of c_max.
  *
  * Every case must finish (solve.json status complete, t_reached_h == until) with, at every
  * saved step of fields.h5: u, rho, c, phi, Jp, Je finite; rho, c, phi >= 0; Jp, Je > 0; the
  * deformed volume of every element (all regions) positive (coarse meshes are tet4, so
- * det F = deformed / reference corner volume is exact); and in curves.csv every value finite
- * and 0 < cavity_volume_fraction < 1.2.  The thresholds are the physical admissibility
- * bounds themselves (no tolerance): any NaN, negative concentration or inverted element fails.
+ * det F = deformed / reference corner volume is exact); and in curves.csv every value finite,
+ * 0 < cavity_volume_fraction < 1.2 and the J^p means > 0.  The thresholds are the physical
+ * admissibility bounds themselves (no tolerance): any NaN, negative concentration or inverted
+ * element fails.
+ *
+ * LARGE DEFORMATION.  Each case must also show the calibrated model's contraction: the
+ * smallest cavity V/V0 and the smallest cavity-mean J^p (curves.csv jp_cavity_mean) over the
+ * run below a bound.  Under the old cbm2023-code constants the reference cavity stays at
+ * V/V0 >= 0.976 with J^p ~ 1 (issue 8), so these fail if the model reverts.  Measured under
+ * harbin2023 (coarse, nthreads 1; smallest V/V0 / smallest cavity J^p): maxdt48 0.27 / 0.31,
+ * flat 0.26 / 0.30, soft 0.20 / 0.23, chest wall 0.29 / 0.34, fast 0.12 / 0.14, cbvp20_skin
+ * 0.24 / 0.33 at 350 h (where it stops: see test_cbvp20_near_skin).  The bound 0.5 is about
+ * halfway between those and the old model's ~0.98 (room for mesh and solver changes); the fast
+ * case, with 2.3x the traction and 1/10 the plastic time constant of the reference, must
+ * contract clearly more than the reference does (0.27 / 0.31): bound 0.2.
  *
  * argv[1] = a | b | c runs one third (three CTest entries for ctest -j2); no argument runs all.
  * env BCS_TEST_VERBOSE=1 prints one line per solver step.
@@ -40,10 +58,15 @@
 #include "bcs_mesher.h"
 #include "bcs_pipeline.h"
 #include "test_healing_util.h"
-#include "test_params_util.h"
+#include "bcs_paramset.h"
 
 #define PI 3.14159265358979323846
 #define UNTIL_SHORT_H 500.0
+/* Bounds of the large-deformation check (LARGE DEFORMATION above). */
+#define LARGE_V_BELOW 0.5
+#define LARGE_JP_BELOW 0.5
+#define FAST_V_BELOW 0.2
+#define FAST_JP_BELOW 0.2
 
 /* One line per case, printed at the end of each group (the figures of the report). */
 static char g_summary[16][256];
@@ -145,41 +168,68 @@ static double check_fields(const char *dir, double until) {
   return detmin;
 }
 
-/* curves.csv: every value finite, 0 < cavity_volume_fraction < 1.2; returns the rows; *vmin
- * receives the smallest cavity volume fraction. */
-static int check_curves(const char *dir, double until, double *vmin, double *vend) {
+/* What curves.csv says about the run's deformation (check_curves). */
+typedef struct curve_stats {
+  int rows;
+  double vmin, vend;       /* cavity volume fraction V/V0: smallest, last */
+  double jp_cav_min;       /* jp_cavity_mean: smallest (the cavity's mean J^p) */
+  double jp_wall_min;      /* jp_wall_mean: smallest */
+} curve_stats;
+
+/* curves.csv: the header names the columns (the first three fixed, jp_cavity_mean and
+ * jp_wall_mean looked up by name); every value of every row finite, 0 < V/V0 < 1.2, breast
+ * volume fraction > 0, 0 < J^p means; the last row at until. */
+static void check_curves(const char *dir, double until, curve_stats *cs) {
   char path[4300], line[2048];
   bcs_path(path, sizeof path, dir, "curves.csv");
   FILE *f = fopen(path, "r");
   assert_non_null(f);
   assert_non_null(fgets(line, sizeof line, f));
-  assert_true(!strncmp(line, "time_h,dt_h,cavity_volume_fraction,", 35));
-  int n = 0;
+  assert_true(!strncmp(line, "time_h,dt_h,cavity_volume_fraction,breast_volume_fraction,", 58));
+  int ncol = 0, jcav = -1, jwall = -1;
+  for (char *tok = strtok(line, ",\n"); tok; tok = strtok(NULL, ",\n"), ncol++) {
+    if (!strcmp(tok, "jp_cavity_mean")) jcav = ncol;
+    if (!strcmp(tok, "jp_wall_mean")) jwall = ncol;
+  }
+  if (jcav < 0 || jwall < 0 || ncol > 32)
+    fprintf(stderr, "%s: header without jp_cavity_mean / jp_wall_mean (%d columns)\n", path, ncol);
+  assert_true(jcav >= 0 && jwall >= 0 && ncol <= 32);
   double tlast = -1;
-  *vmin = INFINITY;
+  cs->rows = 0;
+  cs->vmin = cs->jp_cav_min = cs->jp_wall_min = INFINITY;
+  cs->vend = NAN;
   while (fgets(line, sizeof line, f)) {
-    double v[10];
-    int got = sscanf(line, "%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf", &v[0], &v[1], &v[2],
-                     &v[3], &v[4], &v[5], &v[6], &v[7], &v[8], &v[9]);
-    if (got != 10) fprintf(stderr, "%s row %d: %d fields: %s", path, n + 1, got, line);
-    assert_int_equal(got, 10);
+    double v[32];
+    int got = 0;
+    char *q = line, *end;
+    while (got < 32) {
+      v[got] = strtod(q, &end);
+      if (end == q) break;
+      got++;
+      if (*end != ',') break;
+      q = end + 1;
+    }
+    if (got != ncol) fprintf(stderr, "%s row %d: %d fields, header %d: %s", path, cs->rows + 1, got, ncol, line);
+    assert_int_equal(got, ncol);
     int ok = 1;
-    for (int j = 0; j < 10; j++) ok = ok && isfinite(v[j]);
-    ok = ok && v[2] > 0 && v[2] < 1.2 && v[3] > 0;
-    if (!ok) fprintf(stderr, "%s row %d inadmissible: %s", path, n + 1, line);
+    for (int j = 0; j < ncol; j++) ok = ok && isfinite(v[j]);
+    ok = ok && v[2] > 0 && v[2] < 1.2 && v[3] > 0 && v[jcav] > 0 && v[jwall] > 0;
+    if (!ok) fprintf(stderr, "%s row %d inadmissible: %s", path, cs->rows + 1, line);
     assert_true(ok);
-    if (v[2] < *vmin) *vmin = v[2];
-    *vend = v[2];
+    cs->vmin = fmin(cs->vmin, v[2]);
+    cs->jp_cav_min = fmin(cs->jp_cav_min, v[jcav]);
+    cs->jp_wall_min = fmin(cs->jp_wall_min, v[jwall]);
+    cs->vend = v[2];
     tlast = v[0];
-    n++;
+    cs->rows++;
   }
   fclose(f);
-  assert_true(n >= 2);
+  assert_true(cs->rows >= 2);
   assert_true(fabs(tlast - until) <= 1e-9);
-  return n;
 }
 
-static void check_solve_json(const char *dir, double until, double *wall, int *steps) {
+static void check_solve_json(const char *dir, double until, double *wall, int *steps,
+                             char params_name[128], unsigned long long *params_hash) {
   char path[4300];
   bcs_err e;
   bcs_err_clear(&e);
@@ -199,14 +249,63 @@ static void check_solve_json(const char *dir, double until, double *wall, int *s
   assert_true(fabs(tr - until) <= 1e-9);
   *wall = json_object_object_get_ex(o, "wall_s", &v) ? json_object_get_double(v) : NAN;
   *steps = json_object_object_get_ex(o, "steps", &v) ? json_object_get_int(v) : -1;
+  /* the set the solver ran: the run folder's, named and hashed */
+  assert_true(json_object_object_get_ex(o, "params", &v));
+  snprintf(params_name, 128, "%s", json_object_get_string(v));
+  assert_true(json_object_object_get_ex(o, "params_hash", &v));
+  *params_hash = strtoull(json_object_get_string(v), NULL, 16);
   json_object_put(o);
+}
+
+/* The run used the run folder's parameter set: DIR/params.json (written by the inputs stage
+ * as `bcsplan mesh` does) is harbin2023, its hash is the one patient.json records and the one
+ * solve.json reports, and solve.json names it.  For the fast case the three overrides are in
+ * it with their origin, and t_rho_c follows t_rho through the set's derivation. */
+static void check_params(const char *dir, const bcs_patient *p, const char *solve_name,
+                         unsigned long long solve_hash, int fast) {
+  bcs_paramset *ps = malloc(sizeof *ps);
+  assert_non_null(ps);
+  bcs_err e;
+  bcs_err_clear(&e);
+  int from_file = 0;
+  int rc = bcs_paramset_for_run(dir, p->params_hash, 0, ps, &from_file, &e);
+  if (rc) fprintf(stderr, "%s: %s\n", dir, e.msg);
+  assert_int_equal(rc, 0);
+  assert_true(from_file);
+  if (strcmp(ps->name, "harbin2023") || strcmp(solve_name, "harbin2023") || ps->hash != solve_hash)
+    fprintf(stderr, "%s: params.json %s (%016llx), solve.json %s (%016llx)\n", dir, ps->name,
+            ps->hash, solve_name, solve_hash);
+  assert_string_equal(ps->name, "harbin2023");
+  assert_string_equal(ps->base, "harbin2023");
+  assert_string_equal(solve_name, "harbin2023");
+  assert_true(ps->hash == solve_hash && ps->hash == p->params_hash);
+  assert_int_equal(ps->noverrides, fast ? 2 : 0);
+  if (fast) {
+    const bcs_ps_value *tr = bcs_paramset_find(ps, "t_rho"), *trc = bcs_paramset_find(ps, "t_rho_c"),
+                       *tl = bcs_paramset_find(ps, "tau_lp");
+    assert_true(tr && trc && tl);
+    assert_true(tr->value == 5.44947e-7 && !strcmp(tr->origin, "--set"));
+    assert_true(tl->value == 0.00485 && !strcmp(tl->origin, "--set"));
+    assert_true(trc->derived && fabs(trc->value - 3.28571 * 5.44947e-7) <= 1e-15 * trc->value);
+  } else {
+    bcs_params ref;
+    rc = bcs_params_named("harbin2023", &ref, &e);
+    assert_int_equal(rc, 0);
+    assert_true(bcs_paramset_get(ps, "t_rho") == ref.t_rho);
+    assert_true(bcs_paramset_get(ps, "tau_lp") == ref.tau_lp);
+    assert_true(bcs_paramset_get(ps, "d_c") == ref.d_c && ref.d_c == 0.005);
+  }
+  free(ps);
 }
 
 typedef struct hard_case {
   const char *name;
   const char *opts[16]; /* options after `bcsplan mesh --out DIR --fidelity coarse` */
   double until_h, max_dt_h;
-  int fast_params;
+  int fast; /* opts carry the --set overrides of the fast case */
+  /* Large deformation must be seen (see LARGE DEFORMATION in the header): the smallest
+   * cavity V/V0 and the smallest cavity-mean J^p over the run must lie below these. */
+  double vmin_below, jp_cav_below;
 } hard_case;
 
 /* Parse the case with the real command-line parser and write DIR/patient.json. */
@@ -240,6 +339,12 @@ static void make_patient(const hard_case *hc, const char *dir, bcs_patient *p) {
   rc = bcs_patient_write_json(p, path, &e);
   if (rc) fprintf(stderr, "%s\n", e.msg);
   assert_int_equal(rc, 0);
+  /* the resolved parameter set, as `bcsplan mesh` writes it (pipeline/main.c) */
+  bcs_path(path, sizeof path, dir, "params.json");
+  rc = bcs_paramset_write_json(&cli.params, path, &e);
+  if (rc) fprintf(stderr, "%s\n", e.msg);
+  assert_int_equal(rc, 0);
+  assert_int_equal(cli.params.nwarnings, 0); /* the fast case's values are the range's ends */
   fprintf(stderr,
           "[%s] cbvp %.3f %%, %s, centre (%.2f %.2f %.2f) mm, semi-axes (%.2f %.2f %.2f) mm, "
           "clearance %.3f mm (skin), %.3f mm (chest wall), f %.2f, E %.2f kPa, until %g h, "
@@ -275,20 +380,12 @@ static void run_case(const hard_case *hc, void (*check_patient)(const bcs_patien
   assert_int_equal(rc, 0);
   double w1 = bcs_wtime();
 
-  bcs_params par;
-  if (hc->fast_params) {
-    test_params_cbm2023(&par);
-    bcs_params_set_stiffness(&par, p.E_MPa, p.nu);
-    par.t_rho = 5.44947e-7;
-    par.t_rho_c = 3.28571 * par.t_rho;
-    par.tau_lp = 0.00485;
-  }
   bcs_solve_opts o;
   bcs_solve_opts_default(&o);
   o.until_h = hc->until_h;
   o.max_dt_h = hc->max_dt_h;
-  o.params = hc->fast_params ? &par : NULL;
-  o.nthreads = 1; /* two CTest entries share the two cores */
+  o.params = NULL; /* the run folder's params.json */
+  o.nthreads = 1;  /* two CTest entries share the two cores */
   o.verbose = getenv("BCS_TEST_VERBOSE") ? 1 : 0;
   rc = bcs_solver_run(dir, &o, &e);
   if (rc) fprintf(stderr, "%s: bcs_solver_run: %s\n", hc->name, e.msg);
@@ -297,19 +394,48 @@ static void run_case(const hard_case *hc, void (*check_patient)(const bcs_patien
 
   double wall;
   int steps;
-  check_solve_json(dir, hc->until_h, &wall, &steps);
-  double vmin, vend = NAN;
-  int rows = check_curves(dir, hc->until_h, &vmin, &vend);
+  char pname[128];
+  unsigned long long phash = 0;
+  check_solve_json(dir, hc->until_h, &wall, &steps, pname, &phash);
+  check_params(dir, &p, pname, phash, hc->fast);
+  curve_stats cs;
+  check_curves(dir, hc->until_h, &cs);
   double detmin = check_fields(dir, hc->until_h);
   snprintf(g_summary[g_nsummary++ % 16], sizeof g_summary[0],
            "%-12s %5lld nodes %5lld tets%s | mesh %5.1f s solve %6.1f s | %4d steps (%d rows) "
-           "to %g h | V/V0 min %.4f end %.4f | det F min %.4f",
+           "to %g h | V/V0 min %.4f end %.4f | J^p cavity min %.4f wall min %.4f | det F min "
+           "%.4f",
            hc->name, info.nnodes, info.nelem, info.cached ? " (cached)" : "", w1 - w0, w2 - w1,
-           steps, rows, hc->until_h, vmin, vend, detmin);
+           steps, cs.rows, hc->until_h, cs.vmin, cs.vend, cs.jp_cav_min, cs.jp_wall_min, detmin);
   fprintf(stderr, "%s\n", g_summary[(g_nsummary - 1) % 16]);
+  /* the calibrated model's large deformation is really seen */
+  if (!(cs.vmin < hc->vmin_below) || !(cs.jp_cav_min < hc->jp_cav_below))
+    fprintf(stderr, "%s: expected large deformation: V/V0 min %.4f (must be < %g), J^p cavity "
+            "mean min %.4f (must be < %g)\n", hc->name, cs.vmin, hc->vmin_below, cs.jp_cav_min,
+            hc->jp_cav_below);
+  assert_true(cs.vmin < hc->vmin_below);
+  assert_true(cs.jp_cav_min < hc->jp_cav_below);
 }
 
-/* ---- case 1: CBVP 20 % near the skin ---- */
+/* ---- case 1: CBVP 20 % near the skin ----
+ * KNOWN TO FAIL under harbin2023 (2026-12-16): the run stops with "the time step fell below
+ * 0.001 h" (status partial) at ~350-460 h depending on the discretisation (at 366 h with the
+ * current solver; at 405 h before its final re-solve was made unconditional; at 463 h with
+ * plain tet4 and the fully coupled q^k stagger; with F-bar and q^k it was still crawling at
+ * dt ~0.05 h at 351 h when stopped), each time after many mechanics cuts, V/V0 ~0.24.  Why
+ * (measured on the q^k run's checkpoint at 348 h): in the 3 mm of tissue between
+ * the cavity top and the skin the fibroblasts reach rho ~1.3-2.5e5 cells/mm^3 and the active
+ * stress T f(phi) ~0.08-0.11 MPa exceeds 3 k0 phi ~0.02; the point energy W = Jp [phi Psi(Ce)
+ * + T f ln trA] then decreases without bound under compression (W ~ (2/3 T f - 2 k0 phi) Jp ln J
+ * as J -> 0, checked with bcs_energy at C = s^2 C0, s -> 0), so nothing in the law resists
+ * collapse there: the cap's elements reach J = det F ~ 0.003 (Je ~ 0.05, Jp ~ 0.02-0.06), the
+ * acoustic tensor loses definiteness at ~180 points, the mechanics tangent is indefinite and
+ * the quasi-static branch ends in a fold (Newton fails down to dt ~1e-3 h; an energy-descent
+ * Newton tried in a private copy of mech.c converges, but to other equilibria, a jump of the
+ * solution that the step's error estimate rejects at every dt).
+ * The same inequality holds in the cavity itself (T f / (3 k0 phi) ~ 40), where the
+ * surrounding tissue holds it.  Not a solver defect the solver can fix without changing the
+ * model (a volumetric barrier, or traction that saturates under compression: MODEL.md). */
 static char g_depth1[32];
 static void check_skin(const bcs_patient *p) {
   double skin = p->breast_radius_mm - bcs_ellipsoid_max_distance(p->centre_mm, p->semi_axes_mm);
@@ -325,7 +451,7 @@ static void test_cbvp20_near_skin(void **s) {
   hard_case hc = {"hp_cbvp20_skin",
                   {"--cbvp", "20", "--location", "UOQ", "--depth", g_depth1, "--distance", "2",
                    NULL},
-                  UNTIL_SHORT_H, 0, 0};
+                  UNTIL_SHORT_H, 0, 0, LARGE_V_BELOW, LARGE_JP_BELOW};
   run_case(&hc, check_skin);
 }
 
@@ -344,7 +470,7 @@ static void test_chest_wall(void **s) {
   hard_case hc = {"hp_chest_wall",
                   {"--cbvp", "3", "--clock", "9:00", "--distance", "30", "--depth", g_depth2,
                    NULL},
-                  UNTIL_SHORT_H, 0, 0};
+                  UNTIL_SHORT_H, 0, 0, LARGE_V_BELOW, LARGE_JP_BELOW};
   run_case(&hc, check_wall);
 }
 
@@ -356,7 +482,7 @@ static void check_flat(const bcs_patient *p) {
 static void test_flattened(void **s) {
   (void)s;
   hard_case hc = {"hp_flat", {"--cavity", "ellipsoid", "--axes", "2:2:0.6", NULL},
-                  UNTIL_SHORT_H, 0, 0};
+                  UNTIL_SHORT_H, 0, 0, LARGE_V_BELOW, LARGE_JP_BELOW};
   run_case(&hc, check_flat);
 }
 
@@ -367,14 +493,17 @@ static void check_soft(const bcs_patient *p) {
 }
 static void test_soft(void **s) {
   (void)s;
-  hard_case hc = {"hp_soft", {"--fibroglandular", "5", NULL}, UNTIL_SHORT_H, 0, 0};
+  hard_case hc = {"hp_soft", {"--fibroglandular", "5", NULL}, UNTIL_SHORT_H, 0, 0, LARGE_V_BELOW,
+                  LARGE_JP_BELOW};
   run_case(&hc, check_soft);
 }
 
 /* ---- case 5: fast traction, fast plastic relaxation ---- */
 static void test_fast(void **s) {
   (void)s;
-  hard_case hc = {"hp_fast", {NULL}, UNTIL_SHORT_H, 0, 1};
+  /* t_rho_c = 3.28571 t_rho follows from harbin2023's derivation of t_rho_c */
+  hard_case hc = {"hp_fast", {"--set", "t_rho=5.44947e-7", "--set", "tau_lp=0.00485", NULL},
+                  UNTIL_SHORT_H, 0, 1, FAST_V_BELOW, FAST_JP_BELOW};
   run_case(&hc, NULL);
 }
 
@@ -382,7 +511,8 @@ static void test_fast(void **s) {
 static void check_maxdt(const bcs_patient *p) { assert_true(p->max_dt_h == 48.0); }
 static void test_max_dt_48(void **s) {
   (void)s;
-  hard_case hc = {"hp_maxdt48", {"--max-dt", "48", NULL}, 2688.0, 48.0, 0};
+  hard_case hc = {"hp_maxdt48", {"--max-dt", "48", NULL}, 2688.0, 48.0, 0, LARGE_V_BELOW,
+                  LARGE_JP_BELOW};
   run_case(&hc, check_maxdt);
 }
 
@@ -396,8 +526,10 @@ int main(int argc, char **argv) {
   /* Groups balanced for two cores: a = 16-week 48 h-cap run, b = the two located cavities,
    * c = the three reference-location cases (shared cached mesh for soft and fast). */
   const struct CMUnitTest a[] = {cmocka_unit_test(test_max_dt_48)};
-  const struct CMUnitTest b[] = {cmocka_unit_test(test_cbvp20_near_skin),
-                                 cmocka_unit_test(test_chest_wall)};
+  /* the chest-wall case first: its result is reported even when the skin case, which
+   * fails under harbin2023 (see case 1), runs into the CTest timeout */
+  const struct CMUnitTest b[] = {cmocka_unit_test(test_chest_wall),
+                                 cmocka_unit_test(test_cbvp20_near_skin)};
   const struct CMUnitTest c[] = {cmocka_unit_test(test_flattened), cmocka_unit_test(test_soft),
                                  cmocka_unit_test(test_fast)};
   const char *g = argc > 1 ? argv[1] : "";

@@ -1,11 +1,18 @@
 /* test_healing_hard.c - hard cases of issue 4 on box "breasts" (40 x 40 x 30 mm on a 10 mm
  * chest-wall slab clamped at its bottom, free elsewhere): each must reach its end time with every saved field finite, no
- * inverted element (Je > 0), and rho, c, phi >= 0.  They run to 400 h, past the peak of the
- * cytokine-driven proliferation (c decays with d_c = 0.01 /h, so by 400 h it is below 2 % of
- * c_max) except the 48 h-step case, which runs the whole 16 weeks.
+ * inverted element (Je > 0), and rho, c, phi >= 0.  They run to 400 h, through the
+ * cytokine-driven proliferation (under harbin2023 c decays with d_c = 0.005 /h, so by 400 h
+ * the cavity's c is down to about e^-2 = 14 % of c_max; under the old cbm2023-code constants,
+ * d_c = 0.01 /h, it was below 2 %), except the 48 h-step case, which runs the whole 16 weeks.
  *
- * Box analogues of the patient cases (the hemisphere patient meshes are 10x larger and too
- * slow for a unit test on two cores; bench/reference_run.sh covers the real geometry):
+ * Parameter set: every case runs the calibrated default harbin2023 (issue 8: the hard cases
+ * must hold under the model the product runs).  The run folders have no params.json, so
+ * bcs_solver_run takes the default set (checked: solve.json "params" is harbin2023); the fast
+ * case passes harbin2023 with its three changes through the solver's test hook.  These box
+ * runs are cheap (the two halves take ~20-25 s each), so nothing needs the old set here.
+ *
+ * Box analogues of the patient cases (tests/test_hard_patient.c runs the same cases on the
+ * real coarse patient meshes):
  *   cbvp20_skin : cavity volume 20 % of the box, 3 mm below the top (skin) face
  *   chest_wall  : cavity 3 mm above the clamped chest-wall face
  *   flat        : flattened ellipsoid 12 x 12 x 4 mm
@@ -22,14 +29,15 @@
 
 #include "bcs_kernels.h"
 #include "test_healing_util.h"
-#include "test_params_util.h"
+#include "bcs_paramset.h"
 
-static void check_run(const char *dir, double until) {
+static void check_run(const char *dir, double until, int default_set) {
   char h5[4200], path[4200], *js = NULL;
   bcs_err e;
   bcs_path(path, sizeof path, dir, "solve.json");
   assert_int_equal(bcs_read_text(path, &js, NULL, &e), 0);
   assert_non_null(strstr(js, "\"status\": \"complete\""));
+  if (default_set) assert_non_null(strstr(js, "\"params\": \"harbin2023\""));
   fprintf(stderr, "%s", js);
   free(js);
   bcs_path(h5, sizeof h5, dir, "fields.h5");
@@ -69,8 +77,17 @@ static void check_run(const char *dir, double until) {
     assert_true(rows[i][2] > 0 && rows[i][3] > 0); /* volumes stay positive */
     for (int j = 4; j < 8; j++) assert_true(isfinite(rows[i][j]) && rows[i][j] >= 0);
   }
-  fprintf(stderr, "%s: %d steps, V/V0 at the end %.4f, breast %.4f\n", dir, nr - 1,
-          rows[nr - 1][2], rows[nr - 1][3]);
+  double vmin = INFINITY, jpmin = INFINITY;
+  for (int i = 0; i < nr; i++) {
+    vmin = fmin(vmin, rows[i][2]);
+    jpmin = fmin(jpmin, rows[i][7]);
+  }
+  fprintf(stderr, "%s: %d steps, V/V0 at the end %.4f (min %.4f), breast %.4f, cavity J^p mean "
+          "min %.4f\n", dir, nr - 1, rows[nr - 1][2], vmin, rows[nr - 1][3], jpmin);
+  /* The calibrated model's contraction is really exercised: measured smallest V/V0 under
+   * harbin2023 0.17 (fast) to 0.42 (flat) on these boxes; the old cbm2023-code constants
+   * barely contract (V/V0 ~0.98, issue 8).  0.6 leaves room for solver changes. */
+  assert_true(vmin < 0.6);
   free(rows);
   free(t);
 }
@@ -91,7 +108,7 @@ static void run_case(const char *name, const box_case *b, const bcs_params *par,
   int rc = bcs_solver_run(dir, &o, &e);
   if (rc) fprintf(stderr, "%s: %s\n", name, e.msg);
   assert_int_equal(rc, 0);
-  check_run(dir, until);
+  check_run(dir, until, par == NULL);
 }
 
 static void base(box_case *b) {
@@ -140,7 +157,9 @@ static void test_fast_traction_plasticity(void **s) {
   box_case b;
   base(&b);
   bcs_params p;
-  test_params_cbm2023(&p);
+  bcs_err e;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_params_named("harbin2023", &p, &e), 0);
   double E = 0.7 * 0.010 + 0.3 * 0.040;
   bcs_params_set_stiffness(&p, E, 0.49);
   double ratio = p.t_rho_c / p.t_rho;
