@@ -21,8 +21,8 @@
  *                 3.28571 t_rho follows from harbin2023's derivation (checked in params.json)
  *   maxdt48     : reference patient, --max-dt 48, the full 16 weeks (2688 h)
  * The first five run to 500 h: past the largest contraction of the calibrated model (the
- * reference cavity's V/V0 has its minimum, ~0.27, near 384-400 h and is back at ~0.38 by
- * 672 h), with the cytokine (d_c = 0.005 /h in harbin2023) down to about 8 % of c_max.
+ * reference cavity's V/V0 has its minimum, ~0.28, near 400 h and is back at ~0.38 by 672 h),
+ * with the cytokine (d_c = 0.005 /h in harbin2023) at the cavity centre down to ~9 % of c_max.
  *
  * Every case must finish (solve.json status complete, t_reached_h == until) with, at every
  * saved step of fields.h5: u, rho, c, phi, Jp, Je finite; rho, c, phi >= 0; Jp, Je > 0; the
@@ -36,12 +36,13 @@
  * smallest cavity V/V0 and the smallest cavity-mean J^p (curves.csv jp_cavity_mean) over the
  * run below a bound.  Under the old cbm2023-code constants the reference cavity stays at
  * V/V0 >= 0.976 with J^p ~ 1 (issue 8), so these fail if the model reverts.  Measured under
- * harbin2023 (coarse, nthreads 1; smallest V/V0 / smallest cavity J^p): maxdt48 0.27 / 0.31,
- * flat 0.26 / 0.30, soft 0.20 / 0.23, chest wall 0.29 / 0.34, fast 0.12 / 0.14, cbvp20_skin
- * 0.24 / 0.33 at 350 h (where it stops: see test_cbvp20_near_skin).  The bound 0.5 is about
- * halfway between those and the old model's ~0.98 (room for mesh and solver changes); the fast
- * case, with 2.3x the traction and 1/10 the plastic time constant of the reference, must
- * contract clearly more than the reference does (0.27 / 0.31): bound 0.2.
+ * harbin2023 (coarse, nthreads 1, 2026-12-16; smallest V/V0 / smallest cavity J^p): maxdt48
+ * 0.28 / 0.30, flat 0.26 / 0.29, soft 0.21 / 0.23, chest wall 0.30 / 0.33, fast 0.12 / 0.13,
+ * cbvp20_skin 0.24 / 0.33 by 350 h (where it stops: see test_cbvp20_near_skin); the fully
+ * coupled q^k stagger gave the same to 0.01.  The bound 0.5 is about halfway between those and
+ * the old model's ~0.98 (room for mesh and solver changes); the fast case, with 2.3x the
+ * traction and 1/10 the plastic time constant of the reference, must contract clearly more
+ * than the reference does (0.28 / 0.30): bound 0.2.
  *
  * argv[1] = a | b | c runs one third (three CTest entries for ctest -j2); no argument runs all.
  * env BCS_TEST_VERBOSE=1 prints one line per solver step.
