@@ -531,8 +531,8 @@ int main(int argc, char **argv) {
   /* Groups balanced for two cores: a = 16-week 48 h-cap run, b = the two located cavities,
    * c = the three reference-location cases (shared cached mesh for soft and fast). */
   const struct CMUnitTest a[] = {cmocka_unit_test(test_max_dt_48)};
-  /* the chest-wall case first: its result is reported even when the skin case, which
-   * fails under harbin2023 (see case 1), runs into the CTest timeout */
+  /* the chest-wall case first, so that its result is reported whatever the skin case does
+   * (its 500 h run fails under harbin2023: see case 1) */
   const struct CMUnitTest b[] = {cmocka_unit_test(test_chest_wall),
                                  cmocka_unit_test(test_cbvp20_near_skin)};
   const struct CMUnitTest c[] = {cmocka_unit_test(test_flattened), cmocka_unit_test(test_soft),

@@ -9,7 +9,8 @@
  * must hold under the model the product runs).  The run folders have no params.json, so
  * bcs_solver_run takes the default set (checked: solve.json "params" is harbin2023); the fast
  * case passes harbin2023 with its three changes through the solver's test hook.  These box
- * runs are cheap (the two halves take ~20-25 s each), so nothing needs the old set here.
+ * runs are cheap (the two halves take 8-12 s each, ~25 s on a loaded machine), so nothing
+ * needs the old set here.
  *
  * Box analogues of the patient cases (tests/test_hard_patient.c runs the same cases on the
  * real coarse patient meshes):
