@@ -16,6 +16,7 @@
 #include <string.h>
 
 #include "bcs_fs.h"
+#include "bcs_strbuf.h"
 
 #ifndef BCS_VERSION
 #define BCS_VERSION "unknown"
@@ -60,19 +61,9 @@ void bcs_material_rule_eval(const bcs_material_rule *r, double f, double *E, dou
   if (k1) *k1 = K;
 }
 
-static const char *data_dir(void) {
-  const char *d = getenv("BCS_DATA_DIR");
-  if (d && *d) return d;
-#ifdef BCS_DATA_DIR
-  return BCS_DATA_DIR;
-#else
-  return "data";
-#endif
-}
-
 int bcs_material_rule_default(bcs_material_rule *r, bcs_err *e) {
   char path[4200];
-  snprintf(path, sizeof path, "%s/params/harbin2023.json", data_dir());
+  snprintf(path, sizeof path, "%s/params/harbin2023.json", bcs_data_dir());
   memset(r, 0, sizeof *r);
   void *vo = NULL;
   BCS_TRY(bcs_json_read_file(path, BCS_EIO, &vo, e));
@@ -136,78 +127,44 @@ void bcs_patient_reference(bcs_patient *p) {
 
 /* ---- canonical text ---- */
 
-typedef struct sbuf {
-  char *s;
-  size_t n, cap;
-  int oom;
-} sbuf;
-
-static void sb_printf(sbuf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static void sb_printf(sbuf *b, const char *fmt, ...) {
-  if (b->oom) return;
-  for (;;) {
-    va_list ap;
-    va_start(ap, fmt);
-    int k = vsnprintf(b->s ? b->s + b->n : NULL, b->s ? b->cap - b->n : 0, fmt, ap);
-    va_end(ap);
-    if (k < 0) {
-      b->oom = 1;
-      return;
-    }
-    if (b->s && b->n + (size_t)k < b->cap) {
-      b->n += (size_t)k;
-      return;
-    }
-    size_t nc = b->cap ? b->cap * 2 : 4096;
-    while (nc < b->n + (size_t)k + 1) nc *= 2;
-    char *ns = realloc(b->s, nc);
-    if (!ns) {
-      b->oom = 1;
-      return;
-    }
-    b->s = ns;
-    b->cap = nc;
-  }
-}
-
 /* -0.0 -> +0.0 so that equal values print (and hash) equally. */
 static double z(double v) { return v + 0.0; }
 
-static void sb_vec3(sbuf *b, const char *key, const double v[3]) {
-  sb_printf(b, "  \"%s\": [%.17g, %.17g, %.17g],\n", key, z(v[0]), z(v[1]), z(v[2]));
+static void sb_vec3(bcs_sbuf *b, const char *key, const double v[3]) {
+  bcs_sb_printf(b, "  \"%s\": [%.17g, %.17g, %.17g],\n", key, z(v[0]), z(v[1]), z(v[2]));
 }
 
 /* Every field in a fixed order; the strings are from fixed vocabularies (validated). */
-static void patient_body(const bcs_patient *p, sbuf *b) {
-  sb_printf(b, "  \"cbvp_pct\": %.17g,\n", z(p->cbvp_pct));
-  sb_printf(b, "  \"side\": \"%s\",\n", p->side == BCS_SIDE_LEFT ? "left" : "right");
-  sb_printf(b, "  \"location\": \"%s\",\n", p->location);
-  sb_printf(b, "  \"clock_h\": %.17g,\n", z(p->clock_h));
-  sb_printf(b, "  \"distance_mm\": %.17g,\n", z(p->distance_mm));
-  sb_printf(b, "  \"height_mm\": %.17g,\n", z(p->height_mm));
-  sb_printf(b, "  \"depth_mm\": %.17g,\n", z(p->depth_mm));
-  sb_printf(b, "  \"birads\": \"%c\",\n", p->birads);
-  sb_printf(b, "  \"fibro_frac\": %.17g,\n", z(p->fibro_frac));
-  sb_printf(b, "  \"breast_volume_mm3\": %.17g,\n", z(p->breast_volume_mm3));
-  sb_printf(b, "  \"cavity_shape\": \"%s\",\n",
+static void patient_body(const bcs_patient *p, bcs_sbuf *b) {
+  bcs_sb_printf(b, "  \"cbvp_pct\": %.17g,\n", z(p->cbvp_pct));
+  bcs_sb_printf(b, "  \"side\": \"%s\",\n", p->side == BCS_SIDE_LEFT ? "left" : "right");
+  bcs_sb_printf(b, "  \"location\": \"%s\",\n", p->location);
+  bcs_sb_printf(b, "  \"clock_h\": %.17g,\n", z(p->clock_h));
+  bcs_sb_printf(b, "  \"distance_mm\": %.17g,\n", z(p->distance_mm));
+  bcs_sb_printf(b, "  \"height_mm\": %.17g,\n", z(p->height_mm));
+  bcs_sb_printf(b, "  \"depth_mm\": %.17g,\n", z(p->depth_mm));
+  bcs_sb_printf(b, "  \"birads\": \"%c\",\n", p->birads);
+  bcs_sb_printf(b, "  \"fibro_frac\": %.17g,\n", z(p->fibro_frac));
+  bcs_sb_printf(b, "  \"breast_volume_mm3\": %.17g,\n", z(p->breast_volume_mm3));
+  bcs_sb_printf(b, "  \"cavity_shape\": \"%s\",\n",
             p->cavity_shape == BCS_CAVITY_ELLIPSOID ? "ellipsoid" : "sphere");
   sb_vec3(b, "axes_ratio", p->axes_ratio);
-  sb_printf(b, "  \"fidelity\": \"%s\",\n", p->fidelity);
-  sb_printf(b, "  \"breast_radius_mm\": %.17g,\n", z(p->breast_radius_mm));
-  sb_printf(b, "  \"cavity_volume_mm3\": %.17g,\n", z(p->cavity_volume_mm3));
+  bcs_sb_printf(b, "  \"fidelity\": \"%s\",\n", p->fidelity);
+  bcs_sb_printf(b, "  \"breast_radius_mm\": %.17g,\n", z(p->breast_radius_mm));
+  bcs_sb_printf(b, "  \"cavity_volume_mm3\": %.17g,\n", z(p->cavity_volume_mm3));
   sb_vec3(b, "semi_axes_mm", p->semi_axes_mm);
   sb_vec3(b, "centre_mm", p->centre_mm);
-  sb_printf(b, "  \"E_MPa\": %.17g,\n", z(p->E_MPa));
-  sb_printf(b, "  \"nu\": %.17g,\n", z(p->nu));
-  sb_printf(b, "  \"k0_MPa\": %.17g,\n", z(p->k0_MPa));
-  sb_printf(b, "  \"k1_MPa\": %.17g,\n", z(p->k1_MPa));
-  sb_printf(b, "  \"until_h\": %.17g,\n", z(p->until_h));
-  sb_printf(b, "  \"max_dt_h\": %.17g,\n", z(p->max_dt_h));
-  sb_printf(b, "  \"intact\": %s,\n", p->intact ? "true" : "false");
+  bcs_sb_printf(b, "  \"E_MPa\": %.17g,\n", z(p->E_MPa));
+  bcs_sb_printf(b, "  \"nu\": %.17g,\n", z(p->nu));
+  bcs_sb_printf(b, "  \"k0_MPa\": %.17g,\n", z(p->k0_MPa));
+  bcs_sb_printf(b, "  \"k1_MPa\": %.17g,\n", z(p->k1_MPa));
+  bcs_sb_printf(b, "  \"until_h\": %.17g,\n", z(p->until_h));
+  bcs_sb_printf(b, "  \"max_dt_h\": %.17g,\n", z(p->max_dt_h));
+  bcs_sb_printf(b, "  \"intact\": %s,\n", p->intact ? "true" : "false");
   /* the parameter set (absent in run folders from before sets, whose hash stays valid) */
   if (p->params_name[0]) {
-    sb_printf(b, "  \"params\": \"%s\",\n", p->params_name);
-    sb_printf(b, "  \"params_hash\": \"%016llx\",\n", p->params_hash);
+    bcs_sb_printf(b, "  \"params\": \"%s\",\n", p->params_name);
+    bcs_sb_printf(b, "  \"params_hash\": \"%016llx\",\n", p->params_hash);
   }
 }
 
@@ -297,7 +254,7 @@ static int validate_patient(const bcs_patient *p, const char *where, int code, b
 }
 
 unsigned long long bcs_patient_input_hash(const bcs_patient *p) {
-  sbuf b = {0};
+  bcs_sbuf b = {0};
   patient_body(p, &b);
   /* On allocation failure hash what we have (still deterministic for the same inputs). */
   unsigned long long h = b.s ? bcs_hash64(b.s, b.n, BCS_HASH_SEED) : 0ULL;
@@ -307,15 +264,15 @@ unsigned long long bcs_patient_input_hash(const bcs_patient *p) {
 
 int bcs_patient_write_json(const bcs_patient *p, const char *path, bcs_err *e) {
   BCS_TRY(validate_patient(p, path, BCS_EINPUT, e));
-  sbuf b = {0};
+  bcs_sbuf b = {0};
   patient_body(p, &b);
   if (b.oom) {
     free(b.s);
     return bcs_fail(e, BCS_ENOMEM, "out of memory formatting '%s'", path);
   }
   unsigned long long h = bcs_hash64(b.s, b.n, BCS_HASH_SEED);
-  sbuf f = {0};
-  sb_printf(&f, "{\n%s  \"bcsplan_version\": \"%s\",\n  \"input_hash\": \"%016llx\"\n}\n", b.s,
+  bcs_sbuf f = {0};
+  bcs_sb_printf(&f, "{\n%s  \"bcsplan_version\": \"%s\",\n  \"input_hash\": \"%016llx\"\n}\n", b.s,
             BCS_VERSION, h);
   free(b.s);
   if (f.oom) {
@@ -539,8 +496,8 @@ int bcs_patient_read_json(bcs_patient *p, const char *path, bcs_err *e) {
 /* ---- geometry hash ---- */
 
 unsigned long long bcs_patient_geometry_hash(const bcs_patient *p) {
-  sbuf b = {0};
-  sb_printf(&b, "bcs-geometry-v1 R=%.17g shape=%d s=%.17g,%.17g,%.17g c=%.17g,%.17g,%.17g "
+  bcs_sbuf b = {0};
+  bcs_sb_printf(&b, "bcs-geometry-v1 R=%.17g shape=%d s=%.17g,%.17g,%.17g c=%.17g,%.17g,%.17g "
             "fidelity=%s intact=%d", z(p->breast_radius_mm), p->cavity_shape,
             z(p->semi_axes_mm[0]), z(p->semi_axes_mm[1]), z(p->semi_axes_mm[2]),
             z(p->centre_mm[0]), z(p->centre_mm[1]), z(p->centre_mm[2]), p->fidelity,

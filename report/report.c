@@ -57,7 +57,7 @@ static double csv_num(const char *s) {
 static void load_refs(rp_ref *R, rp_msgs *warn) {
   memset(R, 0, sizeof *R);
   R->healthy_rho = R->healthy_phi = NAN;
-  const char *dd = rp_data_dir();
+  const char *dd = bcs_data_dir();
   static const char *const files[NSRC] = {"cavity_contraction_human.csv", "porcine_histology.csv",
                                           "cbvp_limits.csv", "clinical_reference.csv"};
   static const char *const used[NSRC] = {
@@ -213,7 +213,7 @@ static void ctx_free(rp_ctx *c) {
 }
 
 static void scrub_setup(rp_ctx *c) {
-  const char *dd = rp_data_dir();
+  const char *dd = bcs_data_dir();
   const char *given[2] = {c->dir, dd};
   for (int k = 0; k < 2; k++) {
     if (given[k] && (c->scrub[c->nscrub] = strdup(given[k]))) c->nscrub++;

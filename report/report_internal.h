@@ -5,6 +5,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "bcs_strbuf.h"
+
 #include "bcs_error.h"
 #include "bcs_mesh.h"
 #include "bcs_patient.h"
@@ -118,7 +120,6 @@ int rp_plot_section(rp_png *out, int w, int h, const char *title, const bcs_mesh
                     const double *u, const double *ui, const double *val, const double c[3],
                     const char *cbar_label, bcs_err *e);
 
-const char *rp_data_dir(void);
 
 /* Skin positions (intact xi, deformed xd, [3*nn]) and inward displacement w[nn] (see
  * bcs_report.h); arrays malloc'd, caller frees. */

@@ -78,16 +78,6 @@ void rp_msg(rp_msgs *l, const char *fmt, ...) {
   l->n++;
 }
 
-const char *rp_data_dir(void) {
-  const char *d = getenv("BCS_DATA_DIR");
-  if (d && *d) return d;
-#ifdef BCS_DATA_DIR
-  return BCS_DATA_DIR;
-#else
-  return "data";
-#endif
-}
-
 /* ---------------------------------------------------------------- CSV */
 static char *trim(char *s) {
   while (*s == ' ' || *s == '\t') s++;

@@ -92,8 +92,6 @@ typedef struct bcs_paramset {
   char warnings[BCS_PS_WARN_MAX][BCS_PS_WARNLEN];
 } bcs_paramset;
 
-/* The data folder (env BCS_DATA_DIR, else the compiled-in BCS_DATA_DIR). */
-const char *bcs_paramset_data_dir(void);
 
 /* Parse "NAME=VALUE" (text of --set) into o, origin copied.  Fails (BCS_EINPUT) for a missing
  * '=', an unknown name (with the nearest known name) or a value that is not a finite number. */

@@ -19,6 +19,7 @@
 #include <strings.h>
 
 #include "bcs_fs.h"
+#include "bcs_strbuf.h"
 
 /* ---- parameter table ---- */
 
@@ -153,7 +154,7 @@ static const char *suggest(const char *name, char *buf, size_t n) {
   if (bi >= 0 && (best <= 2 || (size_t)best * 3 <= len))
     snprintf(buf, n, " (did you mean %s?)", P[bi].name);
   else
-    snprintf(buf, n, " (the parameters are listed in %s/params/%s.json)", bcs_paramset_data_dir(),
+    snprintf(buf, n, " (the parameters are listed in %s/params/%s.json)", bcs_data_dir(),
              BCS_PARAMS_DEFAULT);
   return buf;
 }
@@ -164,15 +165,6 @@ static int unknown_name(bcs_err *e, const char *where, const char *name) {
                   suggest(name, s, sizeof s));
 }
 
-const char *bcs_paramset_data_dir(void) {
-  const char *d = getenv("BCS_DATA_DIR");
-  if (d && *d) return d;
-#ifdef BCS_DATA_DIR
-  return BCS_DATA_DIR;
-#else
-  return "data";
-#endif
-}
 
 /* Copy a string into a fixed buffer, keeping only characters safe in JSON and file names. */
 static void copy_clean(char *dst, size_t n, const char *src) {
@@ -533,12 +525,12 @@ static int named_path(const char *name, char *out, size_t n, bcs_err *e) {
     return bcs_fail(e, BCS_EINPUT, "'%s' is not a parameter-set name (letters, digits, '-', "
                     "'_', '.'); give a file path (with '/' or ending in .json) for your own file",
                     name);
-  snprintf(out, n, "%s/params/%s.json", bcs_paramset_data_dir(), name);
+  snprintf(out, n, "%s/params/%s.json", bcs_data_dir(), name);
   if (bcs_exists(out) && strcmp(name, "calibration_ranges") != 0) return BCS_OK;
   /* list the sets there */
   char list[1024] = "";
   char dir[4200];
-  snprintf(dir, sizeof dir, "%s/params", bcs_paramset_data_dir());
+  snprintf(dir, sizeof dir, "%s/params", bcs_data_dir());
   DIR *dp = opendir(dir);
   if (dp) {
     struct dirent *de;
@@ -774,7 +766,7 @@ static void add_warning(bcs_paramset *ps, const char *fmt, ...) {
 
 static int range_warnings(bcs_paramset *ps, bcs_err *e) {
   char path[4300];
-  snprintf(path, sizeof path, "%s/params/calibration_ranges.json", bcs_paramset_data_dir());
+  snprintf(path, sizeof path, "%s/params/calibration_ranges.json", bcs_data_dir());
   void *vo = NULL;
   int rc = bcs_json_read_file(path, BCS_EIO, &vo, e);
   if (rc) return bcs_err_context(e, "calibration ranges");
@@ -1054,93 +1046,49 @@ int bcs_paramset_eval(const bcs_paramset *ps, const char *formula, double *value
 
 /* ---- params.json ---- */
 
-typedef struct sb {
-  char *s;
-  size_t n, cap;
-  int oom;
-} sb;
-
-static void sb_put(sb *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static void sb_put(sb *b, const char *fmt, ...) {
-  if (b->oom) return;
-  for (;;) {
-    va_list ap;
-    va_start(ap, fmt);
-    int k = vsnprintf(b->s ? b->s + b->n : NULL, b->s ? b->cap - b->n : 0, fmt, ap);
-    va_end(ap);
-    if (k < 0) {
-      b->oom = 1;
-      return;
-    }
-    if (b->s && b->n + (size_t)k < b->cap) {
-      b->n += (size_t)k;
-      return;
-    }
-    size_t nc = b->cap ? b->cap * 2 : 8192;
-    while (nc < b->n + (size_t)k + 1) nc *= 2;
-    char *ns = realloc(b->s, nc);
-    if (!ns) {
-      b->oom = 1;
-      return;
-    }
-    b->s = ns;
-    b->cap = nc;
-  }
-}
-
-/* JSON string literal of s. */
-static void sb_str(sb *b, const char *s) {
-  sb_put(b, "\"");
-  for (const unsigned char *c = (const unsigned char *)s; *c; c++) {
-    if (*c == '"' || *c == '\\') sb_put(b, "\\%c", *c);
-    else if (*c < 0x20) sb_put(b, "\\u%04x", *c);
-    else sb_put(b, "%c", *c);
-  }
-  sb_put(b, "\"");
-}
 
 int bcs_paramset_write_json(const bcs_paramset *ps, const char *path, bcs_err *e) {
-  sb b = {0};
-  sb_put(&b, "{\n  \"name\": ");
-  sb_str(&b, ps->name);
-  sb_put(&b, ",\n  \"base\": ");
-  sb_str(&b, ps->base);
-  sb_put(&b, ",\n  \"hash\": \"%016llx\",\n  \"stiffness\": {\"rule\": \"%s\", \"formula\": ",
+  bcs_sbuf b = {0};
+  bcs_sb_printf(&b, "{\n  \"name\": ");
+  bcs_sb_json_str(&b, ps->name);
+  bcs_sb_printf(&b, ",\n  \"base\": ");
+  bcs_sb_json_str(&b, ps->base);
+  bcs_sb_printf(&b, ",\n  \"hash\": \"%016llx\",\n  \"stiffness\": {\"rule\": \"%s\", \"formula\": ",
          ps->hash, ps->rule.fixed ? "fixed" : "mixture");
-  sb_str(&b, ps->rule_formula);
-  sb_put(&b, ", \"source\": ");
-  sb_str(&b, ps->rule_source);
-  sb_put(&b, "},\n  \"overrides\": [");
+  bcs_sb_json_str(&b, ps->rule_formula);
+  bcs_sb_printf(&b, ", \"source\": ");
+  bcs_sb_json_str(&b, ps->rule_source);
+  bcs_sb_printf(&b, "},\n  \"overrides\": [");
   for (int k = 0; k < ps->noverrides; k++) {
-    sb_put(&b, "%s\n    {\"name\": ", k ? "," : "");
-    sb_str(&b, ps->ov[k].name);
-    sb_put(&b, ", \"value\": %.17g, \"origin\": ", ps->ov[k].value + 0.0);
-    sb_str(&b, ps->ov[k].origin);
-    sb_put(&b, "}");
+    bcs_sb_printf(&b, "%s\n    {\"name\": ", k ? "," : "");
+    bcs_sb_json_str(&b, ps->ov[k].name);
+    bcs_sb_printf(&b, ", \"value\": %.17g, \"origin\": ", ps->ov[k].value + 0.0);
+    bcs_sb_json_str(&b, ps->ov[k].origin);
+    bcs_sb_printf(&b, "}");
   }
-  sb_put(&b, "%s],\n  \"warnings\": [", ps->noverrides ? "\n  " : "");
+  bcs_sb_printf(&b, "%s],\n  \"warnings\": [", ps->noverrides ? "\n  " : "");
   for (int k = 0; k < ps->nwarnings; k++) {
-    sb_put(&b, "%s\n    ", k ? "," : "");
-    sb_str(&b, ps->warnings[k]);
+    bcs_sb_printf(&b, "%s\n    ", k ? "," : "");
+    bcs_sb_json_str(&b, ps->warnings[k]);
   }
-  sb_put(&b, "%s],\n  \"parameters\": {", ps->nwarnings ? "\n  " : "");
+  bcs_sb_printf(&b, "%s],\n  \"parameters\": {", ps->nwarnings ? "\n  " : "");
   for (int i = 0; i < ps->n; i++) {
     const bcs_ps_value *v = &ps->v[i];
-    sb_put(&b, "%s\n    ", i ? "," : "");
-    sb_str(&b, v->name);
-    sb_put(&b, ": {\"value\": %.17g, \"unit\": ", v->value + 0.0);
-    sb_str(&b, v->unit);
-    sb_put(&b, ", \"origin\": ");
-    sb_str(&b, v->origin);
-    sb_put(&b, ", \"source\": ");
-    sb_str(&b, v->source);
+    bcs_sb_printf(&b, "%s\n    ", i ? "," : "");
+    bcs_sb_json_str(&b, v->name);
+    bcs_sb_printf(&b, ": {\"value\": %.17g, \"unit\": ", v->value + 0.0);
+    bcs_sb_json_str(&b, v->unit);
+    bcs_sb_printf(&b, ", \"origin\": ");
+    bcs_sb_json_str(&b, v->origin);
+    bcs_sb_printf(&b, ", \"source\": ");
+    bcs_sb_json_str(&b, v->source);
     if (v->derived) {
-      sb_put(&b, ", \"formula\": ");
-      sb_str(&b, v->formula);
+      bcs_sb_printf(&b, ", \"formula\": ");
+      bcs_sb_json_str(&b, v->formula);
     }
-    sb_put(&b, "}");
+    bcs_sb_printf(&b, "}");
   }
-  sb_put(&b, "\n  }\n}\n");
+  bcs_sb_printf(&b, "\n  }\n}\n");
   int rc;
   if (b.oom) rc = bcs_fail(e, BCS_ENOMEM, "out of memory formatting '%s'", path);
   else rc = bcs_write_text(path, b.s, e);

@@ -463,7 +463,7 @@ static void test_no_absolute_paths(void **st) {
   else unsetenv("BCS_DATA_DIR");
   free(old);
   run_report(dir);
-  const char *dd = rp_data_dir();
+  const char *dd = bcs_data_dir();
   char *dd_real = realpath(dd, NULL);
   const char *folders2[4] = {dir, dd, dd_real, srcdata};
   for (int i = 0; i < 3; i++) {
