@@ -1151,13 +1151,13 @@ int bcs_transport_step(bcs_transport *T, double dt, const double *rho_old, const
   return BCS_OK;
 }
 
-int bcs_transport_boundary_flux(bcs_transport *T, double dt, const double *rho_old,
-                                const double *c_old, const double *C_qp, const double *phi_qp,
-                                const double *Je_nodal, const double *rho, const double *c,
-                                double out[2], bcs_err *e) {
+/* The scaled residual T->R of the step from (rho_old, c_old) at the state (rho, c). */
+static int residual_at(bcs_transport *T, const char *what, double dt, const double *rho_old,
+                       const double *c_old, const double *C_qp, const double *phi_qp,
+                       const double *Je_nodal, const double *rho, const double *c, bcs_err *e) {
   const double sr = T->p.rho_phys, sc = T->p.c_max;
   if (!(dt > 0.0))
-    return bcs_fail(e, BCS_EINPUT, "transport: boundary flux needs dt > 0 (dt = %g h)", dt);
+    return bcs_fail(e, BCS_EINPUT, "transport: %s needs dt > 0 (dt = %g h)", what, dt);
   for (int64_t a = 0; a < T->nn; a++) {
     T->uold[2 * a] = rho_old[a] / sr;
     T->uold[2 * a + 1] = c_old[a] / sc;
@@ -1169,6 +1169,15 @@ int bcs_transport_boundary_flux(bcs_transport *T, double dt, const double *rho_o
   nodal_H(T, Je_nodal);
   double res[2], n2;
   residual(T, dt, T->u, res, &n2);
+  return BCS_OK;
+}
+
+int bcs_transport_boundary_flux(bcs_transport *T, double dt, const double *rho_old,
+                                const double *c_old, const double *C_qp, const double *phi_qp,
+                                const double *Je_nodal, const double *rho, const double *c,
+                                double out[2], bcs_err *e) {
+  const double sr = T->p.rho_phys, sc = T->p.c_max;
+  BCS_TRY(residual_at(T, "boundary flux", dt, rho_old, c_old, C_qp, phi_qp, Je_nodal, rho, c, e));
   out[0] = out[1] = 0.0;
   for (int64_t i = 0; i < 2 * T->nn; i++)
     if (T->fix[i]) out[i & 1] += T->R[i] * ((i & 1) ? sc : sr);
@@ -1189,21 +1198,8 @@ int bcs_transport_test_linearize(bcs_transport *T, double dt, const double *rho_
                                  const double *c_old, const double *C_qp, const double *phi_qp,
                                  const double *Je_nodal, const double *rho, const double *c,
                                  double *R, double *Jd, bcs_err *e) {
-  const double sr = T->p.rho_phys, sc = T->p.c_max;
   const int64_t nn = T->nn, N = 2 * nn;
-  if (!(dt > 0.0))
-    return bcs_fail(e, BCS_EINPUT, "transport: linearize needs dt > 0 (dt = %g h)", dt);
-  for (int64_t a = 0; a < nn; a++) {
-    T->uold[2 * a] = rho_old[a] / sr;
-    T->uold[2 * a + 1] = c_old[a] / sc;
-    T->u[2 * a] = rho[a] / sr;
-    T->u[2 * a + 1] = c[a] / sc;
-  }
-  BCS_TRY(ensure_pattern(T, e));
-  BCS_TRY(assemble_K(T, C_qp, phi_qp, e));
-  nodal_H(T, Je_nodal);
-  double res[2], n2;
-  residual(T, dt, T->u, res, &n2);
+  BCS_TRY(residual_at(T, "linearize", dt, rho_old, c_old, C_qp, phi_qp, Je_nodal, rho, c, e));
   if (R) memcpy(R, T->R, sizeof(double) * (size_t)N);
   if (!Jd) return BCS_OK;
   fill_jacobian(T, dt);
