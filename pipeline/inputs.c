@@ -748,7 +748,19 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
                       "\"harbin2023\") or the path of a parameter file", path);
         break;
       }
-      snprintf(in->params, sizeof in->params, "%s", json_object_get_string(val));
+      /* a relative file path is relative to the patient file's folder, as a user who keeps
+       * a patient and its parameter file side by side expects (not to the working folder) */
+      const char *ps = json_object_get_string(val), *sl = strrchr(path, '/');
+      int n = 0;
+      if (bcs_paramset_is_file_spec(ps) && ps[0] != '/' && sl)
+        n = snprintf(in->params, sizeof in->params, "%.*s/%s", (int)(sl - path), path, ps);
+      else
+        n = snprintf(in->params, sizeof in->params, "%s", ps);
+      if (n < 0 || (size_t)n >= sizeof in->params) {
+        rc = bcs_fail(e, BCS_EINPUT, "\"params\" (%s): the path of the parameter file is longer "
+                      "than %zu characters", path, sizeof in->params - 1);
+        break;
+      }
       in->params_from_file = 1;
       continue;
     }

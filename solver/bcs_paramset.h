@@ -93,6 +93,10 @@ typedef struct bcs_paramset {
 } bcs_paramset;
 
 
+/* 1 if a --params / "params" value names a file (it has a '/' or ends in .json), 0 if it
+ * names a set of the data folder. */
+int bcs_paramset_is_file_spec(const char *spec);
+
 /* Parse "NAME=VALUE" (text of --set) into o, origin copied.  Fails (BCS_EINPUT) for a missing
  * '=', an unknown name (with the nearest known name) or a value that is not a finite number. */
 int bcs_param_override_parse(const char *text, const char *origin, bcs_param_override *o,

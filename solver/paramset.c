@@ -561,7 +561,7 @@ static int named_path(const char *name, char *out, size_t n, bcs_err *e) {
                   "the path of your own file", name, list[0] ? list : "none found", dir);
 }
 
-static int is_file_spec(const char *spec) {
+int bcs_paramset_is_file_spec(const char *spec) {
   size_t n = strlen(spec);
   return strchr(spec, '/') != NULL || (n > 5 && strcmp(spec + n - 5, ".json") == 0);
 }
@@ -863,7 +863,7 @@ int bcs_paramset_resolve(const char *spec, const bcs_param_override *ov, int nov
   memset(ps, 0, sizeof *ps);
   char chain[9][BCS_PS_SETNAME];
   int rc;
-  if (is_file_spec(spec)) {
+  if (bcs_paramset_is_file_spec(spec)) {
     if (!bcs_exists(spec)) {
       free(W);
       return bcs_fail(e, BCS_EINPUT, "parameter file '%s' does not exist", spec);

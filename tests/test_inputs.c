@@ -808,6 +808,26 @@ static void test_params_inputs(void **state) {
   assert_int_equal(parse(line, &cli, &p, &e), 0);
   assert_string_equal(p.params_name, "my_set.json");
   assert_string_equal(cli.params.base, "harbin2023");
+  /* a relative parameter-file path in a patient file is relative to the patient file's folder,
+   * wherever bcsplan runs from (the test's working folder has no rel_set.json) */
+  char sub[4200];
+  snprintf(sub, sizeof sub, "%s/sub", TMP);
+  assert_int_equal(bcs_mkdirs(sub, &e), 0);
+  snprintf(line, sizeof line, "%s/sub/rel_set.json", TMP);
+  FILE *rf = fopen(line, "w");
+  assert_non_null(rf);
+  fputs("{\"extends\": \"harbin2023\", \"parameters\": {\"tau_lp\": 0.07}}", rf);
+  fclose(rf);
+  snprintf(line, sizeof line, "%s/sub/rel_patient.json", TMP);
+  rf = fopen(line, "w");
+  assert_non_null(rf);
+  fputs("{\"cbvp\": 5, \"params\": \"rel_set.json\"}", rf);
+  fclose(rf);
+  char line2[4500];
+  snprintf(line2, sizeof line2, "plan %s --out d", line);
+  assert_int_equal(parse(line2, &cli, &p, &e), 0);
+  assert_true(bcs_paramset_get(&cli.params, "tau_lp") == 0.07);
+  assert_string_equal(p.params_name, "rel_set.json");
   /* bad patient-file values */
   struct {
     const char *name, *text, *want[2];
