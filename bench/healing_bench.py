@@ -133,6 +133,24 @@ def histology_targets():
     return p, t
 
 
+def published_values():
+    """data/published_model_values.csv: key -> dict(value, unit, time_h, description, source), the
+    published model's reference values (rho_centre_peak, jp_wall, jp_cavity)."""
+    p = data_file("published_model_values.csv")
+    v = {}
+    try:
+        for r in read_csv_commented(p):
+            v[r["key"].strip()] = dict(value=float(r["value"]), unit=r["unit"].strip(), time_h=float(r["time_h"]),
+                                       description=r["description"], source=r["source"])
+    except (KeyError, ValueError, TypeError, AttributeError) as ex:
+        die("data file %s is malformed (%s: %s); expected columns key,value,unit,time_h,description,source"
+            % (p, type(ex).__name__, ex))
+    for k in ("rho_centre_peak", "jp_wall", "jp_cavity"):
+        if k not in v:
+            die("data file %s has no row %s" % (p, k))
+    return p, v
+
+
 def rel(p):
     return os.path.relpath(p, ROOT) if p.startswith(ROOT) else p
 
@@ -372,8 +390,8 @@ def cmd_calibration(argv):
     ap = argparse.ArgumentParser(prog=PROG, description=(
         "Reference patient with each parameter set, next to the published calibration: V/V0 at 168/384/672 h "
         "(cavity_contraction_human.csv), centre rho/phi at 1/4/16 weeks (porcine_histology.csv, mean +- SD), "
-        "centre-rho peak (3.95e5 at ~4.5 weeks), J^p at the cavity wall at 1 week (0.85) and in the cavity at "
-        "4 weeks (0.3), solver cost. Options after -- go to every `bcsplan plan`."))
+        "centre-rho peak and its time, J^p at the cavity wall at 1 week and the mean J^p in the cavity at 4 weeks "
+        "(published_model_values.csv), solver cost. Options after -- go to every `bcsplan plan`."))
     ap.add_argument("--fidelity", default="standard", help="mesh level (default standard)")
     ap.add_argument("--until", type=float, default=2688, help="end time, h (default 2688 = 16 weeks)")
     ap.add_argument("--sets", default="harbin2023 harbin2025 cbm2023-code",
@@ -395,6 +413,7 @@ def cmd_calibration(argv):
         runs.append(R.run("%s_%s_%sh%s" % (nm, tag(a.fidelity), hstr(a.until), opts_tag(extra)), args))
     tpath, T = contraction_targets()
     hpath, H = histology_targets()
+    ppath, PV = published_values()
     nr = "n/r = not reached (runs end at %s h)" % hstr(a.until)
     md = a.md
 
@@ -443,8 +462,9 @@ def cmd_calibration(argv):
     tb.show()
 
     # peak
-    tb = Table("Cavity-centre rho peak (published model: 3.95e5 cells/mm^3 at about 4.5 weeks)",
-               ["quantity", "published"] + names, md)
+    pk = PV["rho_centre_peak"]
+    tb = Table("Cavity-centre rho peak (published model: %s %s at about %g weeks; %s)"
+               % (sci(pk["value"]), pk["unit"], pk["time_h"] / WEEK, rel(ppath)), ["quantity", "published"] + names, md)
 
     def peak(r):
         v, t = r.solve.get("rho_centre_peak"), r.solve.get("rho_centre_peak_time_h")
@@ -452,17 +472,22 @@ def cmd_calibration(argv):
             best = max(r.rows, key=lambda x: x["rho_centre"])
             v, t = best["rho_centre"], best["time_h"]
         return v, t
-    tb.add("peak rho, cells/mm^3", "3.95e5", *percol(lambda r: "%s (%.0f %%)" % (sci(peak(r)[0]), 100 * peak(r)[0] / 3.95e5)))
-    tb.add("peak time", "~4.5 wk", *percol(lambda r: "%.2f wk (%g h%s)" % (
+    tb.add("peak rho, %s" % pk["unit"], sci(pk["value"]),
+           *percol(lambda r: "%s (%.0f %%)" % (sci(peak(r)[0]), 100 * peak(r)[0] / pk["value"])))
+    tb.add("peak time", "~%g wk" % (pk["time_h"] / WEEK), *percol(lambda r: "%.2f wk (%g h%s)" % (
         peak(r)[1] / WEEK, peak(r)[1], ", rising" if abs(peak(r)[1] - r.t_end) < 1e-6 else "")))
     tb.note("rising = the peak is the run's last value: rho is still rising at the end (%s h)" % hstr(a.until))
     tb.show()
 
     # J^p
-    tb = Table("Permanent volume change J^p (published model: 0.85 at the cavity wall at 1 week, 0.3 in the cavity "
-               "at 4 weeks)", ["quantity", "published"] + names, md)
-    tb.add("J^p wall mean, 1 wk (jp_wall_mean)", "0.85", *percol(lambda r: fmt(r.at("jp_wall_mean", WEEK), "%.3f")))
-    tb.add("J^p cavity mean, 4 wk (jp_cavity_mean)", "0.3", *percol(lambda r: fmt(r.at("jp_cavity_mean", 4 * WEEK), "%.3f")))
+    jw, jc = PV["jp_wall"], PV["jp_cavity"]
+    tb = Table("Permanent volume change J^p (published model: %g at the cavity wall at %g week%s, %g in the cavity "
+               "at %g weeks; %s)" % (jw["value"], jw["time_h"] / WEEK, "" if jw["time_h"] == WEEK else "s", jc["value"],
+                                     jc["time_h"] / WEEK, rel(ppath)), ["quantity", "published"] + names, md)
+    tb.add("J^p wall mean, %g wk (jp_wall_mean)" % (jw["time_h"] / WEEK), "%g" % jw["value"],
+           *percol(lambda r: fmt(r.at("jp_wall_mean", jw["time_h"]), "%.3f")))
+    tb.add("J^p cavity mean, %g wk (jp_cavity_mean)" % (jc["time_h"] / WEEK), "%g" % jc["value"],
+           *percol(lambda r: fmt(r.at("jp_cavity_mean", jc["time_h"]), "%.3f")))
     tb.add("J^p cavity mean, 1 wk (jp_cavity_mean)", "-", *percol(lambda r: fmt(r.at("jp_cavity_mean", WEEK), "%.3f")))
     tb.note("n/a = curves.csv has no such column; " + nr)
     tb.show()

@@ -17,7 +17,8 @@
  * calibrated set (harbin2023, harbin2025) or an uncalibrated one (cbm2023-code, unknown).
  * The predictions are compared with the calibration targets (V/V0 at 168, 384, 672 h), the
  * porcine histology (centre rho, phi at 1, 4, 16 weeks, within 1 SD or not) and the published
- * centre-rho peak; every data file is cited by file name and source.
+ * centre-rho peak (data/published_model_values.csv; without a usable row rho_centre_peak the
+ * report warns and omits that comparison); every data file is cited by file name and source.
  *
  * Missing or incomplete inputs: patient.json is required (BCS_ESTATE otherwise), and so is at
  * least one of curves.csv or mesh.h5 + fields.h5 (BCS_ESTATE "nothing to report"). Anything

@@ -31,17 +31,19 @@ typedef struct rp_ref {
   int nclin;
   char clin_key[16][64], clin_unit[16][16], clin_src[16][256];
   double clin_val[16];
+  /* published_model_values.csv: rows key,value,unit,time_h,description,source */
+  int npub;
+  char pub_key[8][64], pub_unit[8][16], pub_src[8][256];
+  double pub_val[8], pub_t[8];
+  /* its row rho_centre_peak, the published model's cavity-centre fibroblast peak (NAN if the
+   * file has no usable row: the report then does not compare the run's peak) */
+  double peak_ref_rho, peak_ref_t;
+  char peak_ref_src[768];
   /* the files above, by name, with their citations (in this order) */
-  rp_source src[4];
+  rp_source src[5];
 } rp_ref;
 
-enum { SRC_TARGETS, SRC_HISTOLOGY, SRC_CBVP, SRC_CLINICAL, NSRC };
-
-/* The published model's cavity-centre fibroblast peak (Harbin et al., Comput Biol Med 2023):
- * 3.95e5 cells/mm^3 at about 4.5 weeks (a reference value of the paper, not a data-file row). */
-#define PEAK_REF_RHO 3.95e5
-#define PEAK_REF_WEEKS 4.5
-static const char *PEAK_REF_SRC = "Harbin et al., Comput Biol Med 2023 (published calibrated model)";
+enum { SRC_TARGETS, SRC_HISTOLOGY, SRC_CBVP, SRC_CLINICAL, SRC_PUBLISHED, NSRC };
 
 static const char *basename_of(const char *p) {
   const char *b = strrchr(p, '/');
@@ -59,12 +61,14 @@ static void load_refs(rp_ref *R, rp_msgs *warn) {
   R->healthy_rho = R->healthy_phi = NAN;
   const char *dd = bcs_data_dir();
   static const char *const files[NSRC] = {"cavity_contraction_human.csv", "porcine_histology.csv",
-                                          "cbvp_limits.csv", "clinical_reference.csv"};
+                                          "cbvp_limits.csv", "clinical_reference.csv",
+                                          "published_model_values.csv"};
   static const char *const used[NSRC] = {
       "calibration targets of the cavity V/V0 curve",
       "cavity-centre fibroblast density and collagen against histology",
       "CBVP limits of the cosmetic-risk summary",
-      "nipple-displacement and dent-depth thresholds of the cosmetic-risk summary"};
+      "nipple-displacement and dent-depth thresholds of the cosmetic-risk summary",
+      "the published model's cavity-centre fibroblast peak, against the run's"};
   for (int k = 0; k < NSRC; k++) {
     snprintf(R->src[k].file, sizeof R->src[k].file, "%s", files[k]);
     snprintf(R->src[k].used_for, sizeof R->src[k].used_for, "%s", used[k]);
@@ -130,6 +134,35 @@ static void load_refs(rp_ref *R, rp_msgs *warn) {
     R->src[SRC_CLINICAL].loaded = R->nclin > 0;
     rp_csv_free(&c);
   } else rp_msg(warn, "data file %s could not be read (%s)", basename_of(path), e.msg);
+  bcs_path(path, sizeof path, dd, "published_model_values.csv");
+  if (rp_csv_read(path, &c, &e) == BCS_OK) {
+    int ck = rp_csv_col(&c, "key"), cv = rp_csv_col(&c, "value"), cu = rp_csv_col(&c, "unit"),
+        ct = rp_csv_col(&c, "time_h"), cs = rp_csv_col(&c, "source");
+    for (int i = 0; i < c.nrow && ck >= 0 && cv >= 0 && ct >= 0 && R->npub < 8; i++) {
+      int k = R->npub++;
+      snprintf(R->pub_key[k], sizeof R->pub_key[k], "%s", c.cell[i][ck]);
+      R->pub_val[k] = csv_num(c.cell[i][cv]);
+      R->pub_t[k] = csv_num(c.cell[i][ct]);
+      snprintf(R->pub_unit[k], sizeof R->pub_unit[k], "%s", cu >= 0 ? c.cell[i][cu] : "");
+      snprintf(R->pub_src[k], sizeof R->pub_src[k], "%s", cs >= 0 ? c.cell[i][cs] : "");
+    }
+    R->src[SRC_PUBLISHED].loaded = R->npub > 0;
+    rp_csv_free(&c);
+  } else rp_msg(warn, "data file %s could not be read (%s)", basename_of(path), e.msg);
+  R->peak_ref_rho = R->peak_ref_t = NAN;
+  int kp = -1;
+  for (int k = 0; k < R->npub && kp < 0; k++)
+    if (strcmp(R->pub_key[k], "rho_centre_peak") == 0) kp = k;
+  if (kp >= 0 && isfinite(R->pub_val[kp]) && R->pub_val[kp] > 0 && isfinite(R->pub_t[kp]) && R->pub_t[kp] > 0 &&
+      (!R->pub_unit[kp][0] || strcmp(R->pub_unit[kp], "cells/mm^3") == 0)) {
+    R->peak_ref_rho = R->pub_val[kp];
+    R->peak_ref_t = R->pub_t[kp];
+    snprintf(R->peak_ref_src, sizeof R->peak_ref_src, "%s",
+             R->pub_src[kp][0] ? R->pub_src[kp] : R->src[SRC_PUBLISHED].citation);
+  } else
+    rp_msg(warn, "the cavity-centre fibroblast peak is not compared with the published model: "
+                 "published_model_values.csv has no usable row rho_centre_peak (columns key,value,unit,time_h; "
+                 "a value > 0 in cells/mm^3 at a time > 0 h)");
 }
 
 static int clin_find(const rp_ref *R, const char *key) {
@@ -240,6 +273,7 @@ static void scrub_all(rp_ctx *c) {
     SCRUB(c->ref.src[k].citation);
     SCRUB(c->ref.src[k].what);
   }
+  SCRUB(c->ref.peak_ref_src);
   for (int i = 0; i < c->nfig; i++) SCRUB(c->fig[i].caption);
   SCRUB(c->pat.version);
   SCRUB(c->pat.p.location);
@@ -1003,10 +1037,13 @@ static json_object *build_json(rp_ctx *c) {
   jset(pk, "value_cells_per_mm3", c->have_peak ? jd(c->peak_rho) : NULL);
   jset(pk, "time_h", c->have_peak ? jd(c->peak_t) : NULL);
   jset(pk, "still_rising_at_last_time", json_object_new_boolean(c->have_peak && c->peak_at_last));
-  jset(pk, "reference_cells_per_mm3", jd(PEAK_REF_RHO));
-  jset(pk, "reference_time_weeks", jd(PEAK_REF_WEEKS));
-  jset(pk, "ratio_to_reference", c->have_peak ? jd(c->peak_rho / PEAK_REF_RHO) : NULL);
-  jset(pk, "reference_source", json_object_new_string(PEAK_REF_SRC));
+  int have_ref = isfinite(R->peak_ref_rho);
+  jset(pk, "reference_cells_per_mm3", jd(R->peak_ref_rho));
+  jset(pk, "reference_time_h", jd(R->peak_ref_t));
+  jset(pk, "reference_time_weeks", jd(R->peak_ref_t / WEEK_H));
+  jset(pk, "ratio_to_reference", c->have_peak && have_ref ? jd(c->peak_rho / R->peak_ref_rho) : NULL);
+  jset(pk, "reference_source", have_ref ? json_object_new_string(R->peak_ref_src) : NULL);
+  jset(pk, "reference_file", json_object_new_string(R->src[SRC_PUBLISHED].file));
   jset(co, "rho_centre_peak", pk);
   jset(root, "cavity", co);
   /* surface */
@@ -1310,12 +1347,18 @@ static void html_histology(rp_buf *b, const rp_ctx *c) {
     rp_buf_puts(b, "</table>\n");
   }
   rp_buf_puts(b, "<p id=\"rho-peak\">");
-  char t[768];
-  if (c->have_peak)
+  char t[2048];
+  const rp_ref *R = &c->ref;
+  const char *rising = c->peak_at_last ? " - still rising at the last time, not yet a peak" : "";
+  if (c->have_peak && isfinite(R->peak_ref_rho))
     snprintf(t, sizeof t, "Cavity-centre fibroblast peak: %.4g cells/mm^3 at %g h (%.2f weeks)%s, against %.3g "
-             "cells/mm^3 at about %g weeks in the published model (%s): %.0f %% of it.", c->peak_rho, c->peak_t,
-             c->peak_t / WEEK_H, c->peak_at_last ? " - still rising at the last time, not yet a peak" : "",
-             PEAK_REF_RHO, PEAK_REF_WEEKS, PEAK_REF_SRC, 100 * c->peak_rho / PEAK_REF_RHO);
+             "cells/mm^3 at about %g weeks in the published model (%s, %s): %.0f %% of it.", c->peak_rho, c->peak_t,
+             c->peak_t / WEEK_H, rising, R->peak_ref_rho, R->peak_ref_t / WEEK_H, R->peak_ref_src,
+             R->src[SRC_PUBLISHED].file, 100 * c->peak_rho / R->peak_ref_rho);
+  else if (c->have_peak)
+    snprintf(t, sizeof t, "Cavity-centre fibroblast peak: %.4g cells/mm^3 at %g h (%.2f weeks)%s; not compared with "
+             "the published model (%s has no usable reference value, see the warnings).", c->peak_rho, c->peak_t,
+             c->peak_t / WEEK_H, rising, R->src[SRC_PUBLISHED].file);
   else snprintf(t, sizeof t, "Cavity-centre fibroblast peak: not available (no rho_centre in curves.csv).");
   rp_buf_html(b, t);
   rp_buf_puts(b, "</p>\n");
@@ -1334,11 +1377,7 @@ static void html_sources(rp_buf *b, const rp_ctx *c) {
     rp_buf_html(b, sr->citation);
     rp_buf_puts(b, "</td></tr>\n");
   }
-  rp_buf_puts(b, "<tr><td>(reference value)</td><td>cavity-centre fibroblast peak</td><td>");
-  char t[256];
-  snprintf(t, sizeof t, "%.3g cells/mm^3 at about %g weeks: %s", PEAK_REF_RHO, PEAK_REF_WEEKS, PEAK_REF_SRC);
-  rp_buf_html(b, t);
-  rp_buf_puts(b, "</td></tr>\n</table>\n<p class=\"small\">The data files are bcsplan's data folder (see its "
+  rp_buf_puts(b, "</table>\n<p class=\"small\">The data files are bcsplan's data folder (see its "
                  "README.md); the run's own inputs are params.json, patient.json and the files of the run folder.</p>\n");
 }
 

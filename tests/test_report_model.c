@@ -2,7 +2,9 @@
  * parameter set of params.json (absent, calibrated, with overrides and warnings, uncalibrated,
  * unreadable) and the risk summary's basis; V/V0 at the calibration target times taken from
  * the curves.csv rows at those times; centre rho and phi against the porcine histology (within
- * 1 SD: both outcomes); the centre-rho peak; data files cited by file name; and no absolute
+ * 1 SD: both outcomes); the centre-rho peak against the published model's, read from
+ * data/published_model_values.csv (a changed value is followed; with the file absent or
+ * malformed the report warns and omits the comparison); data files cited by file name; and no absolute
  * path of the run folder or the data folder anywhere in report.json, report.html or
  * metrics.csv. */
 #define _XOPEN_SOURCE 700 /* realpath */
@@ -289,18 +291,22 @@ static void test_within_sd(void **st) {
   assert_int_equal(rp_within_sd(1, 0, -1), -1);
 }
 
+/* 1 week: rho 0 and phi 0 (within, SD 0); 4 weeks: rho within (mean + 0.5 SD), phi outside
+ * (mean + 2 SD); 16 weeks: rho outside (mean - 1.5 SD), phi within (mean - 0.9 SD); the
+ * centre-rho peak 4.4e5 at 800 h.  The first n rows (n = 7: to 2688 h). */
+static const double pk_t[7] = {0, 168, 400, 672, 800, 2000, 2688};
+static const double pk_v[7] = {0.99, 0.7, 0.2, 0.3, 0.32, 0.35, 0.36};
+static const double pk_r[7] = {0, 0, 2e5, 377504 + 0.5 * 94279, 4.4e5, 3e5, 215893 - 1.5 * 45150};
+static const double pk_p[7] = {0, 0, 0.5, 1.35 + 2 * 0.25, 1.6, 2.0, 2.33 - 0.9 * 0.35};
+static void peak_folder(char *dir, size_t n, const char *name, int rows) {
+  light_folder(dir, n, name, pk_t[rows - 1]);
+  write_rows(dir, rows, pk_t, pk_v, pk_r, pk_p);
+}
+
 static void test_histology_table(void **st) {
   (void)st;
   char dir[4096];
-  light_folder(dir, sizeof dir, "histology", 2688);
-  /* 1 week: rho 0 and phi 0 (within, SD 0); 4 weeks: rho within (mean + 0.5 SD), phi outside
-   * (mean + 2 SD); 16 weeks: rho outside (mean - 1.5 SD), phi within (mean - 0.9 SD); the
-   * centre-rho peak 4.4e5 at 800 h */
-  double T[7] = {0, 168, 400, 672, 800, 2000, 2688};
-  double V[7] = {0.99, 0.7, 0.2, 0.3, 0.32, 0.35, 0.36};
-  double R[7] = {0, 0, 2e5, 377504 + 0.5 * 94279, 4.4e5, 3e5, 215893 - 1.5 * 45150};
-  double P[7] = {0, 0, 0.5, 1.35 + 2 * 0.25, 1.6, 2.0, 2.33 - 0.9 * 0.35};
-  write_rows(dir, 7, T, V, R, P);
+  peak_folder(dir, sizeof dir, "histology", 7);
   run_report(dir);
   json_object *j = load_json(dir);
   json_object *h = get(j, "cavity.histology");
@@ -311,7 +317,7 @@ static void test_histology_table(void **st) {
     json_object *w = json_object_array_get_idx(h, (size_t)k);
     assert_true(getd(w, "time_h") == ht[k]);
     assert_true(json_object_get_boolean(get(w, "from_row_at_time")));
-    assert_true(fabs(getd(w, "rho_centre_cells_per_mm3.predicted") - R[k == 0 ? 1 : k == 1 ? 3 : 6]) < 1e-6);
+    assert_true(fabs(getd(w, "rho_centre_cells_per_mm3.predicted") - pk_r[k == 0 ? 1 : k == 1 ? 3 : 6]) < 1e-6);
     assert_int_equal(json_object_get_boolean(get(w, "rho_centre_cells_per_mm3.within_1sd")), rho_in[k]);
     assert_int_equal(json_object_get_boolean(get(w, "phi_centre.within_1sd")), phi_in[k]);
   }
@@ -325,7 +331,11 @@ static void test_histology_table(void **st) {
   assert_false(json_object_get_boolean(get(j, "cavity.rho_centre_peak.still_rising_at_last_time")));
   assert_true(getd(j, "cavity.rho_centre_peak.reference_cells_per_mm3") == 3.95e5);
   assert_true(getd(j, "cavity.rho_centre_peak.reference_time_weeks") == 4.5);
+  assert_true(getd(j, "cavity.rho_centre_peak.reference_time_h") == 756);
   assert_true(fabs(getd(j, "cavity.rho_centre_peak.ratio_to_reference") - 4.4e5 / 3.95e5) < 1e-9);
+  assert_string_equal(gets_(j, "cavity.rho_centre_peak.reference_source"),
+                      "Harbin et al., Comput Biol Med 2023 (published calibrated model)");
+  assert_string_equal(gets_(j, "cavity.rho_centre_peak.reference_file"), "published_model_values.csv");
   assert_string_equal(gets_(j, "cavity.histology_source"), "porcine_histology.csv");
   json_object_put(j);
   char *html = slurp(dir, "report.html");
@@ -338,7 +348,7 @@ static void test_histology_table(void **st) {
   free(html);
   /* a run that stops at 500 h: 4 and 16 weeks not reached, the peak is still rising */
   light_folder(dir, sizeof dir, "histology_short", 500);
-  write_rows(dir, 3, T, V, R, P);
+  write_rows(dir, 3, pk_t, pk_v, pk_r, pk_p);
   run_report(dir);
   j = load_json(dir);
   h = get(j, "cavity.histology");
@@ -346,6 +356,128 @@ static void test_histology_table(void **st) {
   assert_null(get(json_object_array_get_idx(h, 1), "rho_centre_cells_per_mm3.within_1sd"));
   assert_true(json_object_get_boolean(get(j, "cavity.rho_centre_peak.still_rising_at_last_time")));
   json_object_put(j);
+}
+
+/* ---------------------------------------------------------------- the published peak from the data folder */
+/* BCS_DATA_DIR set to dir (NULL: restored to what it was before the first call with a folder;
+ * also the teardown of the tests that set it, so that a failed test does not leave it set) */
+static void data_dir_env(const char *dir) {
+  static char *old;
+  static int saved;
+  if (dir) {
+    if (!saved) old = getenv("BCS_DATA_DIR") ? strdup(getenv("BCS_DATA_DIR")) : NULL;
+    saved = 1;
+    setenv("BCS_DATA_DIR", dir, 1);
+    return;
+  }
+  if (!saved) return;
+  if (old) setenv("BCS_DATA_DIR", old, 1);
+  else unsetenv("BCS_DATA_DIR");
+  free(old);
+  old = NULL, saved = 0;
+}
+
+/* a copy of the checkout's data folder (CSV files and README.md) in g_root/NAME */
+static void data_copy(char *data, size_t n, const char *name) {
+  const char *src = getenv("BCS_SOURCE_DIR");
+  assert_non_null(src);
+  if (snprintf(data, n, "%s/%s", g_root, name) >= (int)n) fail();
+  sh("rm -rf '%s' && mkdir -p '%s' && cp '%s'/data/*.csv '%s'/data/README.md '%s'/", data, data, src, src, data);
+}
+
+static int has_warning(json_object *j, const char *a, const char *b) {
+  json_object *wa = get(j, "warnings");
+  int seen = 0;
+  for (size_t i = 0; wa && i < json_object_array_length(wa); i++) {
+    const char *w = json_object_get_string(json_object_array_get_idx(wa, i));
+    seen |= strstr(w, a) && (!b || strstr(w, b));
+  }
+  return seen;
+}
+
+/* the report without a usable reference peak: complete, a warning naming the file, no
+ * reference and no ratio, the run's own peak still given */
+static void assert_peak_omitted(const char *dir) {
+  json_object *j = load_json(dir);
+  assert_true(has_warning(j, "published_model_values.csv", "not compared with the published model"));
+  assert_true(getd(j, "cavity.rho_centre_peak.value_cells_per_mm3") == 4.4e5);
+  assert_null(get(j, "cavity.rho_centre_peak.ratio_to_reference"));
+  assert_null(get(j, "cavity.rho_centre_peak.reference_cells_per_mm3"));
+  assert_null(get(j, "cavity.rho_centre_peak.reference_time_weeks"));
+  assert_null(get(j, "cavity.rho_centre_peak.reference_source"));
+  assert_int_equal((int)json_object_array_length(get(j, "cavity.histology")), 3);
+  json_object_put(j);
+  char *html = slurp(dir, "report.html");
+  assert_non_null(strstr(html, "Cavity-centre fibroblast peak: 4.4e+05 cells/mm^3 at 800 h (4.76 weeks); not "
+                               "compared with the published model (published_model_values.csv has no usable"));
+  assert_null(strstr(html, "% of it."));
+  assert_null(strstr(html, "3.95e+05"));
+  free(html);
+}
+
+static void test_peak_reference_from_file(void **st) {
+  (void)st;
+  char dir[4096], data[4096];
+  peak_folder(dir, sizeof dir, "peak_ref", 7);
+  data_copy(data, sizeof data, "report_model_data_peak");
+  /* (a) another peak value, time and source in the copy: the report follows the file */
+  sh("sed -i -e 's|^rho_centre_peak,3.95e5,cells/mm^3,756,|rho_centre_peak,5.5e5,cells/mm^3,840,|' "
+     "-e '/^rho_centre_peak,/s|\"Harbin[^\"]*\"$|\"test source X\"|' '%s/published_model_values.csv' && "
+     "grep -q '^rho_centre_peak,5.5e5,cells/mm^3,840,.*,\"test source X\"$' '%s/published_model_values.csv'", data, data);
+  data_dir_env(data);
+  run_report(dir);
+  json_object *j = load_json(dir);
+  assert_true(getd(j, "cavity.rho_centre_peak.reference_cells_per_mm3") == 5.5e5);
+  assert_true(getd(j, "cavity.rho_centre_peak.reference_time_h") == 840);
+  assert_true(getd(j, "cavity.rho_centre_peak.reference_time_weeks") == 5);
+  assert_true(fabs(getd(j, "cavity.rho_centre_peak.ratio_to_reference") - 4.4e5 / 5.5e5) < 1e-9);
+  assert_string_equal(gets_(j, "cavity.rho_centre_peak.reference_source"), "test source X");
+  assert_false(has_warning(j, "published_model_values.csv", NULL));
+  json_object *ds = get(j, "data_sources");
+  assert_int_equal((int)json_object_array_length(ds), 5);
+  json_object *pub = json_object_array_get_idx(ds, 4);
+  assert_string_equal(gets_(pub, "file"), "published_model_values.csv");
+  assert_true(json_object_get_boolean(get(pub, "loaded")));
+  assert_string_equal(gets_(pub, "citation_from"), "README.md");
+  assert_non_null(strstr(gets_(pub, "citation"), "Harbin et al., Comput Biol Med 2023"));
+  json_object_put(j);
+  char *html = slurp(dir, "report.html");
+  assert_non_null(strstr(html, "against 5.5e+05 cells/mm^3 at about 5 weeks in the published model (test source X, "
+                               "published_model_values.csv): 80 % of it."));
+  assert_non_null(strstr(html, "<tr><td>published_model_values.csv</td>"));
+  free(html);
+  /* (b) the file absent: the report completes, warns naming the file, omits the comparison */
+  sh("rm '%s/published_model_values.csv'", data);
+  run_report(dir);
+  assert_peak_omitted(dir);
+  j = load_json(dir);
+  assert_true(has_warning(j, "data file published_model_values.csv could not be read", NULL));
+  assert_false(json_object_get_boolean(get(json_object_array_get_idx(get(j, "data_sources"), 4), "loaded")));
+  json_object_put(j);
+  char *html2 = slurp(dir, "report.html");
+  assert_non_null(strstr(html2, "<tr><td>published_model_values.csv (not readable: not used)</td>"));
+  free(html2);
+  /* (c) malformed: no rho_centre_peak row, a value that is no number, a wrong unit, no
+   * time_h column; an empty file */
+  static const char *const bad[] = {
+      "key,value,unit,time_h,description,source\njp_wall,0.85,-,168,x,y\n",
+      "key,value,unit,time_h,description,source\nrho_centre_peak,abc,cells/mm^3,756,x,y\n",
+      "key,value,unit,time_h,description,source\nrho_centre_peak,3.95e5,cells/m^3,756,x,y\n",
+      "key,value,unit,description,source\nrho_centre_peak,3.95e5,cells/mm^3,x,y\n",
+      "# only a comment\n",
+  };
+  for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+    assert_int_equal(syn_write_text(data, "published_model_values.csv", bad[i]), 0);
+    run_report(dir);
+    assert_peak_omitted(dir);
+  }
+  data_dir_env(NULL);
+}
+
+static int restore_data_dir(void **st) {
+  (void)st;
+  data_dir_env(NULL);
+  return 0;
 }
 
 /* ---------------------------------------------------------------- no absolute paths */
@@ -421,12 +553,9 @@ static void test_no_absolute_paths(void **st) {
   /* a copy of the data folder without README.md and without clinical_reference.csv: the
    * citations come from the file headers, the missing file is a warning naming it */
   const char *src = getenv("BCS_SOURCE_DIR");
-  assert_non_null(src);
-  snprintf(data, sizeof data, "%s/report_model_data", g_root);
-  sh("rm -rf '%s' && mkdir -p '%s' && cp '%s'/data/*.csv '%s'/ && rm '%s/clinical_reference.csv'", data, data, src, data,
-     data);
-  char *old = getenv("BCS_DATA_DIR") ? strdup(getenv("BCS_DATA_DIR")) : NULL;
-  setenv("BCS_DATA_DIR", data, 1);
+  data_copy(data, sizeof data, "report_model_data");
+  sh("rm '%s/README.md' '%s/clinical_reference.csv'", data, data);
+  data_dir_env(data);
   run_report(dir);
   char *dir_real = realpath(dir, NULL), *data_real = realpath(data, NULL);
   char srcdata[4200];
@@ -450,7 +579,7 @@ static void test_no_absolute_paths(void **st) {
   assert_true(seen_data);
   assert_string_equal(gets_(j, "model.name"), "mine.json");
   json_object *ds = get(j, "data_sources");
-  assert_int_equal((int)json_object_array_length(ds), 4);
+  assert_int_equal((int)json_object_array_length(ds), 5);
   json_object *hist = json_object_array_get_idx(ds, 1);
   assert_string_equal(gets_(hist, "file"), "porcine_histology.csv");
   assert_non_null(strstr(gets_(hist, "citation"), "Puls et al., Sci Rep 2021"));
@@ -459,9 +588,7 @@ static void test_no_absolute_paths(void **st) {
   json_object_put(j);
   free(dir_real), free(data_real);
   /* the default data folder (compiled in as an absolute path) with its README.md */
-  if (old) setenv("BCS_DATA_DIR", old, 1);
-  else unsetenv("BCS_DATA_DIR");
-  free(old);
+  data_dir_env(NULL);
   run_report(dir);
   const char *dd = bcs_data_dir();
   char *dd_real = realpath(dd, NULL);
@@ -503,7 +630,9 @@ int main(void) {
       cmocka_unit_test(test_model_absent),       cmocka_unit_test(test_model_calibrated),
       cmocka_unit_test(test_model_overrides),    cmocka_unit_test(test_model_uncalibrated_and_unreadable),
       cmocka_unit_test(test_targets_table),      cmocka_unit_test(test_within_sd),
-      cmocka_unit_test(test_histology_table),    cmocka_unit_test(test_scrub_unit),
-      cmocka_unit_test(test_no_absolute_paths)};
+      cmocka_unit_test(test_histology_table),
+      cmocka_unit_test_teardown(test_peak_reference_from_file, restore_data_dir),
+      cmocka_unit_test(test_scrub_unit),
+      cmocka_unit_test_teardown(test_no_absolute_paths, restore_data_dir)};
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
