@@ -3,9 +3,10 @@
 # next to the published calibration (issue 8):
 #   V/V0 at 168/384/672 h against data/cavity_contraction_human.csv (difference in points);
 #   centre rho and phi at 1/4/16 weeks against data/porcine_histology.csv (mean +- SD, within
-#   one SD or not); the centre-rho peak and its time against 3.95e5 at ~4.5 weeks; J^p at the
-#   cavity wall at 1 week against 0.85 (curves.csv jp_wall_mean, "n/a" when absent) and the
-#   mean J^p in the cavity at 4 weeks against 0.3; solver cost from solve.json (wall time,
+#   one SD or not); the centre-rho peak and its time, J^p at the cavity wall at 1 week
+#   (curves.csv jp_wall_mean, "n/a" when absent) and the mean J^p in the cavity at 4 weeks
+#   against the published model's values in data/published_model_values.csv (3.95e5 at ~4.5
+#   weeks, 0.85, 0.3); solver cost from solve.json (wall time,
 #   steps, rejected steps by reason, Newton/stagger iterations, factorisations, time per stage).
 #
 #   bench/calibration.sh [--fidelity F] [--until H] [--sets "harbin2023 harbin2025 cbm2023-code"]
