@@ -95,6 +95,22 @@ void bcs_patient_set_material(bcs_patient *p, double f, const bcs_material_rule 
   bcs_material_rule_eval(r, f, &p->E_MPa, &p->nu, &p->k0_MPa, &p->k1_MPa);
 }
 
+void bcs_rotation_matrix(const double axis[3], double deg, double Q[9]) {
+  double n = sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
+  for (int i = 0; i < 9; i++) Q[i] = (i % 4 == 0) ? 1.0 : 0.0;
+  if (deg == 0.0 || !(n > 0.0)) return;
+  double k[3] = {axis[0] / n, axis[1] / n, axis[2] / n}, a = deg * PI / 180.0;
+  double c = cos(a), s = sin(a), t = 1.0 - c;
+  /* Rodrigues: Q = c I + s [k]x + t k k^T */
+  Q[0] = c + t * k[0] * k[0], Q[1] = t * k[0] * k[1] - s * k[2], Q[2] = t * k[0] * k[2] + s * k[1];
+  Q[3] = t * k[1] * k[0] + s * k[2], Q[4] = c + t * k[1] * k[1], Q[5] = t * k[1] * k[2] - s * k[0];
+  Q[6] = t * k[2] * k[0] - s * k[1], Q[7] = t * k[2] * k[1] + s * k[0], Q[8] = c + t * k[2] * k[2];
+}
+
+void bcs_patient_cavity_frame(const bcs_patient *p, double Q[9]) {
+  bcs_rotation_matrix(p->cavity_rot_axis, p->cavity_rot_deg, Q);
+}
+
 void bcs_patient_reference(bcs_patient *p) {
   memset(p, 0, sizeof *p);
   const double R = 85.824, r = 30.21096;
@@ -165,6 +181,16 @@ static void patient_body(const bcs_patient *p, bcs_sbuf *b) {
   if (p->params_name[0]) {
     bcs_sb_printf(b, "  \"params\": \"%s\",\n", p->params_name);
     bcs_sb_printf(b, "  \"params_hash\": \"%016llx\",\n", p->params_hash);
+  }
+  /* issue 13: written only when used, so axis-aligned parametric patients keep their text */
+  if (p->cavity_rot_deg != 0.0)
+    bcs_sb_printf(b, "  \"cavity_rotation\": {\"axis\": [%.17g, %.17g, %.17g], \"deg\": %.17g},\n",
+                  z(p->cavity_rot_axis[0]), z(p->cavity_rot_axis[1]), z(p->cavity_rot_axis[2]),
+                  z(p->cavity_rot_deg));
+  if (p->mesh_file[0]) {
+    bcs_sb_printf(b, "  \"mesh_file\": ");
+    bcs_sb_json_str(b, p->mesh_file);
+    bcs_sb_printf(b, ",\n  \"mesh_hash\": \"%016llx\",\n", p->mesh_hash);
   }
 }
 
@@ -237,6 +263,19 @@ static int validate_patient(const bcs_patient *p, const char *where, int code, b
                     bcs_birads_band(p->fibro_frac));
   if (p->intact != 0 && p->intact != 1)
     return bcs_fail(e, code, "%s: \"intact\" must be 0 or 1", where);
+  if (p->cavity_rot_deg != 0.0) {
+    const double *a = p->cavity_rot_axis;
+    double n = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    if (!(p->cavity_rot_deg >= -180.0 && p->cavity_rot_deg <= 180.0) || !(fabs(n - 1.0) < 1e-9))
+      return bcs_fail(e, code, "%s: \"cavity_rotation\" needs deg in [-180, 180] and a unit "
+                      "axis (deg %.17g, |axis| %.17g)", where, p->cavity_rot_deg, n);
+  } else if (p->cavity_rot_axis[0] != 0.0 || p->cavity_rot_axis[1] != 0.0 ||
+             p->cavity_rot_axis[2] != 0.0) {
+    return bcs_fail(e, code, "%s: \"cavity_rotation\" with deg 0 must have axis (0, 0, 0)",
+                    where);
+  }
+  if (memchr(p->mesh_file, '\0', sizeof p->mesh_file) == NULL)
+    return bcs_fail(e, code, "%s: \"mesh_file\" is not terminated", where);
   if (!valid_params_name(p->params_name, sizeof p->params_name))
     return bcs_fail(e, code, "%s: \"params\" (parameter-set name) must be printable text "
                     "without quotes or backslashes", where);
@@ -305,7 +344,7 @@ static const char *PATIENT_KEYS[] = {
     "birads", "fibro_frac", "breast_volume_mm3", "cavity_shape", "axes_ratio", "fidelity",
     "breast_radius_mm", "cavity_volume_mm3", "semi_axes_mm", "centre_mm", "E_MPa", "nu",
     "k0_MPa", "k1_MPa", "until_h", "max_dt_h", "intact", "params", "params_hash",
-    "bcsplan_version", "input_hash"};
+    "cavity_rotation", "mesh_file", "mesh_hash", "bcsplan_version", "input_hash"};
 #define NKEYS (sizeof PATIENT_KEYS / sizeof PATIENT_KEYS[0])
 
 static int get_num(json_object *o, const char *path, const char *key, double *out, bcs_err *e) {
@@ -426,6 +465,33 @@ static int parse_patient(json_object *o, const char *path, bcs_patient *p, bcs_e
     snprintf(p->params_name, sizeof p->params_name, "%s", pn);
     p->params_hash = h;
   }
+  if (json_object_object_get_ex(o, "cavity_rotation", &v)) {
+    json_object *dg;
+    if (!json_object_is_type(v, json_type_object) || !json_object_object_get_ex(v, "deg", &dg) ||
+        (!json_object_is_type(dg, json_type_double) && !json_object_is_type(dg, json_type_int)))
+      return bcs_fail(e, BCS_ESTATE, "%s: \"cavity_rotation\" must be {\"axis\": [x, y, z], "
+                      "\"deg\": number}", path);
+    BCS_TRY(get_vec3(v, path, "axis", p->cavity_rot_axis, e));
+    p->cavity_rot_deg = json_object_get_double(dg);
+    if (!isfinite(p->cavity_rot_deg))
+      return bcs_fail(e, BCS_ESTATE, "%s: \"cavity_rotation\".deg is not finite", path);
+  }
+  hp = json_object_object_get_ex(o, "mesh_file", &v);
+  hh = json_object_object_get_ex(o, "mesh_hash", &hv);
+  if (hp != hh)
+    return bcs_fail(e, BCS_ESTATE, "%s: \"mesh_file\" and \"mesh_hash\" go together", path);
+  if (hp) {
+    const char *mf = json_object_get_string(v), *mh = json_object_get_string(hv);
+    char *end = NULL;
+    unsigned long long h = 0;
+    if (json_object_is_type(v, json_type_string) && json_object_is_type(hv, json_type_string))
+      h = strtoull(mh, &end, 16);
+    if (!end || *end || strlen(mh) != 16 || !*mf || strlen(mf) >= sizeof p->mesh_file)
+      return bcs_fail(e, BCS_ESTATE, "%s: \"mesh_file\" must be a path (< %zu bytes) and "
+                      "\"mesh_hash\" 16 hex digits", path, sizeof p->mesh_file);
+    snprintf(p->mesh_file, sizeof p->mesh_file, "%s", mf);
+    p->mesh_hash = h;
+  }
   BCS_TRY(validate_patient(p, path, BCS_ESTATE, e));
   if (json_object_object_get_ex(o, "input_hash", &v)) {
     if (!json_object_is_type(v, json_type_string))
@@ -502,6 +568,11 @@ unsigned long long bcs_patient_geometry_hash(const bcs_patient *p) {
             z(p->semi_axes_mm[0]), z(p->semi_axes_mm[1]), z(p->semi_axes_mm[2]),
             z(p->centre_mm[0]), z(p->centre_mm[1]), z(p->centre_mm[2]), p->fidelity,
             p->intact ? 1 : 0);
+  /* issue 13: only when used, so unrotated parametric patients keep their cache keys */
+  if (p->cavity_rot_deg != 0.0)
+    bcs_sb_printf(&b, " rot=%.17g,%.17g,%.17g,%.17g", z(p->cavity_rot_axis[0]),
+                  z(p->cavity_rot_axis[1]), z(p->cavity_rot_axis[2]), z(p->cavity_rot_deg));
+  if (p->mesh_file[0]) bcs_sb_printf(&b, " mesh=%016llx", p->mesh_hash);
   /* On allocation failure hash what we have (still deterministic for the same inputs). */
   unsigned long long h = b.s ? bcs_hash64(b.s, b.n, BCS_HASH_SEED) : 0ULL;
   free(b.s);

@@ -41,7 +41,25 @@ typedef struct bcs_patient {
   /* model parameter set (solver/bcs_paramset.h); "" / 0 in run folders from before sets */
   char params_name[128];      /* named set or the user's file name */
   unsigned long long params_hash; /* hash of the resolved set (enters input_hash) */
+  /* cavity rotation about its centre, axis-angle (--cavity-rotation): the cavity is the
+   * ellipsoid {c + Q D u : |u| <= 1}, D = diag(semi_axes_mm), Q = rotation by
+   * cavity_rot_deg about the unit axis cavity_rot_axis.  Axis-aligned: deg 0 and axis
+   * (0, 0, 0) (then patient.json and the geometry hash are those of an unrotated cavity). */
+  double cavity_rot_axis[3];
+  double cavity_rot_deg;      /* [-180, 180] */
+  /* imported volume mesh (--mesh FILE); "" for the parametric breast.  Then the geometry
+   * fields above describe the imported mesh (bcsplan's import fills them): breast_radius_mm
+   * is the radius of the hemisphere of the same volume, semi_axes_mm the radius of the
+   * sphere of the cavity's volume, centre_mm the cavity's centroid. */
+  char mesh_file[1024];
+  unsigned long long mesh_hash; /* hash of the imported mesh's arrays (geometry hash) */
 } bcs_patient;
+
+/* Rotation matrix Q (row-major, x_global = Q x_local) of deg degrees about axis (need not be
+ * unit; identity if deg == 0 or the axis is zero). */
+void bcs_rotation_matrix(const double axis[3], double deg, double Q[9]);
+/* The cavity's frame Q of p (identity when axis-aligned). */
+void bcs_patient_cavity_frame(const bcs_patient *p, double Q[9]);
 
 /* Stiffness rule of a parameter set (MODEL.md section 5), filled from the set by
  * solver/bcs_paramset.h:

@@ -4,7 +4,9 @@
  * hemisphere breast of radius p->breast_radius_mm on z = 0, chest-wall slab 180 x 180 x 20 mm
  * with z in [-20, 0] (widened to a 2(R + 15) mm square when R > 75 mm so the base never
  * reaches the clamped sides), cavity sphere/ellipsoid with semi-axes p->semi_axes_mm along
- * the global x, y, z axes at p->centre_mm (no cavity if p->intact).  The three solids are
+ * the global x, y, z axes at p->centre_mm, then rotated about its centre by p->cavity_rot_deg
+ * about p->cavity_rot_axis (OCC rotate; the fit check and the size field use the rotated
+ * shape) (no cavity if p->intact).  The three solids are
  * fragmented into one conforming model and meshed with a graded size (fine at the cavity and
  * the skin, coarse far away) at the level p->fidelity:
  *   coarse | standard | fine       tet4; reference patient about 1.9k / 6.3k / 25k nodes

@@ -3,7 +3,7 @@
  *
  * Geometry (MODEL.md section 2): upper hemisphere of radius R on z = 0, slab
  * [-90,90]^2 x [-20,0] (widened to [-(R+15), R+15]^2 when R > 75 mm), cavity = unit sphere dilated to the semi-axes (global x, y, z axes) at
- * the centre.  The three are fragmented into one conforming model; the volumes are identified
+ * the centre, then rotated about the centre by the patient's cavity rotation (OCC rotate).  The three are fragmented into one conforming model; the volumes are identified
  * from the fragment map (the cavity's image is the cavity, the rest of the hemisphere's image
  * is the breast, the slab's image is the chest wall) and the faces from their bounding boxes:
  *   cavity surface = boundary of the cavity volume;
@@ -243,13 +243,14 @@ static int near(double a, double b) { return fabs(a - b) < GEO_TOL; }
  * stage enforces the clinical margin BCS_TISSUE_MARGIN_MM; this guards the geometry). */
 static int check_cavity_inside(const bcs_patient *p, bcs_err *e) {
   const double *c = p->centre_mm, *s = p->semi_axes_mm;
-  double R = p->breast_radius_mm, worst_skin = INFINITY, worst_base = INFINITY;
+  double R = p->breast_radius_mm, worst_skin = INFINITY, worst_base = INFINITY, Q[9];
+  bcs_patient_cavity_frame(p, Q); /* surface points c + Q (s * u) of the rotated ellipsoid */
   for (int i = 0; i <= 36; i++) {
     double th = M_PI * i / 36.0;
     for (int j = 0; j < 72; j++) {
       double ph = 2.0 * M_PI * j / 72.0;
-      double q[3] = {c[0] + s[0] * sin(th) * cos(ph), c[1] + s[1] * sin(th) * sin(ph),
-                     c[2] + s[2] * cos(th)};
+      double l[3] = {s[0] * sin(th) * cos(ph), s[1] * sin(th) * sin(ph), s[2] * cos(th)}, q[3];
+      for (int a = 0; a < 3; a++) q[a] = c[a] + Q[3 * a] * l[0] + Q[3 * a + 1] * l[1] + Q[3 * a + 2] * l[2];
       double r = sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]);
       if (R - r < worst_skin) worst_skin = R - r;
       if (q[2] < worst_base) worst_base = q[2];
@@ -282,6 +283,12 @@ static int build_geometry(const bcs_patient *p, model_ents *me, bcs_err *e) {
     int dt[2] = {3, cav};
     gmshModelOccDilate(dt, 2, c[0], c[1], c[2], s[0], s[1], s[2], &ierr);
     if (ierr) return gmsh_fail(e, "dilating the cavity to its semi-axes");
+    if (p->cavity_rot_deg != 0.0) {
+      const double *ax = p->cavity_rot_axis;
+      gmshModelOccRotate(dt, 2, c[0], c[1], c[2], ax[0], ax[1], ax[2],
+                         p->cavity_rot_deg * M_PI / 180.0, &ierr);
+      if (ierr) return gmsh_fail(e, "rotating the cavity about its centre");
+    }
   }
   int obj[4] = {3, breast, 3, slab}, tool[2] = {3, cav};
   int *out = NULL, **map = NULL;
@@ -393,6 +400,7 @@ typedef struct size_ctx {
   double R;          /* breast radius */
   int cavity;        /* 0: intact */
   double c[3], s[3]; /* cavity centre, semi-axes */
+  double Q[9];       /* cavity frame (x_global = c + Q x_local) */
   double hc, hs, hf; /* sizes at cavity, skin, far */
 } size_ctx;
 
@@ -411,10 +419,17 @@ static double dist_skin(const size_ctx *z, double x, double y, double w) {
   return sqrt((rho - z->R) * (rho - z->R) + w * w);
 }
 
+/* Point (x, y, w) in the cavity's frame: q = Q^T (x - c). */
+static void cavity_local(const size_ctx *z, double x, double y, double w, double q[3]) {
+  double d[3] = {x - z->c[0], y - z->c[1], w - z->c[2]};
+  for (int i = 0; i < 3; i++) q[i] = z->Q[i] * d[0] + z->Q[3 + i] * d[1] + z->Q[6 + i] * d[2];
+}
+
 /* First-order distance to the ellipsoid sum(q_i/s_i)^2 = 1: |k - 1| / |grad k| (exact for a
  * sphere). */
 static double dist_cavity(const size_ctx *z, double x, double y, double w) {
-  double q[3] = {x - z->c[0], y - z->c[1], w - z->c[2]};
+  double q[3];
+  cavity_local(z, x, y, w, q);
   double k2 = 0.0, g2 = 0.0;
   for (int i = 0; i < 3; i++) {
     k2 += q[i] * q[i] / (z->s[i] * z->s[i]);
@@ -430,7 +445,8 @@ static double dist_cavity(const size_ctx *z, double x, double y, double w) {
  * (kmax = H + sqrt(H^2 - K)), so the pointed ends of an elongated cavity keep about 12 edges
  * per turn.  For a sphere hc < r/2 always holds, so the size is hc everywhere. */
 static double cavity_size(const size_ctx *z, double x, double y, double w) {
-  double q[3] = {x - z->c[0], y - z->c[1], w - z->c[2]}, k2 = 0.0;
+  double q[3], k2 = 0.0;
+  cavity_local(z, x, y, w, q);
   for (int i = 0; i < 3; i++) k2 += q[i] * q[i] / (z->s[i] * z->s[i]);
   if (k2 <= 1e-24) return z->hc;
   double kk = sqrt(k2), ps[3] = {q[0] / kk, q[1] / kk, q[2] / kk}, H, K;
@@ -706,7 +722,8 @@ static int mesh_once(const bcs_patient *p, int verbose, const char *msh_path, in
   }
   if (rc == BCS_OK) rc = build_geometry(p, &me, e);
   size_ctx sz = {p->breast_radius_mm, !p->intact, {p->centre_mm[0], p->centre_mm[1], p->centre_mm[2]},
-                 {p->semi_axes_mm[0], p->semi_axes_mm[1], p->semi_axes_mm[2]}, hc, hs, hf};
+                 {p->semi_axes_mm[0], p->semi_axes_mm[1], p->semi_axes_mm[2]}, {0}, hc, hs, hf};
+  bcs_patient_cavity_frame(p, sz.Q);
   for (int i = 0; rc == BCS_OK && cavity_meshadapt && i < me.cavity.n; i++) {
     gmshModelMeshSetAlgorithm(2, me.cavity.v[i], 1, &ierr); /* MeshAdapt */
     if (ierr) rc = gmsh_fail(e, "selecting the cavity surface algorithm");

@@ -38,6 +38,11 @@
  *   central with --distance > 0 is contradictory.
  * - Cavity volume = CBVP x breast volume; sphere radius, or ellipsoid semi-axes
  *   proportional to A:B:C (along x, y, z) with the same volume.
+ * - Cavity rotation (--cavity-rotation X:Y:Z:DEG, file "cavity_rotation": {"axis": [x, y, z],
+ *   "deg": 63} or "X:Y:Z:DEG"; ellipsoids only): the ellipsoid is rotated by DEG degrees
+ *   (right hand, |DEG| <= 180) about the axis (x, y, z) through its centre; DEG 0 is the
+ *   axis-aligned cavity (same patient.json and geometry hash as no rotation).  The fit test
+ *   below uses the rotated shape (exact).
  * - Fit: the cavity keeps BCS_TISSUE_MARGIN_MM to the skin and to the chest-wall plane z = 0.
  *   The test is exact for both shapes: skin clearance = R - (largest distance of a cavity
  *   point from the origin), computed for an ellipsoid from the trust-region (secular)
@@ -88,6 +93,7 @@
 #define BCS_CBVP_MIN_PCT 0.1             /* clinical floor (excisions are >= ~1 %) */
 #define BCS_CAVITY_SEMI_MIN_MM 2.0       /* >= 2.5 of the mesher's smallest cavity elements (0.8 mm) */
 #define BCS_AXES_RATIO_MAX 10.0          /* largest / smallest cavity semi-axis */
+#define BCS_ROTATION_MAX_DEG 180.0       /* |cavity rotation angle| (half a turn) */
 
 /* ---- raw patient values (as given, before resolution) ---- */
 enum bcs_input_field {
@@ -105,7 +111,8 @@ enum bcs_input_field {
   BCS_IN_FIDELITY = 1u << 11,
   BCS_IN_UNTIL = 1u << 12,
   BCS_IN_MAX_DT = 1u << 13,
-  BCS_IN_INTACT = 1u << 14
+  BCS_IN_INTACT = 1u << 14,
+  BCS_IN_ROTATION = 1u << 15
 };
 
 typedef struct bcs_patient_input {
@@ -124,6 +131,7 @@ typedef struct bcs_patient_input {
   char fidelity[24];
   double until_h, max_dt_h;
   int intact;
+  double rot_axis[3], rot_deg; /* --cavity-rotation X:Y:Z:DEG (axis as given, degrees) */
   /* model parameter set (not bcs_input_field bits) */
   char params[4096];             /* --params / "params": set name or file; "" = default */
   int params_from_file;          /* 1 if params came from the patient file */
@@ -164,6 +172,11 @@ double bcs_ellipsoid_max_distance(const double c[3], const double s[3]);
 /* Smallest clearance (mm) of the cavity to the skin (hemisphere radius R) and the
  * chest-wall plane z = 0; the cavity fits iff this is >= BCS_TISSUE_MARGIN_MM. */
 double bcs_cavity_clearance(double R, const double c[3], const double s[3]);
+/* The same for the rotated ellipsoid {c + Q diag(s) u : |u| <= 1} (Q row-major, see
+ * bcs_rotation_matrix), exact: the skin clearance is R minus the largest distance of the
+ * axis-aligned ellipsoid centred at Q^T c, the chest-wall clearance c_z - |diag(s) Q^T e_z|. */
+double bcs_cavity_clearance_rotated(double R, const double c[3], const double s[3],
+                                    const double Q[9]);
 
 /* ---- command line ---- */
 enum bcs_command {

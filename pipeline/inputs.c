@@ -21,7 +21,8 @@ typedef struct fdef {
   unsigned bit;
   const char *opt; /* command-line option */
   const char *key; /* patient-file key */
-  int kind;        /* 0 number, 1 string, 2 clock (string or number), 3 axes, 4 bool */
+  int kind;        /* 0 number, 1 string, 2 clock (string or number), 3 axes, 4 bool,
+                      5 rotation (string X:Y:Z:DEG or {"axis": [x, y, z], "deg": D}) */
 } fdef;
 
 static const fdef FIELDS[] = {
@@ -40,6 +41,7 @@ static const fdef FIELDS[] = {
     {BCS_IN_UNTIL, "--until", "until", 0},
     {BCS_IN_MAX_DT, "--max-dt", "max_dt", 0},
     {BCS_IN_INTACT, "--intact", "intact", 4},
+    {BCS_IN_ROTATION, "--cavity-rotation", "cavity_rotation", 5},
 };
 #define NFIELDS ((int)(sizeof FIELDS / sizeof FIELDS[0]))
 
@@ -79,6 +81,27 @@ static int parse_number(const char *s, double *x) {
   while (end && isspace((unsigned char)*end)) end++;
   if (!end || *end != '\0' || end == s || !isfinite(v)) return 0;
   *x = v;
+  return 1;
+}
+
+/* n numbers separated by ':' (nothing else) into a[]. */
+static int parse_colon_list(const char *v, int n, double *a) {
+  const char *c = v;
+  for (int i = 0; i < n; i++) {
+    char tmp[64];
+    size_t k = strcspn(c, ":");
+    if (k == 0 || k >= sizeof tmp) return 0;
+    memcpy(tmp, c, k);
+    tmp[k] = '\0';
+    if (!parse_number(tmp, &a[i])) return 0;
+    c += k;
+    if (i < n - 1) {
+      if (*c != ':') return 0;
+      c++;
+    } else if (*c != '\0') {
+      return 0;
+    }
+  }
   return 1;
 }
 
@@ -180,12 +203,26 @@ double bcs_cavity_clearance(double R, const double c[3], const double s[3]) {
   return skin < chest ? skin : chest;
 }
 
+double bcs_cavity_clearance_rotated(double R, const double c[3], const double s[3],
+                                    const double Q[9]) {
+  /* |c + Q D u| = |Q^T c + D u|; min over u of e_z.(c + Q D u) = c_z - |D Q^T e_z| */
+  double cl[3], h2 = 0;
+  for (int i = 0; i < 3; i++) {
+    cl[i] = Q[i] * c[0] + Q[3 + i] * c[1] + Q[6 + i] * c[2];
+    h2 += s[i] * s[i] * Q[6 + i] * Q[6 + i];
+  }
+  double skin = R - bcs_ellipsoid_max_distance(cl, s);
+  double chest = c[2] - sqrt(h2);
+  return skin < chest ? skin : chest;
+}
+
 /* Geometry context of one resolution: breast, cavity shape and where the centre may go. */
 typedef struct geo {
   double R, Vb;
   double ratio[3];  /* semi-axes per unit scale (sphere: 1,1,1) */
   int fixed;        /* 1: centre fixed at P0; 0: segment P0 -> P1 */
   double P0[3], P1[3];
+  double Q[9];      /* cavity frame (identity: axis-aligned) */
 } geo;
 
 static void semi_for_cbvp(const geo *g, double cbvp, double s[3]) {
@@ -201,7 +238,7 @@ static void seg_point(const geo *g, double t, double P[3]) {
 static double slack(const geo *g, double t, const double s[3]) {
   double P[3];
   seg_point(g, t, P);
-  return bcs_cavity_clearance(g->R, P, s) - BCS_TISSUE_MARGIN_MM;
+  return bcs_cavity_clearance_rotated(g->R, P, s, g->Q) - BCS_TISSUE_MARGIN_MM;
 }
 
 /* Smallest t in [0, 1] (0 if fixed) at which a cavity of semi-axes s fits; -1 if none.
@@ -287,6 +324,10 @@ static int validate_input(const bcs_patient_input *in, bcs_err *e) {
       case BCS_IN_FIDELITY: snprintf(t, sizeof t, "%.23s", in->fidelity); break;
       case BCS_IN_UNTIL: snprintf(t, sizeof t, "%.17g", in->until_h); break;
       case BCS_IN_MAX_DT: snprintf(t, sizeof t, "%.17g", in->max_dt_h); break;
+      case BCS_IN_ROTATION:
+        snprintf(t, sizeof t, "%.17g:%.17g:%.17g:%.17g", in->rot_axis[0], in->rot_axis[1],
+                 in->rot_axis[2], in->rot_deg);
+        break;
       default: snprintf(t, sizeof t, "%s", in->intact ? "true" : "false"); break;
     }
     BCS_TRY(apply(&scratch, bit, t, name_of(bit, (in->from_file & bit) ? "patient file" : NULL).s,
@@ -343,11 +384,22 @@ static int setup_geometry(const bcs_patient_input *in, bcs_patient *p, geo *g, c
   if (!ell && (in->set & BCS_IN_AXES))
     return bcs_fail(e, BCS_EINPUT, "%s applies only to an ellipsoidal cavity: add --cavity "
                     "ellipsoid (a sphere has no axis ratios)", FN(BCS_IN_AXES));
+  if (!ell && (in->set & BCS_IN_ROTATION))
+    return bcs_fail(e, BCS_EINPUT, "%s applies only to an ellipsoidal cavity: add --cavity "
+                    "ellipsoid --axes A:B:C (a sphere looks the same in every rotation)",
+                    FN(BCS_IN_ROTATION));
   p->cavity_shape = ell ? BCS_CAVITY_ELLIPSOID : BCS_CAVITY_SPHERE;
   for (int i = 0; i < 3; i++) {
     p->axes_ratio[i] = ell ? in->axes[i] : 1.0;
     g->ratio[i] = p->axes_ratio[i];
   }
+  if ((in->set & BCS_IN_ROTATION) && in->rot_deg != 0.0) { /* deg 0: axis-aligned, as unset */
+    const double *a = in->rot_axis;
+    double n = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    for (int i = 0; i < 3; i++) p->cavity_rot_axis[i] = a[i] / n;
+    p->cavity_rot_deg = in->rot_deg;
+  }
+  bcs_patient_cavity_frame(p, g->Q);
   /* direction */
   double clock = p->clock_h;  /* reference, right side */
   int central = 0;
@@ -634,26 +686,7 @@ static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char 
       break;
     case BCS_IN_AXES: {
       double a[3];
-      const char *c = v;
-      int ok = 1;
-      for (int i = 0; i < 3 && ok; i++) {
-        char tmp[64];
-        size_t n = strcspn(c, ":");
-        if (n == 0 || n >= sizeof tmp) ok = 0;
-        else {
-          memcpy(tmp, c, n);
-          tmp[n] = '\0';
-          ok = parse_number(tmp, &a[i]);
-          c += n;
-          if (i < 2) {
-            if (*c != ':') ok = 0;
-            else c++;
-          } else if (*c != '\0') {
-            ok = 0;
-          }
-        }
-      }
-      if (!ok)
+      if (!parse_colon_list(v, 3, a))
         return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted three positive numbers A:B:C (ratios "
                         "of the ellipsoid semi-axes along x, y, z), e.g. 15:15:6", fn, v);
       for (int i = 0; i < 3; i++)
@@ -669,6 +702,25 @@ static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char 
                           amax / amin, BCS_AXES_RATIO_MAX);
       }
       memcpy(in->axes, a, sizeof a);
+      break;
+    }
+    case BCS_IN_ROTATION: {
+      double a[4];
+      if (!parse_colon_list(v, 4, a))
+        return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted X:Y:Z:DEG, the rotation axis (x, y, "
+                        "z; any length but zero) and the angle in degrees (right-handed about "
+                        "the axis through the cavity centre), e.g. 0:1:0:63", fn, v);
+      double n = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+      if (!(n > 1e-12) || !isfinite(n))
+        return bcs_fail(e, BCS_EINPUT, "%s '%s': the rotation axis (%g, %g, %g) is zero: give "
+                        "the direction to rotate about, e.g. 0:1:0:63", fn, v, a[0], a[1], a[2]);
+      if (!(fabs(a[3]) <= BCS_ROTATION_MAX_DEG))
+        return bcs_fail(e, BCS_EINPUT, "%s '%s': the angle %g degrees is outside the accepted "
+                        "-%g..%g (every rotation is one of at most half a turn about some "
+                        "axis: use %g about the same axis)", fn, v, a[3], BCS_ROTATION_MAX_DEG,
+                        BCS_ROTATION_MAX_DEG, remainder(a[3], 360.0));
+      memcpy(in->rot_axis, a, sizeof in->rot_axis);
+      in->rot_deg = a[3];
       break;
     }
     case BCS_IN_FIDELITY:
@@ -805,7 +857,8 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
                      json_object_object_get_ex(o, "cbvp_pct", &tmp);
       rc = bcs_fail(e, BCS_EINPUT, "patient file %s: unknown key \"%s\"; accepted keys: cbvp, "
                     "location, clock, side, distance, depth, density, fibroglandular, "
-                    "breast_volume, cavity, axes, fidelity, until, max_dt, intact, params, set%s", path, key,
+                    "breast_volume, cavity, axes, cavity_rotation, fidelity, until, max_dt, "
+                    "intact, params, set%s", path, key,
                     resolved ? " (this looks like a run folder's resolved patient.json: re-run "
                     "its stages with `bcsplan solve DIR` / `bcsplan report DIR`, or write a "
                     "patient file with the keys above)" : "");
@@ -849,6 +902,32 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
         rc = bcs_fail(e, BCS_EINPUT, "%s must be \"A:B:C\" or an array of 3 numbers", fn.s);
         break;
       }
+    } else if (f->kind == 5) {
+      json_object *ax = NULL, *dg = NULL;
+      int ok = t == json_type_string;
+      if (ok) {
+        v = json_object_get_string(val);
+      } else if (t == json_type_object && json_object_object_length(val) == 2 &&
+                 json_object_object_get_ex(val, "axis", &ax) &&
+                 json_object_object_get_ex(val, "deg", &dg) &&
+                 json_object_is_type(ax, json_type_array) && json_object_array_length(ax) == 3 &&
+                 (json_object_is_type(dg, json_type_double) || json_object_is_type(dg, json_type_int))) {
+        double a[3];
+        ok = 1;
+        for (size_t i = 0; i < 3; i++) {
+          json_object *x = json_object_array_get_idx(ax, i);
+          if (!json_object_is_type(x, json_type_double) && !json_object_is_type(x, json_type_int))
+            ok = 0;
+          else a[i] = json_object_get_double(x);
+        }
+        snprintf(text, sizeof text, "%.17g:%.17g:%.17g:%.17g", a[0], a[1], a[2],
+                 json_object_get_double(dg));
+      }
+      if (!ok) {
+        rc = bcs_fail(e, BCS_EINPUT, "%s must be {\"axis\": [x, y, z], \"deg\": number} (e.g. "
+                      "{\"axis\": [0, 1, 0], \"deg\": 63}) or \"X:Y:Z:DEG\"", fn.s);
+        break;
+      }
     } else {
       if (t != json_type_boolean) {
         rc = bcs_fail(e, BCS_EINPUT, "%s must be true or false", fn.s);
@@ -870,7 +949,8 @@ static void merge(bcs_patient_input *file, const bcs_patient_input *cli) {
   unsigned c = cli->set;
   if (c & (BCS_IN_LOCATION | BCS_IN_CLOCK)) file->set &= ~(BCS_IN_LOCATION | BCS_IN_CLOCK);
   if (c & (BCS_IN_DENSITY | BCS_IN_FIBRO)) file->set &= ~(BCS_IN_DENSITY | BCS_IN_FIBRO);
-  if ((c & BCS_IN_CAVITY) && cli->cavity_shape == BCS_CAVITY_SPHERE) file->set &= ~BCS_IN_AXES;
+  if ((c & BCS_IN_CAVITY) && cli->cavity_shape == BCS_CAVITY_SPHERE)
+    file->set &= ~(BCS_IN_AXES | BCS_IN_ROTATION);
   if (c & BCS_IN_CBVP) file->cbvp_pct = cli->cbvp_pct;
   if (c & BCS_IN_LOCATION) memcpy(file->location, cli->location, sizeof file->location);
   if (c & BCS_IN_CLOCK) file->clock_h = cli->clock_h;
@@ -886,6 +966,10 @@ static void merge(bcs_patient_input *file, const bcs_patient_input *cli) {
   if (c & BCS_IN_UNTIL) file->until_h = cli->until_h;
   if (c & BCS_IN_MAX_DT) file->max_dt_h = cli->max_dt_h;
   if (c & BCS_IN_INTACT) file->intact = cli->intact;
+  if (c & BCS_IN_ROTATION) {
+    memcpy(file->rot_axis, cli->rot_axis, sizeof file->rot_axis);
+    file->rot_deg = cli->rot_deg;
+  }
   file->set |= c;
   file->from_file = file->set & ~c;
   if (cli->params[0]) {
@@ -922,6 +1006,9 @@ const char *bcs_usage(void) {
          "  --breast-volume CM3     100-3000 (default 1324)\n"
          "  --cavity sphere|ellipsoid [--axes A:B:C]   cavity shape (axes along x, y, z;\n"
          "                          largest / smallest at most 10)\n"
+         "  --cavity-rotation X:Y:Z:DEG   rotate the ellipsoid by DEG degrees (-180..180, right\n"
+         "                          hand) about the axis (X, Y, Z) through its centre; file key\n"
+         "                          \"cavity_rotation\": {\"axis\": [0, 1, 0], \"deg\": 63}\n"
          "  --fidelity LEVEL        coarse | standard | fine, optional -p2 (tet10)\n"
          "  --until H               end time in hours, 1-5376 (default 2688 = 16 weeks)\n"
          "  --max-dt H              cap on the time step, >= 0.01 (default automatic)\n"

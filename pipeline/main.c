@@ -74,13 +74,17 @@ static void print_patient(const bcs_patient *p, const char *dir) {
   int hh = (int)p->clock_h, mm = (int)(60.0 * (p->clock_h - hh) + 0.5);
   if (mm == 60) hh++, mm = 0;
   if (hh == 0) hh = 12;
+  char rot[160] = "";
+  if (p->cavity_rot_deg != 0.0)
+    snprintf(rot, sizeof rot, " rotated %.4g deg about (%.4f, %.4f, %.4f)", p->cavity_rot_deg,
+             p->cavity_rot_axis[0], p->cavity_rot_axis[1], p->cavity_rot_axis[2]);
   printf("bcsplan: patient: %s breast %.0f cm^3 (R %.3f mm), CBVP %.3g %%, cavity %s %.4g x "
-         "%.4g x %.4g mm (%.1f cm^3) at %s (%d:%02d), centre (%.3f, %.3f, %.3f) mm, "
+         "%.4g x %.4g mm%s (%.1f cm^3) at %s (%d:%02d), centre (%.3f, %.3f, %.3f) mm, "
          "fibroglandular %.1f %% (BI-RADS %c), E %.1f kPa, fidelity %s%s -> %s/patient.json\n",
          p->side == BCS_SIDE_LEFT ? "left" : "right", p->breast_volume_mm3 / 1000.0,
          p->breast_radius_mm, p->cbvp_pct,
          p->cavity_shape == BCS_CAVITY_ELLIPSOID ? "ellipsoid" : "sphere", p->semi_axes_mm[0],
-         p->semi_axes_mm[1], p->semi_axes_mm[2], p->cavity_volume_mm3 / 1000.0, p->location,
+         p->semi_axes_mm[1], p->semi_axes_mm[2], rot, p->cavity_volume_mm3 / 1000.0, p->location,
          hh, mm, p->centre_mm[0], p->centre_mm[1], p->centre_mm[2], 100.0 * p->fibro_frac,
          p->birads, 1000.0 * p->E_MPa, p->fidelity, p->intact ? ", intact (no cavity)" : "",
          dir);
