@@ -1,4 +1,5 @@
-/* bcs_healing.h - internal: the coupled time loop (healing.c), called by bcs_solver_run. */
+/* bcs_healing.h - internal: the coupled time loop (healing.c, with healing_step.c and
+ * healing_io.c), called by bcs_solver_run. */
 #ifndef BCS_HEALING_H
 #define BCS_HEALING_H
 
