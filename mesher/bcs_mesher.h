@@ -146,4 +146,79 @@ int bcs_mesh_region_boundary(const bcs_mesh *m, unsigned region_mask, long long 
  * an element of its owner region. */
 int bcs_mesh_orient_tris(bcs_mesh *m, bcs_err *e);
 
+/* Checks shared by generated, cached and imported meshes: quality (BCS_EMESH naming the first
+ * inverted/degenerate element), every boundary group non-empty (slab top may be empty for an
+ * imported mesh, p->mesh_file set), closed outward cavity and breast surfaces (CGAL); fills
+ * the counts, quality and volumes of info (targets from p). */
+int bcs_mesher_check(const bcs_patient *p, const bcs_mesh *m, bcs_mesh_info *info, bcs_err *e);
+
+/* ---- imported volume meshes (issue 13; mesh_import.c: gmsh I/O, mesh_boundary.c: pure) ----
+ *
+ * bcs_mesh_import reads a gmsh .msh (4.1 or 2.2, ASCII or binary; gmshOpen) of tet4 or tet10
+ * elements.  Physical volume groups map to regions by name (case-insensitive): "breast";
+ * "cavity"; "chest", "chest_wall", "chest wall", "chest-wall", "chestwall" or "slab"; or by
+ * tag (region_tag[], --region NAME=TAG, which replaces the name rule for that region).  Every
+ * 3-D element must be in a mapped group; breast and chest wall are required, the cavity unless
+ * intact (then it must be absent).  The boundary is derived from the regions (mesh_boundary.c):
+ * the Dirichlet faces (BCS_FACE_CLAMP) are the chest wall's outer faces that are in the
+ * physical surface group "clamp" / "dirichlet" / "fixed" (or clamp_tag, --region clamp=TAG),
+ * else those on one of the planes (all three corners within the plane's tolerance), else those
+ * whose outward normal is more than 60 degrees away from the direction chest-wall centroid ->
+ * breast centroid (the slab's bottom and sides; its top faces the breast and stays free).
+ * Units: coordinates are multiplied by scale; scale 0 detects them from the breast's extent
+ * and refuses anything that is not 30-500 mm across, naming the unit it looks like.
+ * Errors (BCS_EINPUT) name the file, the entity and the reason; nothing is written. */
+#define BCS_IMPORT_MAX_PLANES 6
+typedef struct bcs_import_opts {
+  double scale;         /* 0: millimetres, checked; else 1 (mm), 10 (cm), 1000 (m) */
+  char units[8];        /* the --units value for messages */
+  int region_tag[4];    /* [BCS_REGION_*]: physical volume group tag, 0 = by name */
+  int clamp_tag;        /* physical surface group tag of the Dirichlet faces, 0 = by name */
+  int nplanes;
+  double plane[BCS_IMPORT_MAX_PLANES][7]; /* point x, y, z, normal x, y, z, tolerance mm */
+  int intact;           /* 1: the mesh has no cavity */
+} bcs_import_opts;
+
+typedef struct bcs_import_info {
+  int msh_version_major;     /* not known through the API: 0 */
+  double extent_mm;          /* breast extent after scaling */
+  char clamp_rule[160];      /* how the Dirichlet faces were found, with their count */
+  char groups[512];          /* the mapping used, e.g. "breast=1 ('breast'), ..." */
+} bcs_import_info;
+
+int bcs_mesh_import(const char *path, const bcs_import_opts *o, bcs_mesh *m,
+                    bcs_import_info *ii, bcs_err *e);
+
+/* Pure steps of the import (exposed for tests): */
+/* Scale m (scale > 0) or check it is in mm (scale 0); *extent_mm = breast extent. */
+int bcs_mesh_import_units(bcs_mesh *m, const char *path, double scale, const char *units,
+                          double *extent_mm, bcs_err *e);
+/* BCS_EINPUT naming the first inverted or degenerate tet by its file tag (elem_tag, may be
+ * NULL: index). */
+int bcs_mesh_import_check_elements(const bcs_mesh *m, const size_t *elem_tag, const char *path,
+                                   bcs_err *e);
+/* Replace m's boundary triangles by the ones the regions imply (rules above); clamp_tris:
+ * corner triples of the Dirichlet surface group (nclamp 0: none).  rule receives a summary. */
+int bcs_mesh_import_boundary(bcs_mesh *m, const int64_t *clamp_tris, int64_t nclamp,
+                             const bcs_import_opts *o, const char *path, char *rule,
+                             size_t nrule, bcs_err *e);
+/* 64-bit hash of the mesh arrays. */
+unsigned long long bcs_mesh_hash(const bcs_mesh *m);
+/* The geometry fields of p from an imported mesh: mesh_file = path, mesh_hash; breast radius
+ * of the hemisphere of the breast + cavity volume; cavity volume (FE), semi-axes of the
+ * sphere of that volume (cavity_shape sphere), CBVP, centre = the cavity's centroid,
+ * location "clock" with clock/distance/height/depth of that centre; no rotation.  Intact
+ * (no cavity elements): the cavity fields are left as they are. */
+int bcs_mesh_patient_geometry(const bcs_mesh *m, const char *path, bcs_patient *p, bcs_err *e);
+
+/* Write m as gmsh MSH 4.1 ASCII with the mesher's physical groups (volumes breast 1, cavity
+ * 2, chest_wall 3; surfaces skin 1, cavity_surface 2, clamp 3, slab_top 4). */
+int bcs_mesh_write_msh(const bcs_mesh *m, const char *path, bcs_err *e);
+
+/* Mesh stage for an imported mesh m of patient p (p->mesh_file set): writes DIR/mesh.msh,
+ * mesh.h5, mesh.xdmf and mesh.json as bcs_mesher_run does (no cache); info as there
+ * (fidelity "imported", sizes 0). */
+int bcs_mesher_run_imported(const bcs_patient *p, const bcs_mesh *m, const char *dir,
+                            bcs_mesh_info *info, bcs_err *e);
+
 #endif

@@ -37,6 +37,7 @@
 
 #include "bcs_fs.h"
 #include "bcs_mesher.h"
+#include "mesher_internal.h"
 
 #ifndef M_PI
 #define M_PI 3.14159265358979323846
@@ -157,8 +158,10 @@ int bcs_mesher_sizes(const bcs_patient *p, const char *fidelity, double *h_cavit
 }
 
 /* ---------- gmsh helpers ---------- */
+#define gmsh_fail bcs_gmsh_fail
+#define opt bcs_gmsh_opt
 
-static int gmsh_fail(bcs_err *e, const char *what) {
+int bcs_gmsh_fail(bcs_err *e, const char *what) {
   char *msg = NULL;
   int ierr = 0;
   gmshLoggerGetLastError(&msg, &ierr);
@@ -168,7 +171,7 @@ static int gmsh_fail(bcs_err *e, const char *what) {
   return rc;
 }
 
-static int opt(const char *name, double v, bcs_err *e) {
+int bcs_gmsh_opt(const char *name, double v, bcs_err *e) {
   int ierr = 0;
   gmshOptionSetNumber(name, v, &ierr);
   if (ierr) return bcs_fail(e, BCS_ELIB, "gmsh rejected option %s = %g", name, v);
@@ -633,8 +636,8 @@ done:
 
 /* ---------- checks shared by fresh and cached meshes ---------- */
 
-static int mesh_checks(const bcs_patient *p, const bcs_mesh *m, bcs_mesh_info *info,
-                       bcs_err *e) {
+int bcs_mesher_check(const bcs_patient *p, const bcs_mesh *m, bcs_mesh_info *info,
+                     bcs_err *e) {
   double rv[4];
   BCS_TRY(bcs_mesh_quality(m, &info->quality_min, &info->quality_mean, info->quality_hist, rv, e));
   info->order = m->order;
@@ -659,6 +662,7 @@ static int mesh_checks(const bcs_patient *p, const bcs_mesh *m, bcs_mesh_info *i
     if (m->tri_tag[i] >= 1 && m->tri_tag[i] <= 4) counts[m->tri_tag[i]]++;
   for (int r = 1; r <= 4; r++) {
     if (r == BCS_FACE_CAVITY && p->intact) continue;
+    if (r == BCS_FACE_SLAB_TOP && p->mesh_file[0]) continue; /* imported: may have none */
     if (counts[r] == 0)
       return bcs_fail(e, BCS_EMESH, "boundary group %d has no triangles", r);
   }
@@ -766,7 +770,7 @@ static int mesh_once(const bcs_patient *p, int verbose, const char *msh_path, in
   gmshFinalize(&ierr);
   info->t_mesh_s = bcs_wtime() - t0;
   if (rc == BCS_OK) rc = bcs_mesh_orient_tris(m, e);
-  if (rc == BCS_OK) rc = mesh_checks(p, m, info, e);
+  if (rc == BCS_OK) rc = bcs_mesher_check(p, m, info, e);
   if (rc) bcs_mesh_free(m);
   return rc;
 }
@@ -938,7 +942,7 @@ int bcs_mesher_run(const bcs_patient *p, const char *dir, int verbose, bcs_mesh_
         info->h_cavity_mm = hc, info->h_skin_mm = hs, info->h_far_mm = hf;
         if (!crc && order != m.order)
           crc = bcs_fail(&ce, BCS_ESTATE, "cached mesh has order %d, %d expected", m.order, order);
-        if (!crc) crc = mesh_checks(p, &m, info, &ce);
+        if (!crc) crc = bcs_mesher_check(p, &m, info, &ce);
         snprintf(info->fidelity, sizeof info->fidelity, "%s", fid);
         char c3[4096 + 64];
         snprintf(c3, sizeof c3, "%s/%s/mesh.json", cdir, key);

@@ -202,6 +202,15 @@ typedef struct bcs_cli {
   char fidelity[24];
   /* plan/mesh: the resolved parameter set (written to DIR/params.json by the driver) */
   bcs_paramset params;
+  /* plan/mesh --mesh FILE (issue 13): import a volume mesh instead of generating one; the
+   * driver reads and validates it (mesher/bcs_mesher.h bcs_mesh_import) before writing */
+  char mesh_file[1024];
+  int region_tag[4];      /* --region breast|cavity|chest=TAG ([BCS_REGION_*]) */
+  int clamp_tag;          /* --region clamp=TAG (physical surface group) */
+  double units_scale;     /* --units m|cm|mm: 1000 | 10 | 1; 0 = not given (mm, checked) */
+  char units[8];
+  int nplanes;            /* --clamp-plane PX:PY:PZ:NX:NY:NZ:TOL (repeatable, at most 6) */
+  double plane[6][7];
 } bcs_cli;
 
 /* Parse argv (argv[0] is the program).  For plan and mesh, p receives the resolved patient

@@ -1020,6 +1020,23 @@ const char *bcs_usage(void) {
          "  --set NAME=VALUE        override one parameter (repeatable, later wins), e.g.\n"
          "                          --set t_rho=3e-7; derived values (K_phi_rho, tau_omega,\n"
          "                          tau_kappa, ...) follow unless set themselves\n"
+         "  --mesh FILE             import a tet4/tet10 volume mesh (gmsh .msh 4.1 or 2.2)\n"
+         "                          instead of the parametric breast; physical volume groups\n"
+         "                          named breast, cavity, chest (chest_wall, slab), any case;\n"
+         "                          CBVP, cavity centre and volumes are computed from the file\n"
+         "                          (the geometry options above do not apply); the element\n"
+         "                          order comes from the file (tet10 adds -p2 to the fidelity,\n"
+         "                          which otherwise sets the solver tolerances)\n"
+         "  --region NAME=TAG       map a physical group by tag: breast|cavity|chest=TAG\n"
+         "                          (volume), clamp=TAG (surface of the Dirichlet faces)\n"
+         "  --clamp-plane PX:PY:PZ:NX:NY:NZ:TOL   Dirichlet faces: chest-wall outer faces on\n"
+         "                          this plane (repeatable).  Without a clamp group (named\n"
+         "                          clamp, dirichlet or fixed) or plane: the chest-wall outer\n"
+         "                          faces that do not face the breast (normal > 60 degrees from\n"
+         "                          the chest-wall -> breast direction: a slab's bottom and sides)\n"
+         "  --units m|cm|mm         the file's length unit (default: mm, and a breast that is\n"
+         "                          not 30-500 units across is refused naming the unit it\n"
+         "                          looks like)\n"
          "  -v, --verbose           let the stages print details\n"
          "With no patient values the reference patient of MODEL.md is used (CBVP 8.7 %, right\n"
          "breast, 1324 cm^3, UOQ cavity centred at (-17.5, 22.5, 35.5) mm, 30 %\n"
@@ -1034,6 +1051,63 @@ static int copy_path(char *dst, size_t n, const char *src, const char *what, bcs
   if (!src[0]) return bcs_fail(e, BCS_EINPUT, "%s: empty path", what);
   if (strlen(src) >= n) return bcs_fail(e, BCS_EINPUT, "%s: path longer than %zu bytes", what, n - 1);
   snprintf(dst, n, "%s", src);
+  return BCS_OK;
+}
+
+/* --mesh FILE, --region NAME=TAG, --units U, --clamp-plane P:N:TOL into cli. */
+static int import_option(bcs_cli *cli, const char *name, const char *val, bcs_err *e) {
+  if (!strcmp(name, "--mesh")) {
+    if (cli->mesh_file[0]) return bcs_fail(e, BCS_EINPUT, "--mesh given more than once");
+    return copy_path(cli->mesh_file, sizeof cli->mesh_file, val, "--mesh", e);
+  }
+  if (!strcmp(name, "--units")) {
+    static const struct {
+      const char *u;
+      double s;
+    } U[] = {{"mm", 1}, {"cm", 10}, {"m", 1000}};
+    for (int i = 0; i < 3; i++)
+      if (!strcmp(val, U[i].u)) {
+        cli->units_scale = U[i].s;
+        snprintf(cli->units, sizeof cli->units, "%s", U[i].u);
+        return BCS_OK;
+      }
+    return bcs_fail(e, BCS_EINPUT, "--units '%s': accepted m, cm or mm (the length unit of the "
+                    "--mesh file's coordinates; bcsplan converts them to mm)", val);
+  }
+  if (!strcmp(name, "--clamp-plane")) {
+    double a[7];
+    if (cli->nplanes >= 6)
+      return bcs_fail(e, BCS_EINPUT, "--clamp-plane given more than 6 times");
+    if (!parse_colon_list(val, 7, a))
+      return bcs_fail(e, BCS_EINPUT, "--clamp-plane '%s': accepted PX:PY:PZ:NX:NY:NZ:TOL (a point "
+                      "of the plane and its normal in mm, and the distance tolerance in mm), "
+                      "e.g. 0:0:-20:0:0:1:0.01", val);
+    if (!(sqrt(a[3] * a[3] + a[4] * a[4] + a[5] * a[5]) > 0) || !(a[6] >= 0))
+      return bcs_fail(e, BCS_EINPUT, "--clamp-plane '%s': the normal must be non-zero and the "
+                      "tolerance >= 0 mm", val);
+    memcpy(cli->plane[cli->nplanes++], a, sizeof a);
+    return BCS_OK;
+  }
+  /* --region NAME=TAG */
+  const char *eq = strchr(val, '=');
+  double t = 0;
+  int r = 0;
+  char nm[32] = "";
+  if (eq && (size_t)(eq - val) < sizeof nm) {
+    memcpy(nm, val, (size_t)(eq - val));
+    nm[eq - val] = '\0';
+  }
+  if (lower_eq(nm, "breast")) r = 1; /* BCS_REGION_* of common/bcs_mesh.h */
+  else if (lower_eq(nm, "cavity")) r = 2;
+  else if (lower_eq(nm, "chest") || lower_eq(nm, "chest_wall") || lower_eq(nm, "slab")) r = 3;
+  else if (lower_eq(nm, "clamp")) r = 4;
+  if (!r || !parse_number(eq + 1, &t) || !(t >= 1 && t <= 2147483647.0) || t != floor(t))
+    return bcs_fail(e, BCS_EINPUT, "--region '%s': accepted NAME=TAG with NAME breast, cavity, "
+                    "chest (or chest_wall, slab: physical volume groups) or clamp (the physical "
+                    "surface group of the Dirichlet faces) and TAG the group's positive tag in "
+                    "the --mesh file", val);
+  if (r == 4) cli->clamp_tag = (int)t;
+  else cli->region_tag[r] = (int)t;
   return BCS_OK;
 }
 
@@ -1096,6 +1170,8 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
       if (!strcmp(name, FIELDS[k].opt)) f = &FIELDS[k];
     int is_out = !strcmp(name, "--out"), is_resume = !strcmp(name, "--resume");
     int is_params = !strcmp(name, "--params"), is_set = !strcmp(name, "--set");
+    int is_import = !strcmp(name, "--mesh") || !strcmp(name, "--region") ||
+                    !strcmp(name, "--units") || !strcmp(name, "--clamp-plane");
     if ((is_params || is_set) && cli->command == BCS_CMD_SOLVE)
       return bcs_fail(e, BCS_EINPUT, "%s is not an option of `bcsplan solve`: the parameter set "
                       "is fixed when the run folder is made (`bcsplan plan` / `bcsplan mesh` "
@@ -1103,7 +1179,7 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
                       "change it", name, name);
     /* which options each command takes */
     int allowed;
-    if (patient_cmd) allowed = f != NULL || is_out || is_params || is_set;
+    if (patient_cmd) allowed = f != NULL || is_out || is_params || is_set || is_import;
     else if (cli->command == BCS_CMD_SOLVE)
       allowed = is_resume || (f && (f->bit == BCS_IN_UNTIL || f->bit == BCS_IN_MAX_DT ||
                                     f->bit == BCS_IN_FIDELITY));
@@ -1131,6 +1207,10 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
     }
     if (is_resume) {
       cli->resume = 1;
+      continue;
+    }
+    if (is_import) {
+      BCS_TRY(import_option(cli, name, val, e));
       continue;
     }
     if (is_params) {
@@ -1175,6 +1255,23 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
     merge(&merged, &in);
   } else {
     merged = in;
+  }
+  if (!cli->mesh_file[0] && (cli->region_tag[1] || cli->region_tag[2] || cli->region_tag[3] ||
+                             cli->clamp_tag || cli->units[0] || cli->nplanes))
+    return bcs_fail(e, BCS_EINPUT, "--region, --units and --clamp-plane describe an imported "
+                    "mesh: give it with --mesh FILE");
+  if (cli->mesh_file[0]) {
+    /* the geometry comes from the file: the parametric-geometry inputs do not apply */
+    const unsigned geo = BCS_IN_CBVP | BCS_IN_LOCATION | BCS_IN_CLOCK | BCS_IN_DISTANCE |
+                         BCS_IN_DEPTH | BCS_IN_BREAST_VOLUME | BCS_IN_CAVITY | BCS_IN_AXES |
+                         BCS_IN_ROTATION;
+    for (int i = 0; i < NFIELDS; i++)
+      if (merged.set & geo & FIELDS[i].bit)
+        return bcs_fail(e, BCS_EINPUT, "%s does not apply with --mesh %s: the breast, cavity "
+                        "and chest wall come from the file (CBVP and the cavity centre are "
+                        "computed from it); drop it",
+                        name_of(FIELDS[i].bit, (merged.from_file & FIELDS[i].bit) ?
+                                cli->patient_file : NULL).s, cli->mesh_file);
   }
   return bcs_inputs_resolve_full(&merged, p, &cli->params, e);
 }

@@ -90,10 +90,47 @@ static void print_patient(const bcs_patient *p, const char *dir) {
          dir);
 }
 
-static int run_mesh(const bcs_patient *p, const bcs_cli *cli, bcs_err *e) {
+/* --mesh FILE: read and validate the mesh and put its geometry into p (nothing written). */
+static int import_mesh(const bcs_cli *cli, bcs_patient *p, bcs_mesh *m, bcs_err *e) {
+  bcs_import_opts o;
+  memset(&o, 0, sizeof o);
+  o.scale = cli->units_scale;
+  snprintf(o.units, sizeof o.units, "%s", cli->units);
+  memcpy(o.region_tag, cli->region_tag, sizeof o.region_tag);
+  o.clamp_tag = cli->clamp_tag;
+  o.nplanes = cli->nplanes;
+  memcpy(o.plane, cli->plane, sizeof o.plane);
+  o.intact = p->intact;
+  bcs_import_info ii;
+  BCS_TRY(bcs_mesh_import(cli->mesh_file, &o, m, &ii, e));
+  int rc = bcs_mesh_patient_geometry(m, cli->mesh_file, p, e);
+  size_t n = strlen(p->fidelity);
+  int p2 = n > 3 && strcmp(p->fidelity + n - 3, "-p2") == 0;
+  if (rc == BCS_OK && m->order == 1 && p2)
+    rc = bcs_fail(e, BCS_EINPUT, "--fidelity %s asks for tet10 but %s holds tet4 elements: drop "
+                  "-p2 (an imported mesh keeps its element order)", p->fidelity, cli->mesh_file);
+  if (rc == BCS_OK && m->order == 2 && !p2 && n + 3 < sizeof p->fidelity)
+    memcpy(p->fidelity + n, "-p2", 4);
   bcs_mesh_info info;
   memset(&info, 0, sizeof info);
-  int rc = bcs_mesher_run(p, cli->dir, cli->verbose, &info, e);
+  if (rc == BCS_OK) rc = bcs_mesher_check(p, m, &info, e);
+  if (rc) {
+    bcs_mesh_free(m);
+    return bcs_err_context(e, "--mesh %s", cli->mesh_file);
+  }
+  printf("bcsplan: imported %s: %lld nodes, %lld %s; groups %s; units: breast %.1f mm across%s; "
+         "Dirichlet faces: %s\n", cli->mesh_file, (long long)m->nnodes, (long long)m->nelem,
+         m->order == 2 ? "tet10" : "tet4", ii.groups, ii.extent_mm,
+         cli->units[0] ? " (converted with --units)" : "", ii.clamp_rule);
+  return BCS_OK;
+}
+
+static int run_mesh(const bcs_patient *p, const bcs_cli *cli, const bcs_mesh *imported,
+                    bcs_err *e) {
+  bcs_mesh_info info;
+  memset(&info, 0, sizeof info);
+  int rc = imported ? bcs_mesher_run_imported(p, imported, cli->dir, &info, e)
+                    : bcs_mesher_run(p, cli->dir, cli->verbose, &info, e);
   if (rc) return bcs_err_context(e, "mesh stage");
   char line[1024];
   printf("bcsplan: mesh: %s\n", bcs_mesh_info_line(&info, line, sizeof line));
@@ -149,6 +186,8 @@ static int check_run_folder(const char *dir, bcs_err *e) {
 int main(int argc, char **argv) {
   static bcs_cli cli; /* holds the resolved parameter set (~70 kB) */
   bcs_patient p;
+  bcs_mesh imported;
+  memset(&imported, 0, sizeof imported);
   bcs_err e;
   bcs_err_clear(&e);
   int rc = bcs_inputs_parse(argc, argv, &cli, &p, &e);
@@ -162,13 +201,16 @@ int main(int argc, char **argv) {
       return 0;
     case BCS_CMD_PLAN:
     case BCS_CMD_MESH:
+      if (cli.mesh_file[0] && (rc = import_mesh(&cli, &p, &imported, &e))) return fail(&e, rc);
       /* every input is valid here: only now is anything written */
       if ((rc = bcs_mkdirs(cli.dir, &e))) return fail(&e, rc);
       if ((rc = write_params(&cli.params, cli.dir, &e))) return fail(&e, rc);
       if ((rc = write_patient(&p, cli.dir, &e))) return fail(&e, rc);
       print_patient(&p, cli.dir);
       fflush(stdout);
-      if ((rc = run_mesh(&p, &cli, &e))) return fail(&e, rc);
+      rc = run_mesh(&p, &cli, cli.mesh_file[0] ? &imported : NULL, &e);
+      bcs_mesh_free(&imported);
+      if (rc) return fail(&e, rc);
       if ((rc = run_stiffness(&cli, &e))) return fail(&e, rc);
       if (cli.command == BCS_CMD_MESH) return 0;
       cli.has_until = cli.has_max_dt = cli.has_fidelity = 0; /* patient.json holds them */

@@ -7,3 +7,11 @@ bcs_add_test(test_cavity_rotation SOURCES ${CMAKE_CURRENT_LIST_DIR}/test_cavity_
              LIBS bcs_mesher bcs_common ${LAPACKE_LIB} ${OPENBLAS_LIB} TIMEOUT 300)
 target_include_directories(test_cavity_rotation PRIVATE ${CMAKE_SOURCE_DIR}/pipeline
                            ${CMAKE_SOURCE_DIR}/solver ${LAPACKE_INC})
+# test_mesh_import: --mesh FILE - in-memory round trips of the coarse reference mesh (tet4 and
+#   tet10, .msh 4.1 and 2.2, clamp by group / default rule / planes), the CLI round trip
+#   (plan --until 48 generated vs imported: same curves.csv), and every validation error
+#   triggered by a .msh file built in the test (exit 2, no run folder).
+bcs_add_test(test_mesh_import SOURCES ${CMAKE_CURRENT_LIST_DIR}/test_mesh_import.c
+             LIBS bcs_mesher bcs_common ${GMSH_LIB} TIMEOUT 300)
+target_include_directories(test_mesh_import PRIVATE ${GMSH_INC})
+add_dependencies(test_mesh_import bcsplan)
