@@ -41,7 +41,7 @@
 #include "bcs_mesh.h"
 #include "bcs_patient.h"
 
-#define BCS_MESHER_VERSION "1"
+#define BCS_MESHER_VERSION "2" /* 2: cavity sphere turned before the dilation */
 
 typedef struct bcs_mesh_info {
   int order;                      /* 1 (tet4) or 2 (tet10) */

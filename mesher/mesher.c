@@ -2,8 +2,11 @@
  * mesh cache and the mesh stage driver bcs_mesher_run.
  *
  * Geometry (MODEL.md section 2): upper hemisphere of radius R on z = 0, slab
- * [-90,90]^2 x [-20,0] (widened to [-(R+15), R+15]^2 when R > 75 mm), cavity = unit sphere dilated to the semi-axes (global x, y, z axes) at
- * the centre, then rotated about the centre by the patient's cavity rotation (OCC rotate).  The three are fragmented into one conforming model; the volumes are identified
+ * [-90,90]^2 x [-20,0] (widened to [-(R+15), R+15]^2 when R > 75 mm), cavity = unit sphere
+ * (poles turned onto the longest semi-axis, seam onto the shortest: see orient_unit_sphere)
+ * dilated to the semi-axes (global x, y, z axes) at the centre, then rotated about the centre
+ * by the patient's cavity rotation (OCC rotate).  The three are fragmented into one
+ * conforming model; the volumes are identified
  * from the fragment map (the cavity's image is the cavity, the rest of the hemisphere's image
  * is the breast, the slab's image is the chest wall) and the faces from their bounding boxes:
  *   cavity surface = boundary of the cavity volume;
@@ -270,6 +273,42 @@ static int check_cavity_inside(const bcs_patient *p, bcs_err *e) {
   return BCS_OK;
 }
 
+/* Parametrisation of the cavity surface.  OCC's sphere has its poles on its local z axis and
+ * its seam (the periodic boundary of the longitude) on the meridian through its local +x;
+ * dilating it keeps that parametrisation.  If the seam passes through a strongly curved point
+ * that is not a pole - the tip of a cavity elongated along x (3:1:1 and beyond, 3:1:2,
+ * 3:1:3) - gmsh 4.8's Frontal-Delaunay inserts no interior node next to the seam's closely
+ * spaced nodes ("Point ... cannot be inserted because it is too close to another point"),
+ * the surface stays empty and the 3-D step fails with "No elements in volume".  Elongation
+ * along z (tips at the poles) or y (tips away from the seam) meshed.  So before the dilation
+ * the unit sphere is turned (an exact rotation: the shape is unchanged) so that its poles lie
+ * on the longest semi-axis and its seam crosses the end of the shortest one, the flattest
+ * point: the seam then meets the most curved points only at the poles, where the sphere's
+ * parametrisation is singular anyway.  Ties keep z for the poles and x for the seam, so a
+ * sphere and an ellipsoid elongated along z are built exactly as before. */
+static int orient_unit_sphere(int dt[2], const double c[3], const double s[3], bcs_err *e) {
+  int L = 2, S = -1, ierr = 0;
+  for (int i = 1; i >= 0; i--)
+    if (s[i] > s[L]) L = i;
+  for (int i = 0; i < 3; i++)
+    if (i != L && (S < 0 || s[i] < s[S])) S = i;
+  double x1[3] = {1.0, 0.0, 0.0}; /* image of the sphere's local +x (seam direction) */
+  if (L != 2) { /* quarter turn about e_z x e_L: e_z -> e_L */
+    double ax[3] = {L == 1 ? -1.0 : 0.0, L == 0 ? 1.0 : 0.0, 0.0}, Q[9];
+    gmshModelOccRotate(dt, 2, c[0], c[1], c[2], ax[0], ax[1], ax[2], M_PI / 2, &ierr);
+    if (ierr) return gmsh_fail(e, "turning the cavity sphere onto its longest axis");
+    bcs_rotation_matrix(ax, 90.0, Q);
+    for (int a = 0; a < 3; a++) x1[a] = Q[3 * a];
+  }
+  if (fabs(x1[S]) < 0.5) { /* quarter turn about e_L: seam onto the shortest axis */
+    double ax[3] = {0.0, 0.0, 0.0};
+    ax[L] = 1.0;
+    gmshModelOccRotate(dt, 2, c[0], c[1], c[2], ax[0], ax[1], ax[2], M_PI / 2, &ierr);
+    if (ierr) return gmsh_fail(e, "turning the cavity sphere's seam");
+  }
+  return BCS_OK;
+}
+
 static int build_geometry(const bcs_patient *p, model_ents *me, bcs_err *e) {
   int ierr = 0;
   double R = p->breast_radius_mm;
@@ -284,6 +323,7 @@ static int build_geometry(const bcs_patient *p, model_ents *me, bcs_err *e) {
     cav = gmshModelOccAddSphere(c[0], c[1], c[2], 1.0, -1, -M_PI / 2, M_PI / 2, 2 * M_PI, &ierr);
     if (ierr) return gmsh_fail(e, "adding the cavity sphere");
     int dt[2] = {3, cav};
+    BCS_TRY(orient_unit_sphere(dt, c, s, e));
     gmshModelOccDilate(dt, 2, c[0], c[1], c[2], s[0], s[1], s[2], &ierr);
     if (ierr) return gmsh_fail(e, "dilating the cavity to its semi-axes");
     if (p->cavity_rot_deg != 0.0) {

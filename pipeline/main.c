@@ -3,6 +3,8 @@
  *   plan : mkdir DIR -> DIR/params.json, patient.json -> mesh -> stiffness map -> solve -> report
  *   mesh : mkdir DIR -> DIR/params.json, patient.json -> mesh -> stiffness map
  *   solve DIR / report DIR : one stage on an existing run folder.
+ * If plan/mesh fail before the mesh stage has finished, the files and folders they created
+ * are removed again (run_undo); later stages leave a meshed folder that can be re-run.
  * This is the only place that ends the process; errors print "bcsplan: error: <msg>" on
  * stderr and the exit status is the bcs_status code (2 = input error).
  */
@@ -22,6 +24,61 @@ static const char *STAGE_FILES[] = {
     "mesh.msh", "mesh.h5", "mesh.xdmf", "mesh.json", "stiffness.h5", "stiffness.xdmf",
     "stiffness.json", "fields.h5", "fields.xdmf", "curves.csv",
     "solve.json", "checkpoint.h5", "report.json", "metrics.csv", "report.html"};
+
+/* What plan/mesh add to the run folder up to the end of the mesh stage: the folders that
+ * mkdir -p creates and the files of UNDO_FILES that were absent.  If writing the inputs or the
+ * mesh stage fails, exactly those are removed again, so a failed run leaves no half-written
+ * folder; a pre-existing folder keeps everything it held before (a file this run replaced,
+ * e.g. patient.json, stays replaced). */
+static const char *UNDO_FILES[] = {
+    "params.json", "params.json.tmp", "patient.json", "patient.json.tmp", "mesh.tmp.msh",
+    "mesh.msh",    "mesh.h5",         "mesh.h5.tmp",  "mesh.xdmf",        "mesh.xdmf.tmp",
+    "mesh.json",   "mesh.json.tmp"};
+#define N_UNDO_FILES (sizeof UNDO_FILES / sizeof UNDO_FILES[0])
+#define MAX_UNDO_DIRS 64
+typedef struct run_undo {
+  size_t dir_len[MAX_UNDO_DIRS]; /* prefixes of the folder path that did not exist */
+  int ndirs;
+  int existed[N_UNDO_FILES];
+} run_undo;
+
+static void undo_begin(run_undo *u, const char *dir) {
+  char buf[4096];
+  size_t n = strlen(dir);
+  memset(u, 0, sizeof *u);
+  if (n == 0 || n >= sizeof buf) return;
+  memcpy(buf, dir, n + 1);
+  for (size_t i = 1; i <= n && u->ndirs < MAX_UNDO_DIRS; i++)
+    if (buf[i] == '/' || buf[i] == '\0') {
+      char c = buf[i];
+      buf[i] = '\0';
+      if (!bcs_exists(buf)) u->dir_len[u->ndirs++] = i;
+      buf[i] = c;
+    }
+  for (size_t i = 0; i < N_UNDO_FILES; i++) {
+    char f[4200];
+    u->existed[i] = bcs_exists(bcs_path(f, sizeof f, dir, UNDO_FILES[i]));
+  }
+}
+
+static void undo_run(const run_undo *u, const char *dir) {
+  int removed = 0, rmdirs = 0;
+  for (size_t i = 0; i < N_UNDO_FILES; i++) {
+    char f[4200];
+    bcs_path(f, sizeof f, dir, UNDO_FILES[i]);
+    if (!u->existed[i] && bcs_exists(f) && remove(f) == 0) removed++;
+  }
+  for (int k = u->ndirs - 1; k >= 0; k--) { /* deepest first; rmdir keeps non-empty ones */
+    char buf[4096];
+    snprintf(buf, sizeof buf, "%.*s", (int)u->dir_len[k], dir);
+    if (rmdir(buf) == 0) rmdirs++;
+  }
+  if (removed)
+    fprintf(stderr, "bcsplan: removed the %d file(s) this run had written to %s%s\n", removed,
+            dir, rmdirs ? " and the folder it had created" : "");
+  else if (rmdirs)
+    fprintf(stderr, "bcsplan: removed the folder %s this run had created\n", dir);
+}
 
 static int fail(const bcs_err *e, int rc) {
   fprintf(stderr, "bcsplan: error: %s\n", e->msg[0] ? e->msg : bcs_status_name(rc));
@@ -203,14 +260,21 @@ int main(int argc, char **argv) {
     case BCS_CMD_MESH:
       if (cli.mesh_file[0] && (rc = import_mesh(&cli, &p, &imported, &e))) return fail(&e, rc);
       /* every input is valid here: only now is anything written */
-      if ((rc = bcs_mkdirs(cli.dir, &e))) return fail(&e, rc);
-      if ((rc = write_params(&cli.params, cli.dir, &e))) return fail(&e, rc);
-      if ((rc = write_patient(&p, cli.dir, &e))) return fail(&e, rc);
-      print_patient(&p, cli.dir);
-      fflush(stdout);
-      rc = run_mesh(&p, &cli, cli.mesh_file[0] ? &imported : NULL, &e);
+      run_undo undo;
+      undo_begin(&undo, cli.dir);
+      if ((rc = bcs_mkdirs(cli.dir, &e)) == BCS_OK &&
+          (rc = write_params(&cli.params, cli.dir, &e)) == BCS_OK &&
+          (rc = write_patient(&p, cli.dir, &e)) == BCS_OK) {
+        print_patient(&p, cli.dir);
+        fflush(stdout);
+        rc = run_mesh(&p, &cli, cli.mesh_file[0] ? &imported : NULL, &e);
+      }
       bcs_mesh_free(&imported);
-      if (rc) return fail(&e, rc);
+      if (rc) {
+        fflush(stdout);
+        undo_run(&undo, cli.dir);
+        return fail(&e, rc);
+      }
       if ((rc = run_stiffness(&cli, &e))) return fail(&e, rc);
       if (cli.command == BCS_CMD_MESH) return 0;
       cli.has_until = cli.has_max_dt = cli.has_fidelity = 0; /* patient.json holds them */

@@ -5,7 +5,8 @@
  * (issue 8): every class of bad parameter input exits with status 2 naming the parameter and
  * leaves no run folder; `bcsplan mesh` writes DIR/params.json (warnings recorded, overrides
  * listed), patient.json records the set, an override changes the input hash but not the
- * geometry hash (the cached mesh is reused), --params cbm2023-code fixes k0/k1.
+ * geometry hash (the cached mesh is reused), --params cbm2023-code fixes k0/k1.  A failed mesh
+ * stage removes what the run wrote (test_failed_run_cleanup).
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -15,6 +16,8 @@
 
 #include <fcntl.h>
 #include <json-c/json.h>
+#include <signal.h>
+#include <sys/resource.h>
 #include <spawn.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -135,6 +138,65 @@ static void test_mesh_command(void **state) {
   assert_int_equal(run(c), BCS_EINPUT);
   if (bcs_patient_read_json(&p, pj, &e)) fail_msg("%s", e.msg);
   assert_true(p.cbvp_pct == 5);
+}
+
+/* A mesh stage that fails leaves no half-written run folder: what plan/mesh created in this
+ * invocation is removed again, anything that was there before stays.  The failure is forced
+ * by a directory in the way of gmsh's temporary mesh file (DIR/mesh.tmp.msh); a fresh,
+ * nested folder whose first write fails (a 4 kB file-size limit: params.json is ~8.5 kB) must
+ * disappear with the folders mkdir -p made. */
+static void test_failed_run_cleanup(void **state) {
+  (void)state;
+  char dir[4200], f[4300];
+  bcs_err e;
+  snprintf(dir, sizeof dir, "%s/run_fail", TMP);
+  const char *gone[] = {"patient.json", "mesh.msh", "mesh.h5", "mesh.xdmf", "mesh.json",
+                        "params.json.tmp", "patient.json.tmp", "mesh.h5.tmp"};
+  for (size_t i = 0; i < sizeof gone / sizeof gone[0]; i++)
+    remove(bcs_path(f, sizeof f, dir, gone[i]));
+  snprintf(f, sizeof f, "%s/mesh.tmp.msh", dir);
+  assert_int_equal(bcs_mkdirs(f, &e), BCS_OK);
+  snprintf(f, sizeof f, "%s/mesh.tmp.msh/inner.txt", dir);
+  assert_int_equal(bcs_write_text(f, "in the way\n", &e), BCS_OK);
+  assert_int_equal(bcs_write_text(bcs_path(f, sizeof f, dir, "user.txt"), "mine\n", &e), BCS_OK);
+  assert_int_equal(bcs_write_text(bcs_path(f, sizeof f, dir, "params.json"), "{}\n", &e), BCS_OK);
+  setenv("BCS_CACHE_DIR", "off", 1);
+  const char *a[] = {"mesh", "--fidelity", "coarse", "--out", dir, NULL};
+  int st = run(a);
+  if (st == 0 || st == -1 || st == BCS_EINPUT)
+    fail_msg("mesh with %s/mesh.tmp.msh in the way: status %d; stderr: %s", dir, st, ERR);
+  assert_non_null(strstr(ERR, "mesh stage"));
+  for (size_t i = 0; i < sizeof gone / sizeof gone[0]; i++)
+    if (bcs_exists(bcs_path(f, sizeof f, dir, gone[i])))
+      fail_msg("failed mesh stage left %s in the existing folder %s", gone[i], dir);
+  /* the user's files and the file that existed before (params.json, now rewritten) stay */
+  assert_true(bcs_exists(bcs_path(f, sizeof f, dir, "user.txt")));
+  assert_true(bcs_exists(bcs_path(f, sizeof f, dir, "params.json")));
+  snprintf(f, sizeof f, "%s/mesh.tmp.msh/inner.txt", dir);
+  assert_true(bcs_exists(f));
+
+  /* a fresh nested folder: everything this run made is removed, the folders included */
+  char top[4200], fresh[4300];
+  snprintf(top, sizeof top, "%s/fresh_parent", TMP);
+  snprintf(fresh, sizeof fresh, "%s/run", top);
+  remove(bcs_path(f, sizeof f, fresh, "params.json"));
+  remove(bcs_path(f, sizeof f, fresh, "params.json.tmp"));
+  rmdir(fresh);
+  rmdir(top);
+  assert_false(bcs_exists(top));
+  struct rlimit old, lim;
+  assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
+  lim = old;
+  lim.rlim_cur = 4096;
+  void (*prev)(int) = signal(SIGXFSZ, SIG_IGN); /* writes fail with EFBIG instead */
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
+  const char *b[] = {"mesh", "--fidelity", "coarse", "--out", fresh, NULL};
+  st = run(b);
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
+  signal(SIGXFSZ, prev);
+  if (st == 0 || st == -1) fail_msg("mesh under a 4 kB file-size limit: status %d", st);
+  if (bcs_exists(fresh) || bcs_exists(top))
+    fail_msg("failed run left the folder it created (%s); stderr: %s", top, ERR);
 }
 
 /* Bad parameter inputs (command line, parameter files, patient file) and the size floors of
@@ -299,6 +361,7 @@ int main(void) {
       cmocka_unit_test(test_mesh_command),
       cmocka_unit_test(test_bad_params_no_folder),
       cmocka_unit_test(test_params_mesh),
+      cmocka_unit_test(test_failed_run_cleanup),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }

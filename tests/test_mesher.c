@@ -1,6 +1,7 @@
 /* test_mesher.c - gmsh meshes of the breast model (MODEL.md sections 2 and 6).
  *
- * Coarse meshes everywhere except one standard-fidelity check of the reference patient.
+ * Coarse meshes everywhere except one standard-fidelity check of the reference patient;
+ * cavities elongated along x, y and z at the reference location (test_elongated_reference_coarse).
  * Tolerances (see each test): a triangulation inscribed in a sphere of radius r with edge h
  * encloses less volume by about 3 h^2 / (8 r^2) (mean sagitta h^2/(8r) over the surface);
  * the mesher sets h_cav = k r with k = 0.22 (coarse) / 0.115 (standard), i.e. 1.8 % / 0.5 %.
@@ -34,6 +35,22 @@
  * else the nearest point towards (0, 0, R/2) where it keeps the 3 mm margin.  axes: NULL for
  * a sphere, else the A:B:C ratio of an ellipsoid (along x, y, z).  Returns 0 if it fits
  * nowhere. */
+/* Sampled fit test (exact for a sphere): the least tissue between the axis-aligned cavity of
+ * p centred at c and the skin or the chest wall, mm. */
+static double tissue_margin(const bcs_patient *p, const double c[3]) {
+  double R = p->breast_radius_mm, worst = INFINITY;
+  for (int u = 0; u <= 24; u++)
+    for (int v = 0; v < 48; v++) {
+      double t = M_PI * u / 24, f = 2 * M_PI * v / 48;
+      double q[3] = {c[0] + p->semi_axes_mm[0] * sin(t) * cos(f),
+                     c[1] + p->semi_axes_mm[1] * sin(t) * sin(f),
+                     c[2] + p->semi_axes_mm[2] * cos(t)};
+      double m = fmin(R - sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]), q[2]);
+      if (m < worst) worst = m;
+    }
+  return worst;
+}
+
 static int make_patient(bcs_patient *p, double cbvp, const char *loc, const double *axes,
                         const char *fid) {
   bcs_patient_reference(p);
@@ -60,18 +77,7 @@ static int make_patient(bcs_patient *p, double cbvp, const char *loc, const doub
   for (int i = 0; i <= 2000; i++) {
     double s = i / 2000.0, c[3];
     for (int k = 0; k < 3; k++) c[k] = p0[k] + s * (p1[k] - p0[k]);
-    /* sampled fit test (exact for a sphere) */
-    double worst = INFINITY;
-    for (int u = 0; u <= 24; u++)
-      for (int v = 0; v < 48; v++) {
-        double t = M_PI * u / 24, f = 2 * M_PI * v / 48;
-        double q[3] = {c[0] + p->semi_axes_mm[0] * sin(t) * cos(f),
-                       c[1] + p->semi_axes_mm[1] * sin(t) * sin(f),
-                       c[2] + p->semi_axes_mm[2] * cos(t)};
-        double m = fmin(R - sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]), q[2]);
-        if (m < worst) worst = m;
-      }
-    if (worst >= BCS_TISSUE_MARGIN_MM) {
+    if (tissue_margin(p, c) >= BCS_TISSUE_MARGIN_MM) {
       memcpy(p->centre_mm, c, sizeof c);
       return 1;
     }
@@ -330,6 +336,50 @@ static void test_ellipsoid_coarse(void **st) {
   }
 }
 
+/* Cavities elongated along x (3:1:1 to 5:1:1, also 3:1:2 and 3:1:3) at the reference location,
+ * as `bcsplan mesh --cavity ellipsoid --axes 3:1:1 --cbvp 2` places them: gmsh's
+ * Frontal-Delaunay left the cavity surface empty when the sphere's seam ran through the tip
+ * ("No elements in volume 3 4"), while the same cavities along y and z meshed.  Every one must
+ * mesh with the coarse bound of the file header on the polyhedral cavity volume against
+ * 4/3 pi abc (1.6-1.8 % measured), as must the y and z directions. */
+static void test_elongated_reference_coarse(void **st) {
+  (void)st;
+  const struct {
+    double ax[3], cbvp;
+  } C[] = {
+      {{3, 1, 1}, 1}, {{3, 1, 1}, 2}, {{3, 1, 1}, 5}, {{4, 1, 1}, 1}, {{4, 1, 1}, 2},
+      {{5, 1, 1}, 1}, {{3, 1, 2}, 2}, {{3, 1, 3}, 2}, {{1, 3, 1}, 2}, {{1, 1, 3}, 1},
+  };
+  tol t = {0.03, 0.015};
+  for (size_t i = 0; i < sizeof C / sizeof C[0]; i++) {
+    bcs_patient p;
+    bcs_patient_reference(&p); /* keeps the reference centre (-17.5, 22.5, 35.5) mm */
+    snprintf(p.fidelity, sizeof p.fidelity, "coarse");
+    const double *a = C[i].ax;
+    double V = C[i].cbvp / 100.0 * p.breast_volume_mm3;
+    double sc = cbrt(3.0 * V / (4.0 * M_PI * a[0] * a[1] * a[2]));
+    p.cavity_shape = BCS_CAVITY_ELLIPSOID;
+    p.cbvp_pct = C[i].cbvp;
+    p.cavity_volume_mm3 = V;
+    for (int k = 0; k < 3; k++) p.semi_axes_mm[k] = sc * a[k], p.axes_ratio[k] = a[k];
+    assert_true(tissue_margin(&p, p.centre_mm) >= BCS_TISSUE_MARGIN_MM); /* a valid input */
+    bcs_mesh m;
+    bcs_mesh_info in;
+    if (mesh_mem(&p, &m, &in) != BCS_OK)
+      fail_msg("ellipsoid %g:%g:%g CBVP %g at the reference location did not mesh", a[0], a[1],
+               a[2], C[i].cbvp);
+    double dv = in.cavity_volume_mesh_mm3 / (4.0 / 3.0 * M_PI * p.semi_axes_mm[0] *
+                                             p.semi_axes_mm[1] * p.semi_axes_mm[2]) - 1.0;
+    print_message("ellipsoid %g:%g:%g CBVP %g: %lld nodes, cavity %+.2f %%, qmin %.3f, %.2f s\n",
+                  a[0], a[1], a[2], C[i].cbvp, in.nnodes, 100 * dv, in.quality_min,
+                  in.t_mesh_s);
+    assert_true(dv < 0 && -dv < t.cav_deficit);
+    check_mesh(&p, &m, &in, t);
+    assert_true(in.quality_min > 0.05);
+    bcs_mesh_free(&m);
+  }
+}
+
 static void test_intact_coarse(void **st) {
   (void)st;
   bcs_patient p;
@@ -536,6 +586,7 @@ int main(void) {
       cmocka_unit_test(test_cbvp_extremes_standard),
       cmocka_unit_test(test_cbvp_locations_coarse),
       cmocka_unit_test(test_ellipsoid_coarse),
+      cmocka_unit_test(test_elongated_reference_coarse),
       cmocka_unit_test(test_intact_coarse),
       cmocka_unit_test(test_p2_coarse),
       cmocka_unit_test(test_run_determinism_cache),
