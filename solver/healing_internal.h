@@ -46,9 +46,10 @@
 /* Default of bcs_solve_opts.fbar for tet4 meshes (1 = F-bar patches on): plain tet4 locks
  * volumetrically at k1/k0 ~ 50 (bcs_mech.h; t = 0+ cavity contraction of the reference
  * patient at standard fidelity 1.80 % plain, 2.15 % F-bar, 2.18 % tet10; coarse 1.44 % plain,
- * 2.46 % F-bar, 2.47 % coarse-p2).  Cost on this 2-core machine: the standard 16-week
- * reference run takes 246 s instead of 127 s (wider mechanics pattern: mechanics 100 s vs
- * 41 s; and more stagger iterations, 426 vs 297), well under the 10-minute budget. */
+ * 2.46 % F-bar, 2.47 % coarse-p2).  Cost on this 2-core machine, measured under the
+ * cbm2023-code constants: the standard 16-week reference run took 246 s instead of 127 s
+ * (wider mechanics pattern: mechanics 100 s vs 41 s; more stagger iterations, 426 vs 297).
+ * Under harbin2023 the F-bar run takes 388 s (bench/calibration.sh --fidelity standard). */
 #define BCS_FBAR_DEFAULT 1
 
 /* ------------------------------------------------------------------ context */
