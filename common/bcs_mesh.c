@@ -1,6 +1,7 @@
 /* bcs_mesh.c - allocation, HDF5 I/O, structured box meshes and tet10 promotion. */
 #include "bcs_mesh.h"
 
+#include <errno.h>
 #include <hdf5.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -50,8 +51,10 @@ void bcs_mesh_free(bcs_mesh *m) {
 int bcs_mesh_write_h5(const bcs_mesh *m, const char *path, bcs_err *e) {
   char tmp[4200];
   snprintf(tmp, sizeof tmp, "%s.tmp", path);
-  hid_t f = bcs_h5_create(tmp);
-  if (f < 0) return bcs_fail(e, BCS_EIO, "cannot create HDF5 file '%s'", tmp);
+  /* Built in memory and written with stdio: a failed write (disk full, file-size limit) never
+   * reaches H5Fclose, which in HDF5 1.10 would leave an id that crashes at exit. */
+  hid_t f = bcs_h5_create_mem();
+  if (f < 0) return bcs_fail(e, BCS_EIO, "cannot create HDF5 file for '%s'", path);
   int bad = 0;
   bad |= bcs_h5_write(f, "nodes", H5T_NATIVE_DOUBLE, 2, (hsize_t)m->nnodes, 3, m->x);
   bad |= bcs_h5_write(f, "cells", H5T_NATIVE_INT64, 2, (hsize_t)m->nelem, (hsize_t)m->npe, m->cells);
@@ -60,11 +63,12 @@ int bcs_mesh_write_h5(const bcs_mesh *m, const char *path, bcs_err *e) {
   bad |= bcs_h5_write(f, "tri_tag", H5T_NATIVE_INT, 1, (hsize_t)m->ntri, 0, m->tri_tag);
   bad |= bcs_h5_attr_int(f, "order", m->order);
   bad |= bcs_h5_attr_int(f, "npe", m->npe);
-  if (H5Fclose(f) < 0) bad = 1;
   if (bad) {
-    remove(tmp);
-    return bcs_fail(e, BCS_EIO, "writing mesh to '%s' failed", tmp);
+    H5Fclose(f); /* in memory: nothing to flush, cannot fail half-way */
+    return bcs_fail(e, BCS_EIO, "building the HDF5 image of mesh '%s' failed", path);
   }
+  if (bcs_h5_save_mem(f, tmp) < 0) /* closes f and removes tmp on failure */
+    return bcs_fail(e, BCS_EIO, "writing mesh to '%s' failed: %s", tmp, strerror(errno));
   return bcs_commit_file(tmp, path, e);
 }
 

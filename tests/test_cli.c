@@ -6,7 +6,8 @@
  * leaves no run folder; `bcsplan mesh` writes DIR/params.json (warnings recorded, overrides
  * listed), patient.json records the set, an override changes the input hash but not the
  * geometry hash (the cached mesh is reused), --params cbm2023-code fixes k0/k1.  A failed mesh
- * stage removes what the run wrote (test_failed_run_cleanup).
+ * stage removes what the run wrote (test_failed_run_cleanup); a failed HDF5 write (mesh.h5 over
+ * a file-size limit) is an I/O error naming the file, not a crash at exit (test_failed_h5_write).
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -18,6 +19,7 @@
 #include <json-c/json.h>
 #include <signal.h>
 #include <sys/resource.h>
+#include <sys/stat.h>
 #include <spawn.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -199,6 +201,53 @@ static void test_failed_run_cleanup(void **state) {
     fail_msg("failed run left the folder it created (%s); stderr: %s", top, ERR);
 }
 
+/* A failed HDF5 write (mesh.h5 under a file-size limit between the sizes of mesh.msh, written
+ * before it, and mesh.h5): the driver reports the file and exits with the I/O error status
+ * instead of HDF5 crashing at exit on the id a failed H5Fclose left behind; no mesh.h5 or
+ * mesh.h5.tmp stays in the folder. */
+static void test_failed_h5_write(void **state) {
+  (void)state;
+  char ok[4200], dir[4200], f[4300];
+  bcs_err e;
+  setenv("BCS_CACHE_DIR", "off", 1);
+  snprintf(ok, sizeof ok, "%s/run_h5_ok", TMP);
+  const char *a[] = {"mesh", "--fidelity", "coarse", "--out", ok, NULL};
+  int st = run(a);
+  if (st != 0) fail_msg("bcsplan mesh failed (%d): %s", st, ERR);
+  struct stat sm, sh;
+  assert_int_equal(stat(bcs_path(f, sizeof f, ok, "mesh.msh"), &sm), 0);
+  assert_int_equal(stat(bcs_path(f, sizeof f, ok, "mesh.h5"), &sh), 0);
+  if (sm.st_size + 8192 >= sh.st_size)
+    fail_msg("mesh.msh (%lld B) is not smaller than mesh.h5 (%lld B): pick another limit",
+             (long long)sm.st_size, (long long)sh.st_size);
+
+  snprintf(dir, sizeof dir, "%s/run_h5_fail", TMP);
+  const char *gone[] = {"mesh.h5", "mesh.h5.tmp"};
+  for (size_t i = 0; i < sizeof gone / sizeof gone[0]; i++)
+    remove(bcs_path(f, sizeof f, dir, gone[i]));
+  assert_int_equal(bcs_mkdirs(dir, &e), BCS_OK);
+  assert_int_equal(bcs_write_text(bcs_path(f, sizeof f, dir, "user.txt"), "mine\n", &e), BCS_OK);
+  struct rlimit old, lim;
+  assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
+  lim = old;
+  lim.rlim_cur = (rlim_t)(sm.st_size + sh.st_size) / 2;
+  void (*prev)(int) = signal(SIGXFSZ, SIG_IGN); /* writes fail with EFBIG instead */
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
+  const char *b[] = {"mesh", "--fidelity", "coarse", "--out", dir, NULL};
+  st = run(b);
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
+  signal(SIGXFSZ, prev);
+  if (st != BCS_EIO)
+    fail_msg("mesh with mesh.h5 over the file-size limit: status %d (-1: killed by a signal), "
+             "expected %d; stderr: %s", st, BCS_EIO, ERR);
+  if (!strstr(ERR, "bcsplan: error: ") || !strstr(ERR, "mesh.h5"))
+    fail_msg("the error does not name mesh.h5: %s", ERR);
+  for (size_t i = 0; i < sizeof gone / sizeof gone[0]; i++)
+    if (bcs_exists(bcs_path(f, sizeof f, dir, gone[i])))
+      fail_msg("failed HDF5 write left %s in %s", gone[i], dir);
+  assert_true(bcs_exists(bcs_path(f, sizeof f, dir, "user.txt")));
+}
+
 /* Bad parameter inputs (command line, parameter files, patient file) and the size floors of
  * the other inputs: status 2, the parameter or option named, no run folder. */
 static void test_bad_params_no_folder(void **state) {
@@ -362,6 +411,7 @@ int main(void) {
       cmocka_unit_test(test_bad_params_no_folder),
       cmocka_unit_test(test_params_mesh),
       cmocka_unit_test(test_failed_run_cleanup),
+      cmocka_unit_test(test_failed_h5_write),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
