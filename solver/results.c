@@ -6,6 +6,7 @@
  */
 #include "bcs_results.h"
 
+#include <errno.h>
 #include <hdf5.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -233,8 +234,11 @@ int bcs_checkpoint_write(const char *dir, const bcs_ckpt_var *v, int nv, const c
   snprintf(tmp, sizeof tmp, "%s/checkpoint.h5.tmp", dir);
   if (R && R->f >= 0 && H5Fflush(R->f, H5F_SCOPE_LOCAL) < 0)
     return bcs_fail(e, BCS_EIO, "flushing '%s' before the checkpoint failed", R->tmp);
-  hid_t f = bcs_h5_create(tmp);
-  if (f < 0) return bcs_fail(e, BCS_EIO, "cannot create '%s'", tmp);
+  /* Built in memory and written with stdio to the .tmp name (bcs_h5.h): a failed write (disk
+   * full, file-size limit) never reaches H5Fclose, which in HDF5 1.10 would leave an id that
+   * crashes at exit. */
+  hid_t f = bcs_h5_create_mem();
+  if (f < 0) return bcs_fail(e, BCS_EIO, "cannot create HDF5 file for '%s'", path);
   int bad = 0;
   hid_t g = bcs_h5_group(f, "state");
   bad |= g < 0;
@@ -257,11 +261,12 @@ int bcs_checkpoint_write(const char *dir, const bcs_ckpt_var *v, int nv, const c
       H5Gclose(gf);
     }
   }
-  if (H5Fclose(f) < 0) bad = 1;
   if (bad) {
-    remove(tmp);
-    return bcs_fail(e, BCS_EIO, "writing the checkpoint '%s' failed (disk full?)", tmp);
+    H5Fclose(f); /* in memory: nothing to flush, cannot fail half-way */
+    return bcs_fail(e, BCS_EIO, "building the HDF5 image of the checkpoint '%s' failed", path);
   }
+  if (bcs_h5_save_mem(f, tmp) < 0) /* closes f and removes tmp on failure */
+    return bcs_fail(e, BCS_EIO, "writing the checkpoint '%s' failed: %s", tmp, strerror(errno));
   return bcs_commit_file(tmp, path, e);
 }
 

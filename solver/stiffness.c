@@ -14,6 +14,7 @@
  * (geometry and topology from mesh.h5; opens in ParaView) and DIR/stiffness.json (the
  * per-region values the solver reads, with the rule and its source).  All atomically.
  */
+#include <errno.h>
 #include <hdf5.h>
 #include <json-c/json.h>
 #include <stdio.h>
@@ -31,15 +32,18 @@ static int write_h5(const char *path, const bcs_mesh *m, double *const fields[4]
   static const char *names[4] = {"E_MPa", "k0_MPa", "k1_MPa", "E_t0_MPa"};
   char tmp[4200];
   snprintf(tmp, sizeof tmp, "%s.tmp", path);
-  hid_t f = bcs_h5_create(tmp);
-  if (f < 0) return bcs_fail(e, BCS_EIO, "cannot create '%s'", tmp);
+  /* Built in memory and written with stdio (bcs_h5.h): a failed write (disk full, file-size
+   * limit) never reaches H5Fclose, which in HDF5 1.10 would leave an id that crashes at exit. */
+  hid_t f = bcs_h5_create_mem();
+  if (f < 0) return bcs_fail(e, BCS_EIO, "cannot create HDF5 file for '%s'", path);
   int bad = 0;
   for (int i = 0; i < 4; i++) bad |= bcs_h5_write(f, names[i], H5T_NATIVE_DOUBLE, 1, (hsize_t)m->nelem, 0, fields[i]);
-  if (H5Fclose(f) < 0) bad = 1;
   if (bad) {
-    remove(tmp);
-    return bcs_fail(e, BCS_EIO, "writing '%s' failed", tmp);
+    H5Fclose(f); /* in memory: nothing to flush, cannot fail half-way */
+    return bcs_fail(e, BCS_EIO, "building the HDF5 image of '%s' failed", path);
   }
+  if (bcs_h5_save_mem(f, tmp) < 0) /* closes f and removes tmp on failure */
+    return bcs_fail(e, BCS_EIO, "writing '%s' failed: %s", tmp, strerror(errno));
   return bcs_commit_file(tmp, path, e);
 }
 

@@ -7,7 +7,8 @@
  * listed), patient.json records the set, an override changes the input hash but not the
  * geometry hash (the cached mesh is reused), --params cbm2023-code fixes k0/k1.  A failed mesh
  * stage removes what the run wrote (test_failed_run_cleanup); a failed HDF5 write (mesh.h5 over
- * a file-size limit) is an I/O error naming the file, not a crash at exit (test_failed_h5_write).
+ * a file-size limit) is an I/O error naming the file, not a crash at exit (test_failed_h5_write;
+ * stiffness.h5 under `bcsplan stiffness DIR`: test_failed_stiffness_h5_write).
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -248,6 +249,48 @@ static void test_failed_h5_write(void **state) {
   assert_true(bcs_exists(bcs_path(f, sizeof f, dir, "user.txt")));
 }
 
+/* A failed stiffness.h5 write: the mesh files are larger than stiffness.h5, so a good coarse
+ * `bcsplan mesh` runs first without a limit, then `bcsplan stiffness DIR` re-runs the stage
+ * alone under a file-size limit of half the measured stiffness.h5 size (SIGXFSZ ignored).  The
+ * driver reports stiffness.h5 and exits with the I/O error status instead of HDF5 crashing at
+ * exit; no stiffness.h5 or stiffness.h5.tmp stays in the folder. */
+static void test_failed_stiffness_h5_write(void **state) {
+  (void)state;
+  char dir[4200], f[4300];
+  setenv("BCS_CACHE_DIR", "off", 1);
+  snprintf(dir, sizeof dir, "%s/run_stiff_h5_fail", TMP);
+  const char *a[] = {"mesh", "--fidelity", "coarse", "--out", dir, NULL};
+  int st = run(a);
+  if (st != 0) fail_msg("bcsplan mesh failed (%d): %s", st, ERR);
+  struct stat ss;
+  assert_int_equal(stat(bcs_path(f, sizeof f, dir, "stiffness.h5"), &ss), 0);
+  if (ss.st_size < 16384)
+    fail_msg("stiffness.h5 (%lld B) too small for a limit inside it", (long long)ss.st_size);
+
+  const char *gone[] = {"stiffness.h5", "stiffness.h5.tmp"};
+  for (size_t i = 0; i < sizeof gone / sizeof gone[0]; i++)
+    remove(bcs_path(f, sizeof f, dir, gone[i]));
+  struct rlimit old, lim;
+  assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
+  lim = old;
+  lim.rlim_cur = (rlim_t)ss.st_size / 2;
+  void (*prev)(int) = signal(SIGXFSZ, SIG_IGN); /* writes fail with EFBIG instead */
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
+  const char *b[] = {"stiffness", dir, NULL};
+  st = run(b);
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
+  signal(SIGXFSZ, prev);
+  if (st != BCS_EIO)
+    fail_msg("stiffness with stiffness.h5 over the file-size limit: status %d (-1: killed by a "
+             "signal), expected %d; stderr: %s", st, BCS_EIO, ERR);
+  if (!strstr(ERR, "bcsplan: error: ") || !strstr(ERR, "stiffness.h5"))
+    fail_msg("the error does not name stiffness.h5: %s", ERR);
+  for (size_t i = 0; i < sizeof gone / sizeof gone[0]; i++)
+    if (bcs_exists(bcs_path(f, sizeof f, dir, gone[i])))
+      fail_msg("failed HDF5 write left %s in %s", gone[i], dir);
+  assert_true(bcs_exists(bcs_path(f, sizeof f, dir, "mesh.h5")));
+}
+
 /* Bad parameter inputs (command line, parameter files, patient file) and the size floors of
  * the other inputs: status 2, the parameter or option named, no run folder. */
 static void test_bad_params_no_folder(void **state) {
@@ -412,6 +455,7 @@ int main(void) {
       cmocka_unit_test(test_params_mesh),
       cmocka_unit_test(test_failed_run_cleanup),
       cmocka_unit_test(test_failed_h5_write),
+      cmocka_unit_test(test_failed_stiffness_h5_write),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
