@@ -16,13 +16,9 @@
 #define M_PI 3.14159265358979323846
 #endif
 
-/* growable string */
-typedef struct rp_buf {
-  char *s;
-  size_t n, cap;
-  int oom;
-} rp_buf;
-void rp_buf_printf(rp_buf *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+/* growable string: the common text buffer (common/bcs_strbuf.h) */
+typedef bcs_sbuf rp_buf;
+#define rp_buf_printf bcs_sb_printf
 void rp_buf_puts(rp_buf *b, const char *s);
 void rp_buf_html(rp_buf *b, const char *s); /* HTML-escaped */
 void rp_buf_free(rp_buf *b);

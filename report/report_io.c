@@ -13,41 +13,7 @@
 #include "report_internal.h"
 
 /* ---------------------------------------------------------------- strings */
-static void buf_grow(rp_buf *b, size_t add) {
-  if (b->oom) return;
-  if (b->n + add + 1 <= b->cap) return;
-  size_t cap = b->cap ? b->cap : 4096;
-  while (cap < b->n + add + 1) cap *= 2;
-  char *s = realloc(b->s, cap);
-  if (!s) {
-    b->oom = 1;
-    return;
-  }
-  b->s = s;
-  b->cap = cap;
-}
-
-void rp_buf_printf(rp_buf *b, const char *fmt, ...) {
-  va_list ap;
-  va_start(ap, fmt);
-  int k = vsnprintf(NULL, 0, fmt, ap);
-  va_end(ap);
-  if (k < 0) return;
-  buf_grow(b, (size_t)k);
-  if (b->oom) return;
-  va_start(ap, fmt);
-  vsnprintf(b->s + b->n, (size_t)k + 1, fmt, ap);
-  va_end(ap);
-  b->n += (size_t)k;
-}
-
-void rp_buf_puts(rp_buf *b, const char *s) {
-  size_t k = strlen(s);
-  buf_grow(b, k);
-  if (b->oom) return;
-  memcpy(b->s + b->n, s, k + 1);
-  b->n += k;
-}
+void rp_buf_puts(rp_buf *b, const char *s) { bcs_sb_printf(b, "%s", s); }
 
 void rp_buf_html(rp_buf *b, const char *s) {
   for (; *s; s++) {
