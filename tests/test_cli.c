@@ -143,6 +143,21 @@ static void test_mesh_command(void **state) {
   assert_true(p.cbvp_pct == 5);
 }
 
+/* run() under a file-size limit of `limit` bytes, SIGXFSZ ignored (writes past it fail with
+ * EFBIG instead of killing the process); the limit and the signal are restored afterwards. */
+static int run_fsize_limited(const char *const *args, rlim_t limit) {
+  struct rlimit old, lim;
+  assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
+  lim = old;
+  lim.rlim_cur = limit;
+  void (*prev)(int) = signal(SIGXFSZ, SIG_IGN);
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
+  int st = run(args);
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
+  signal(SIGXFSZ, prev);
+  return st;
+}
+
 /* A mesh stage that fails leaves no half-written run folder: what plan/mesh created in this
  * invocation is removed again, anything that was there before stays.  The failure is forced
  * by a directory in the way of gmsh's temporary mesh file (DIR/mesh.tmp.msh); a fresh,
@@ -187,16 +202,8 @@ static void test_failed_run_cleanup(void **state) {
   rmdir(fresh);
   rmdir(top);
   assert_false(bcs_exists(top));
-  struct rlimit old, lim;
-  assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
-  lim = old;
-  lim.rlim_cur = 4096;
-  void (*prev)(int) = signal(SIGXFSZ, SIG_IGN); /* writes fail with EFBIG instead */
-  assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
   const char *b[] = {"mesh", "--fidelity", "coarse", "--out", fresh, NULL};
-  st = run(b);
-  assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
-  signal(SIGXFSZ, prev);
+  st = run_fsize_limited(b, (rlim_t)4096);
   if (st == 0 || st == -1) fail_msg("mesh under a 4 kB file-size limit: status %d", st);
   if (bcs_exists(fresh) || bcs_exists(top))
     fail_msg("failed run left the folder it created (%s); stderr: %s", top, ERR);
@@ -228,16 +235,8 @@ static void test_failed_h5_write(void **state) {
     remove(bcs_path(f, sizeof f, dir, gone[i]));
   assert_int_equal(bcs_mkdirs(dir, &e), BCS_OK);
   assert_int_equal(bcs_write_text(bcs_path(f, sizeof f, dir, "user.txt"), "mine\n", &e), BCS_OK);
-  struct rlimit old, lim;
-  assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
-  lim = old;
-  lim.rlim_cur = (rlim_t)(sm.st_size + sh.st_size) / 2;
-  void (*prev)(int) = signal(SIGXFSZ, SIG_IGN); /* writes fail with EFBIG instead */
-  assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
   const char *b[] = {"mesh", "--fidelity", "coarse", "--out", dir, NULL};
-  st = run(b);
-  assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
-  signal(SIGXFSZ, prev);
+  st = run_fsize_limited(b, (rlim_t)(sm.st_size + sh.st_size) / 2);
   if (st != BCS_EIO)
     fail_msg("mesh with mesh.h5 over the file-size limit: status %d (-1: killed by a signal), "
              "expected %d; stderr: %s", st, BCS_EIO, ERR);
@@ -270,16 +269,8 @@ static void test_failed_stiffness_h5_write(void **state) {
   const char *gone[] = {"stiffness.h5", "stiffness.h5.tmp"};
   for (size_t i = 0; i < sizeof gone / sizeof gone[0]; i++)
     remove(bcs_path(f, sizeof f, dir, gone[i]));
-  struct rlimit old, lim;
-  assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
-  lim = old;
-  lim.rlim_cur = (rlim_t)ss.st_size / 2;
-  void (*prev)(int) = signal(SIGXFSZ, SIG_IGN); /* writes fail with EFBIG instead */
-  assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
   const char *b[] = {"stiffness", dir, NULL};
-  st = run(b);
-  assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
-  signal(SIGXFSZ, prev);
+  st = run_fsize_limited(b, (rlim_t)ss.st_size / 2);
   if (st != BCS_EIO)
     fail_msg("stiffness with stiffness.h5 over the file-size limit: status %d (-1: killed by a "
              "signal), expected %d; stderr: %s", st, BCS_EIO, ERR);
