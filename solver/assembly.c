@@ -1,6 +1,7 @@
 /* assembly.c - sparsity pattern (once per mesh), element colouring and the threaded,
  * lock-free, thread-count-independent element loop.  See bcs_assembly.h. */
 #include "bcs_assembly.h"
+#include "bcs_parfor.h"
 
 #include <pthread.h>
 #include <stdlib.h>
@@ -231,103 +232,56 @@ done:
 /* ---------------------------------------------------------------- threaded loop */
 
 /* One colour is one parallel region: its elements share no node, so the threads write
- * disjoint entries.  The worker threads are created once per call and step through the colours
- * with the caller, separated by a barrier.  The barrier is set up only after the workers exist
- * (they wait for a start signal first), so if some thread cannot be created the others simply
- * share the work: the result never depends on how many threads actually ran. */
+ * disjoint entries.  The members of the solver's persistent thread team (bcs_parfor.h) step
+ * through the colours together, separated by a team barrier; member t of nt takes the
+ * slice [len t / nt, len (t + 1) / nt) of each colour.  Every matrix entry receives at most one
+ * contribution per colour, in colour order, so the result does not depend on how many
+ * members ran. */
 typedef struct run_ctx {
   const bcs_pattern *P;
   bcs_elem_fn fn;
   void *ctx;
-  int nt; /* threads that take part (known at the start signal) */
-  int go;
-  pthread_mutex_t mu;
-  pthread_cond_t cv;
-  pthread_barrier_t bar;
+  int64_t bad[BCS_PARFOR_MAX_THREADS];
+  int status[BCS_PARFOR_MAX_THREADS];
 } run_ctx;
 
-typedef struct run_arg {
-  run_ctx *R;
-  int tid;
-  int64_t bad;
-  int status;
-} run_arg;
-
-static void *run_thread(void *arg) {
-  run_arg *A = arg;
-  run_ctx *R = A->R;
+static void run_member(void *arg, int t, int nt) {
+  run_ctx *R = arg;
   const bcs_pattern *P = R->P;
-  if (A->tid > 0) {
-    pthread_mutex_lock(&R->mu);
-    while (!R->go) pthread_cond_wait(&R->cv, &R->mu);
-    pthread_mutex_unlock(&R->mu);
-  }
-  const int nt = R->nt, t = A->tid;
   for (int c = 0; c < P->ncolor; c++) {
     int64_t c0 = P->cptr[c], len = P->cptr[c + 1] - c0;
     for (int64_t i = c0 + len * t / nt; i < c0 + len * (t + 1) / nt; i++) {
       int64_t k = P->celem[i];
       int s = R->fn(R->ctx, k, t);
-      if (s && (A->bad < 0 || k < A->bad)) {
-        A->bad = k;
-        A->status = s;
+      if (s && (R->bad[t] < 0 || k < R->bad[t])) {
+        R->bad[t] = k;
+        R->status[t] = s;
       }
     }
-    if (nt > 1) pthread_barrier_wait(&R->bar);
+    bcs_team_barrier();
   }
-  return NULL;
 }
 
 int bcs_assembly_run(const bcs_pattern *P, int nthreads, bcs_elem_fn fn, void *ctx,
                      int64_t *bad, bcs_err *e) {
   (void)e;
   if (nthreads < 1) nthreads = 1;
-  if (nthreads > 64) nthreads = 64;
   if (P->nelem < 256) nthreads = 1; /* tiny meshes: not worth a thread */
   run_ctx R;
-  memset(&R, 0, sizeof R);
   R.P = P;
   R.fn = fn;
   R.ctx = ctx;
-  run_arg A[64];
-  pthread_t th[64];
-  int created = 0;
-  if (nthreads > 1) {
-    pthread_mutex_init(&R.mu, NULL);
-    pthread_cond_init(&R.cv, NULL);
-    for (int t = 1; t < nthreads; t++) {
-      A[created + 1].R = &R;
-      A[created + 1].tid = created + 1;
-      A[created + 1].bad = -1;
-      A[created + 1].status = 0;
-      if (pthread_create(&th[created + 1], NULL, run_thread, &A[created + 1]) == 0) created++;
-    }
+  for (int t = 0; t < BCS_PARFOR_MAX_THREADS; t++) {
+    R.bad[t] = -1;
+    R.status[t] = 0;
   }
-  R.nt = created + 1;
-  if (R.nt > 1) pthread_barrier_init(&R.bar, NULL, (unsigned)R.nt);
-  if (nthreads > 1) {
-    pthread_mutex_lock(&R.mu);
-    R.go = 1;
-    pthread_cond_broadcast(&R.cv);
-    pthread_mutex_unlock(&R.mu);
-  }
-  A[0].R = &R;
-  A[0].tid = 0;
-  A[0].bad = -1;
-  A[0].status = 0;
-  run_thread(&A[0]);
-  for (int t = 1; t <= created; t++) pthread_join(th[t], NULL);
-  if (R.nt > 1) pthread_barrier_destroy(&R.bar);
-  if (nthreads > 1) {
-    pthread_mutex_destroy(&R.mu);
-    pthread_cond_destroy(&R.cv);
-  }
+  bcs_team_run(nthreads, run_member, &R);
   int64_t kb = -1;
   int st = 0;
-  for (int t = 0; t < R.nt; t++)
-    if (A[t].bad >= 0 && (kb < 0 || A[t].bad < kb)) {
-      kb = A[t].bad;
-      st = A[t].status;
+  for (int t = 0; t < BCS_PARFOR_MAX_THREADS; t++)
+    if (R.bad[t] >= 0 && (kb < 0 || R.bad[t] < kb)) {
+      kb = R.bad[t];
+      st = R.status[t];
     }
   if (bad) *bad = kb;
   return st;

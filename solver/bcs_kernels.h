@@ -145,5 +145,9 @@ int bcs_local_update_guess(const bcs_params *p, double dt, double rho, double c,
  * lam[2], row i of V is the unit eigenvector of lam[i], signed so that its largest-magnitude
  * component is positive.  Returns BCS_ENUM on non-finite input. */
 int bcs_eig_sym3(const double A[9], double lam[3], double V[9]);
+/* The same, with Jacobi started from the orthonormal rows of V0 (e.g. the eigenvectors of a
+ * nearby matrix): the same eigenpairs and conventions to round-off, fewer rotations when V0
+ * nearly diagonalises A. */
+int bcs_eig_sym3_from(const double A[9], const double V0[9], double lam[3], double V[9]);
 
 #endif

@@ -138,15 +138,10 @@ void bcs_ipstate_cavity(const bcs_params *p, bcs_ipstate *q) {
 
 /* ------------------------------------------------------------------ eigen solver */
 
-int bcs_eig_sym3(const double A[9], double lam[3], double V[9]) {
-  double a[3][3], v[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
-  for (int i = 0; i < 3; i++)
-    for (int j = 0; j < 3; j++) {
-      a[i][j] = 0.5 * (A[i * 3 + j] + A[j * 3 + i]);
-      if (!isfinite(a[i][j])) return BCS_ENUM;
-    }
-  /* cyclic Jacobi; a rotation is skipped when |a_pq| <= 1e-17 (|a_pp| + |a_qq|) (below the
-   * round-off of the diagonal), and the iteration ends after a sweep without rotations */
+/* Cyclic Jacobi on the symmetric a, rotations accumulated into v (columns); a rotation is
+ * skipped when |a_pq| <= 1e-17 (|a_pp| + |a_qq|) (below the round-off of the diagonal), and
+ * the iteration ends after a sweep without rotations. */
+static void jacobi3(double a[3][3], double v[3][3]) {
   static const int P[3][3] = {{0, 1, 2}, {0, 2, 1}, {1, 2, 0}}; /* p, q, remaining index r */
   for (int sweep = 0; sweep < 30; sweep++) {
     int rotated = 0;
@@ -174,6 +169,11 @@ int bcs_eig_sym3(const double A[9], double lam[3], double V[9]) {
     }
     if (!rotated) break;
   }
+}
+
+/* Eigenpairs from the diagonalised a and the rotation v: descending order, unit rows of V,
+ * each signed so that its largest component is positive. */
+static void eig_finish(double a[3][3], double v[3][3], double lam[3], double V[9]) {
   int idx[3] = {0, 1, 2};
   for (int i = 0; i < 3; i++)
     for (int j = i + 1; j < 3; j++)
@@ -192,6 +192,43 @@ int bcs_eig_sym3(const double A[9], double lam[3], double V[9]) {
     double sg = e[big] < 0 ? -1.0 : 1.0;
     for (int k = 0; k < 3; k++) V[i * 3 + k] = sg * e[k] / n;
   }
+}
+
+static int sym_finite(const double A[9], double a[3][3]) {
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++) {
+      a[i][j] = 0.5 * (A[i * 3 + j] + A[j * 3 + i]);
+      if (!isfinite(a[i][j])) return 0;
+    }
+  return 1;
+}
+
+int bcs_eig_sym3(const double A[9], double lam[3], double V[9]) {
+  double a[3][3], v[3][3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+  if (!sym_finite(A, a)) return BCS_ENUM;
+  jacobi3(a, v);
+  eig_finish(a, v, lam, V);
+  return BCS_OK;
+}
+
+int bcs_eig_sym3_from(const double A[9], const double V0[9], double lam[3], double V[9]) {
+  double a[3][3], s[3][3], b[3][3], v[3][3];
+  if (!sym_finite(A, s)) return BCS_ENUM;
+  /* b = V0 s V0^T (V0's rows: the start vectors), v = V0^T; then s = v b v^T throughout */
+  double t[3][3];
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++)
+      t[i][j] = s[j][0] * V0[i * 3] + s[j][1] * V0[i * 3 + 1] + s[j][2] * V0[i * 3 + 2];
+  for (int i = 0; i < 3; i++)
+    for (int j = i; j < 3; j++)
+      b[i][j] = b[j][i] = V0[j * 3] * t[i][0] + V0[j * 3 + 1] * t[i][1] + V0[j * 3 + 2] * t[i][2];
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++) {
+      v[i][j] = V0[j * 3 + i];
+      a[i][j] = b[i][j];
+    }
+  jacobi3(a, v);
+  eig_finish(a, v, lam, V);
   return BCS_OK;
 }
 
@@ -267,7 +304,9 @@ static int eig_cached(eig_cache *ec, const double A[9], double lam[3], double V[
     memcpy(V, ec->V, 9 * sizeof(double));
     return BCS_OK;
   }
-  int st = bcs_eig_sym3(A, lam, V);
+  /* warm start from the last decomposition of this point (the frame iterations move Ce by
+   * little): the rotated matrix is nearly diagonal, so Jacobi needs one sweep, not three */
+  int st = ec && ec->valid ? bcs_eig_sym3_from(A, ec->V, lam, V) : bcs_eig_sym3(A, lam, V);
   if (ec && st == BCS_OK) {
     ec->valid = 1;
     memcpy(ec->A, A, sizeof ec->A);

@@ -11,3 +11,7 @@ target_include_directories(test_material PRIVATE ${CMAKE_SOURCE_DIR}/solver)
 bcs_add_test(test_biology SOURCES ${CMAKE_CURRENT_LIST_DIR}/test_biology.c ${BCS_KERNEL_SRC}
              LIBS bcs_common TIMEOUT 300)
 target_include_directories(test_biology PRIVATE ${CMAKE_SOURCE_DIR}/solver)
+# The solver's persistent thread team (solver/parfor.c): coverage, barrier, nesting.
+bcs_add_test(test_parfor SOURCES ${CMAKE_CURRENT_LIST_DIR}/test_parfor.c
+             ${CMAKE_SOURCE_DIR}/solver/parfor.c LIBS Threads::Threads TIMEOUT 120)
+target_include_directories(test_parfor PRIVATE ${CMAKE_SOURCE_DIR}/solver)

@@ -240,6 +240,43 @@ static void test_eig_sym3(void **st) {
   }
   printf("eig_sym3: max residual/orthonormality error %.2e\n", worst);
   assert_true(worst < 1e-14);
+  /* warm start (bcs_eig_sym3_from) from the eigenvectors of a perturbed matrix and from an
+   * unrelated rotation: same eigenvalues as the cold solve to 1e-14 (relative), and, where
+   * the eigenvalue is simple (gap > 1e-3), the same signed eigenvector to 1e-10 */
+  double wl = 0, wv = 0;
+  for (int n = 0; n < 500; n++) {
+    double R[9], D[9] = {0}, T[9], A[9], Rt[9], lam0[3], V0[9], lam1[3], V1[9], S[9], VS[9];
+    rand_rot(R);
+    for (int i = 0; i < 3; i++) D[i * 4] = uni(-2, 3);
+    if (n % 5 == 0) D[4] = D[0] + 1e-9;
+    for (int i = 0; i < 3; i++)
+      for (int j = 0; j < 3; j++) Rt[j * 3 + i] = R[i * 3 + j];
+    matmul(R, D, T);
+    matmul(T, Rt, A);
+    assert_int_equal(bcs_eig_sym3(A, lam0, V0), BCS_OK);
+    if (n % 2) {
+      for (int i = 0; i < 9; i++) S[i] = A[i] + uni(-1e-3, 1e-3);
+      for (int i = 0; i < 3; i++)
+        for (int j = 0; j < i; j++) S[i * 3 + j] = S[j * 3 + i];
+      double ls[3];
+      assert_int_equal(bcs_eig_sym3(S, ls, VS), BCS_OK);
+    } else {
+      rand_rot(VS);
+    }
+    assert_int_equal(bcs_eig_sym3_from(A, VS, lam1, V1), BCS_OK);
+    double sc = fmax(fabs(lam0[0]), fabs(lam0[2]));
+    for (int k = 0; k < 3; k++) {
+      wl = fmax(wl, fabs(lam1[k] - lam0[k]) / sc);
+      double gap = fmin(k > 0 ? lam0[k - 1] - lam0[k] : INFINITY,
+                        k < 2 ? lam0[k] - lam0[k + 1] : INFINITY);
+      if (gap > 1e-3 * sc)
+        for (int i = 0; i < 3; i++) wv = fmax(wv, fabs(V1[k * 3 + i] - V0[k * 3 + i]));
+    }
+  }
+  printf("eig_sym3_from: eigenvalues %.2e, simple eigenvectors %.2e from the cold solve\n", wl,
+         wv);
+  assert_true(wl < 1e-14);
+  assert_true(wv < 1e-10);
   double Bad[9] = {NAN, 0, 0, 0, 1, 0, 0, 0, 1}, lam[3], V[9];
   assert_int_equal(bcs_eig_sym3(Bad, lam, V), BCS_ENUM);
 }
