@@ -288,9 +288,17 @@ class Runner:
         full["BCS_CACHE_DIR"] = self.cache
         t0 = time.monotonic()
         with open(log, "w") as lf:
-            p = subprocess.run([self.binary, "plan", "--out", d] + plan_args, env=full, stdout=lf,
-                               stderr=subprocess.STDOUT)
+            p = subprocess.Popen([self.binary, "plan", "--out", d] + plan_args, env=full, stdout=lf,
+                                 stderr=subprocess.STDOUT)
+            _, status, ru = os.wait4(p.pid, 0)  # this child's own rusage: peak RSS, CPU
+            p.returncode = os.waitstatus_to_exitcode(status)
         wall = time.monotonic() - t0
+        cpu = ru.ru_utime + ru.ru_stime
+        peak_mb = ru.ru_maxrss / 1024.0  # Linux: KiB
+        try:
+            load1 = os.getloadavg()[0]
+        except OSError:
+            load1 = None
         problem = None
         if p.returncode != 0:
             problem = "bcsplan exited with status %d" % p.returncode
@@ -317,7 +325,8 @@ class Runner:
             print("    (full log: %s)" % log, file=sys.stderr)
             self.failed.append(name)
             return None
-        meta = {"key": key, "command": cmd, "plan_wall_s": wall, "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
+        meta = {"key": key, "command": cmd, "plan_wall_s": wall, "plan_cpu_s": cpu, "peak_rss_mb": peak_mb,
+                "load1_at_end": load1, "nproc": os.cpu_count(), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
         with open(metap, "w") as f:
             json.dump(meta, f, indent=1)
         print("      done in %.1f s" % wall, flush=True)
@@ -819,11 +828,136 @@ def cmd_trends(argv):
     R.finish()
 
 
+# ---------------------------------------------------------------- speed against error (issue 9)
+
+def pareto(points):
+    """Indices of the points (cost, error) not dominated by another (<= in both, < in one)."""
+    out = []
+    for i, (c, e) in enumerate(points):
+        if c is None or e is None:
+            continue
+        dom = any(c2 is not None and e2 is not None and c2 <= c and e2 <= e and (c2 < c or e2 < e)
+                  for j, (c2, e2) in enumerate(points) if j != i)
+        if not dom:
+            out.append(i)
+    return out
+
+
+def cmd_speed(argv):
+    global PROG
+    PROG = "bench/speed_error.sh"
+    argv, extra = split_passthrough(argv)
+    default_cases = "quick coarse standard standard-tol2 coarse-tol0.5"
+    ap = argparse.ArgumentParser(prog=PROG, description=(
+        "Speed against error for the reference patient (issue 9): one row per way of running it "
+        "(FIDELITY[-tolS], S = BCS_TOL_SCALE; fidelity quick|coarse|standard|fine, -p2 = tet10, "
+        "BCS_FBAR=0 for plain tet4 through the environment), with wall and CPU time, peak memory, "
+        "V/V0 at 1 week, 16 days, 4 and 16 weeks, dent depth and nipple displacement, their errors "
+        "against the reference, and the Pareto front over (wall time, largest V/V0 error). "
+        "Options after -- go to every `bcsplan plan`."))
+    ap.add_argument("--until", type=float, default=2688, help="end time, h (default 2688)")
+    ap.add_argument("--out", default="/tmp/bcs_speed", help="work folder (default /tmp/bcs_speed)")
+    ap.add_argument("--cases", default=default_cases, help='cases, default "%s"' % default_cases)
+    ap.add_argument("--ref", default=None,
+                    help="case giving the reference for every error (run if not in --cases); default: the "
+                         "recorded converged V/V0 (bench/converged_reference.json) and, for the surface "
+                         "metrics, the finest case run")
+    ap.add_argument("--params", default="harbin2023", help="parameter set (default harbin2023)")
+    ap.add_argument("--force", action="store_true", help="rerun cases even when --out holds them")
+    ap.add_argument("--md", action="store_true", help="print Markdown tables (for the README)")
+    a = ap.parse_args(argv)
+    cases = a.cases.split()
+    if not cases:
+        die("--cases is empty")
+    if a.ref and a.ref not in cases:
+        cases.append(a.ref)
+    R = Runner(a.out, a.force)
+    runs = {}
+    for c in cases:
+        fid, tol = parse_case(c)
+        args = ["--params", a.params, "--fidelity", fid, "--until", hstr(a.until)] + extra
+        runs[c] = R.run("%s_%s_%sh%s" % (tag(a.params), tag(c), hstr(a.until), opts_tag(extra)), args,
+                        {"BCS_TOL_SCALE": "%g" % tol})
+    times = [t for t in (168.0, 384.0, 672.0, 2688.0) if t <= a.until + 1e-9]
+    # the reference
+    rec = load_json(os.path.join(ROOT, "bench", "converged_reference.json"), {})
+    refV, refname = {}, None
+    if a.ref:
+        rr = runs.get(a.ref)
+        if rr is None:
+            die("the reference case %s failed" % a.ref, 1)
+        refname = "case " + a.ref
+        refV = {t: rr.at("cavity_volume_fraction", t) for t in times}
+        refS = rr
+    else:
+        if a.params != rec.get("params"):
+            die("no recorded reference for --params %s: give --ref CASE" % a.params)
+        refname = "recorded converged values (bench/converged_reference.json: %s)" % \
+            rec.get("description", "").split(".")[1].strip()
+        refV = {t: rec["volume_fraction"]["%g" % t]["value"] for t in times}
+        order = lambda c: ({"quick": 0, "coarse": 1, "standard": 2, "fine": 3}.get(parse_case(c)[0].replace("-p2", ""), 0)
+                           + (0.5 if c.split("-tol")[0].endswith("-p2") else 0), -parse_case(c)[1])
+        done = [c for c in cases if runs[c] is not None]
+        refS = runs[max(done, key=order)] if done else None
+    srf = lambda r: r.surface("last") if r is not None else (None, None, None)
+    sref = srf(refS)
+    surf_ref_name = ("the case %s" % [c for c in cases if runs[c] is refS][0]) if refS is not None else "none"
+
+    def err_pts(v, t):
+        return None if (v is None or refV.get(t) is None) else 100.0 * (v - refV[t])
+
+    rows, pts = [], []
+    for c in cases:
+        r = runs[c]
+        if r is None:
+            rows.append([c] + ["FAILED"] + [""] * (8 + 2 * len(times)))
+            pts.append((None, None))
+            continue
+        s = r.solve
+        vs = [r.at("cavity_volume_fraction", t) for t in times]
+        es = [err_pts(v, t) for v, t in zip(vs, times)]
+        emax = max((abs(e) for e in es if e is not None), default=None)
+        dent, nip, _ = srf(r)
+        pc = lambda v, ref: "n/a" if v is None or ref in (None, 0) else "%+.0f %%" % (100.0 * (v - ref) / ref)
+        wall = r.meta.get("plan_wall_s")
+        rows.append([c, "%s" % s.get("nnodes"), fmt(wall, "%.0f", "n/a"), fmt(r.meta.get("plan_cpu_s"), "%.0f", "n/a"),
+                     fmt(r.meta.get("peak_rss_mb"), "%.0f", "n/a"),
+                     "%s (%s)" % (s.get("steps"), s.get("rejected_steps"))] +
+                    ["%s (%s)" % (fmt(v, "%.4f"), fmt(e, "%+.1f", "-")) for v, e in zip(vs, es)] +
+                    [fmt(emax, "%.1f", "n/a"),
+                     "%s (%s)" % (fmt(dent, "%.2f", "n/a"), pc(dent, sref[0]) if r is not refS else "ref"),
+                     "%s (%s)" % (fmt(nip, "%.2f", "n/a"), pc(nip, sref[1]) if r is not refS else "ref")])
+        pts.append((wall, emax))
+    front = set(pareto(pts))
+    tb = Table("Speed against error, reference patient, %s, %s h (errors: V/V0 in points against the %s; "
+               "surface metrics at the end against %s)" % (a.params, hstr(a.until), refname, surf_ref_name),
+               ["case", "nodes", "wall s", "CPU s", "peak MB", "steps (rej)"] +
+               ["V/V0 %g h (err)" % t for t in times] + ["max err pts", "dent mm (err)", "nipple mm (err)", "Pareto"],
+               a.md)
+    for i, row in enumerate(rows):
+        if row[1] != "FAILED":
+            row.append("*" if i in front else "")
+        tb.add(*row)
+    loads = [runs[c].meta.get("load1_at_end") for c in cases if runs[c] is not None]
+    tb.note("Pareto (*): no other row is both faster (wall) and closer (largest |V/V0 error|). Wall and CPU are "
+            "the whole `bcsplan plan` (mesh from the cache when reused), peak MB its maximum resident set. "
+            "1-min load average at the end of each run: %s on %s cores (a load above the core count "
+            "inflates wall times, not CPU)." % (", ".join(fmt(x, "%.1f", "?") for x in loads), os.cpu_count()))
+    if not a.ref and rec:
+        tb.note("reference V/V0 %s; its own uncertainty (distance to fine tet4): %s points" % (
+            ", ".join("%g h %.4f" % (t, refV[t]) for t in times),
+            ", ".join("%.1f" % (100 * abs(rec["volume_fraction"]["%g" % t]["value"] -
+                                           rec["volume_fraction"]["%g" % t]["fine_tet4"])) for t in times)))
+    tb.show()
+    R.finish()
+
+
 def main():
     sys.stdout.reconfigure(line_buffering=True)
-    cmds = {"calibration": cmd_calibration, "convergence": cmd_convergence, "trends": cmd_trends}
+    cmds = {"calibration": cmd_calibration, "convergence": cmd_convergence, "trends": cmd_trends,
+            "speed": cmd_speed}
     if len(sys.argv) < 2 or sys.argv[1] not in cmds:
-        die("usage: healing_bench.py calibration|convergence|trends [options] (see bench/*.sh)")
+        die("usage: healing_bench.py calibration|convergence|trends|speed [options] (see bench/*.sh)")
     try:
         cmds[sys.argv[1]](sys.argv[2:])
     except KeyboardInterrupt:

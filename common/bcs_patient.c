@@ -25,9 +25,9 @@
 static const double PI = 3.14159265358979323846;
 
 int bcs_fidelity_valid(const char *s) {
-  static const char *lv[] = {"coarse", "standard", "fine"};
+  static const char *lv[] = {"quick", "coarse", "standard", "fine"};
   if (!s) return 0;
-  for (int i = 0; i < 3; i++) {
+  for (int i = 0; i < 4; i++) {
     size_t n = strlen(lv[i]);
     if (strncmp(s, lv[i], n) == 0 && (s[n] == '\0' || strcmp(s + n, "-p2") == 0)) return 1;
   }
@@ -255,7 +255,7 @@ static int validate_patient(const bcs_patient *p, const char *where, int code, b
     return bcs_fail(e, code, "%s: \"location\" '%.16s' is not one of UOQ UIQ LOQ LIQ central "
                     "clock reference", where, p->location);
   if (memchr(p->fidelity, '\0', sizeof p->fidelity) == NULL || !bcs_fidelity_valid(p->fidelity))
-    return bcs_fail(e, code, "%s: \"fidelity\" '%.24s' is not coarse|standard|fine "
+    return bcs_fail(e, code, "%s: \"fidelity\" '%.24s' is not quick|coarse|standard|fine "
                     "(optionally -p2)", where, p->fidelity);
   if (p->birads != bcs_birads_band(p->fibro_frac))
     return bcs_fail(e, code, "%s: \"birads\" '%c' does not match fibro_frac %g (band %c; use "
@@ -430,7 +430,7 @@ static int parse_patient(json_object *o, const char *path, bcs_patient *p, bcs_e
   BCS_TRY(get_vec3(o, path, "axes_ratio", p->axes_ratio, e));
   BCS_TRY(get_str(o, path, "fidelity", &s, e));
   if (!bcs_fidelity_valid(s))
-    return bcs_fail(e, BCS_ESTATE, "%s: \"fidelity\" '%s' is not coarse|standard|fine "
+    return bcs_fail(e, BCS_ESTATE, "%s: \"fidelity\" '%s' is not quick|coarse|standard|fine "
                     "(optionally with -p2)", path, s);
   snprintf(p->fidelity, sizeof p->fidelity, "%s", s);
   BCS_TRY(get_num(o, path, "breast_radius_mm", &p->breast_radius_mm, e));

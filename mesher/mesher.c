@@ -67,6 +67,8 @@ typedef struct level {
 } level;
 
 static const level LEVELS[] = {
+    {"quick", 0.22, 11.0, 22.0}, /* the coarse mesh (shared through the cache); looser time
+                                    tolerances in the solver */
     {"coarse", 0.22, 11.0, 22.0},
     {"standard", 0.115, 6.5, 14.0},
     {"fine", 0.06, 3.4, 7.5},
@@ -135,7 +137,7 @@ static int level_sizes(const bcs_patient *p, const char *fidelity, double *k_cav
     if (strcmp(base, LEVELS[i].name) == 0) lv = &LEVELS[i];
   if (!lv)
     return bcs_fail(e, BCS_EINPUT,
-                    "fidelity '%s' is unknown: use coarse, standard or fine, optionally with "
+                    "fidelity '%s' is unknown: use quick, coarse, standard or fine, optionally with "
                     "the suffix -p2 (quadratic tets), e.g. standard-p2",
                     f);
   double fac = ord == 2 ? P2_SIZE_FACTOR : 1.0;
@@ -870,7 +872,11 @@ static unsigned long long cache_key(const bcs_patient *p, const char *fidelity) 
   /* geometry hash (common/bcs_patient.c) + fidelity level used + mesher version */
   unsigned long long g = bcs_patient_geometry_hash(p);
   uint64_t h = bcs_hash64(&g, sizeof g, BCS_HASH_SEED);
-  h = bcs_hash64(fidelity, strlen(fidelity), h);
+  /* quick meshes as coarse (same sizes): one cached mesh for both */
+  char lvl[32];
+  snprintf(lvl, sizeof lvl, "%s%s", strncmp(fidelity, "quick", 5) == 0 ? "coarse" : "",
+           strncmp(fidelity, "quick", 5) == 0 ? fidelity + 5 : fidelity);
+  h = bcs_hash64(lvl, strlen(lvl), h);
   h = bcs_hash64(BCS_MESHER_VERSION, strlen(BCS_MESHER_VERSION), h);
   return (unsigned long long)h;
 }

@@ -725,7 +725,7 @@ static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char 
     }
     case BCS_IN_FIDELITY:
       if (!bcs_fidelity_valid(v) || strlen(v) >= sizeof in->fidelity)
-        return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted coarse, standard or fine, optionally "
+        return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted quick, coarse, standard or fine, optionally "
                         "with -p2 for quadratic (tet10) elements, e.g. standard-p2", fn, v);
       snprintf(in->fidelity, sizeof in->fidelity, "%s", v);
       break;

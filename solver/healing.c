@@ -46,7 +46,13 @@ int bcs_healing_tols_for(const char *fidelity, bcs_healing_tols *t, bcs_err *e) 
   t->dt_min_h = 1e-3;
   t->stagger_max = 30;
   const char *f = fidelity && *fidelity ? fidelity : "standard";
-  if (!strncmp(f, "coarse", 6)) {
+  if (!strncmp(f, "quick", 5)) { /* the coarse mesh, tolerances x2-3 (bench/speed_error.sh) */
+    t->dt_max_h = 168.0;
+    t->err_tol = 2.5e-2;
+    t->stagger_tol = 3e-4;
+    t->mech_atol = 1e-5;
+    t->mech_utol = 1e-4; /* 1e-4 mm on a 30 mm cavity: V/V0 to ~1e-5 */
+  } else if (!strncmp(f, "coarse", 6)) {
     t->dt_max_h = 96.0;
     t->err_tol = 1e-2;
     t->stagger_tol = 1e-4;
@@ -65,7 +71,7 @@ int bcs_healing_tols_for(const char *fidelity, bcs_healing_tols *t, bcs_err *e) 
     t->mech_atol = 1e-7;
     t->mech_utol = 1e-6;
   } else {
-    return bcs_fail(e, BCS_EINPUT, "unknown fidelity '%s': use coarse, standard or fine "
+    return bcs_fail(e, BCS_EINPUT, "unknown fidelity '%s': use quick, coarse, standard or fine "
                     "(optionally with -p2)", f);
   }
   /* Hard bounds on the change per step (scaled units).  They keep every step inside the
@@ -259,6 +265,8 @@ static int init_options(hctx *H, int *stop_after, bcs_err *e) {
   H->save_every = o->save_every_h > 0 ? o->save_every_h : 168.0;
   long nc = sysconf(_SC_NPROCESSORS_ONLN);
   H->nthreads = o->nthreads > 0 ? o->nthreads : (nc > 0 ? (int)nc : 1);
+  const char *the = getenv("BCS_THREADS"); /* e.g. 1 per run when a cohort runs several */
+  if (o->nthreads <= 0 && the && atoi(the) > 0) H->nthreads = atoi(the);
   if (H->nthreads > BCS_PARFOR_MAX_THREADS) H->nthreads = BCS_PARFOR_MAX_THREADS;
   H->ck_every = CK_BOUNDARY;
   H->tol_scale = o->tol_scale > 0 ? o->tol_scale : 1.0;

@@ -333,6 +333,49 @@ static void test_resume_and_determinism(void **state) {
   free(t2);
 }
 
+/* The thread count does not change the results: the per-point loops are split statically
+ * and write only their own points, the assembly goes colour by colour (one contribution per
+ * matrix entry and colour), reductions run in index order on the caller; so 1, 2 and 3
+ * threads give byte-identical curves.csv and fields.  (Fails if any loop's result depended
+ * on its split, e.g. a reduction summed per thread.) */
+static void test_threads_identical(void **state) {
+  (void)state;
+  char d[3][4200], a[4300], bb[4300];
+  static const char *nm[3] = {"healing_thr1", "healing_thr2", "healing_thr3"};
+  box_case b;
+  box_case_default(&b);
+  for (int t = 0; t < 3; t++) {
+    test_tmpdir(d[t], sizeof d[t], nm[t]);
+    assert_true(box_run_folder(d[t], &b) > 0);
+    bcs_solve_opts o;
+    bcs_solve_opts_default(&o);
+    o.until_h = 120;
+    o.nthreads = t + 1;
+    bcs_err e;
+    bcs_err_clear(&e);
+    int rc = bcs_solver_run(d[t], &o, &e);
+    if (rc) fprintf(stderr, "threads %d: %s\n", t + 1, e.msg);
+    assert_int_equal(rc, 0);
+    assert_int_equal((int)json_number(d[t], "nthreads"), t + 1);
+  }
+  assert_true(json_number(d[0], "nelem") >= 256); /* else every loop runs serially */
+  snprintf(a, sizeof a, "%s/curves.csv", d[0]);
+  for (int t = 1; t < 3; t++) {
+    snprintf(bb, sizeof bb, "%s/curves.csv", d[t]);
+    assert_true(file_equal(a, bb));
+    char h1[4200], h2[4200];
+    bcs_path(h1, sizeof h1, d[0], "fields.h5");
+    bcs_path(h2, sizeof h2, d[t], "fields.h5");
+    double *x1, *x2;
+    int64_t n1 = read_h5_doubles(h1, "/step_000001/u", &x1);
+    assert_true(n1 > 0);
+    assert_int_equal(read_h5_doubles(h2, "/step_000001/u", &x2), n1);
+    assert_memory_equal(x1, x2, (size_t)n1 * sizeof(double));
+    free(x1);
+    free(x2);
+  }
+}
+
 /* Time-step control converges: the cytokine at the cavity centre at 150 h (smooth, decaying
  * like exp(-d_c t) with diffusion: the most time-resolved quantity of a short run) with the
  * step tolerances scaled by 1 and 1/4 against a reference at 1/16.  Backward Euler with a
@@ -483,6 +526,7 @@ int main(void) {
       cmocka_unit_test(test_results_checkpoint_roundtrip),
       cmocka_unit_test(test_save_times_and_outputs),
       cmocka_unit_test(test_resume_and_determinism),
+      cmocka_unit_test(test_threads_identical),
       cmocka_unit_test(test_intact_16_weeks),
       cmocka_unit_test(test_time_step_convergence),
       cmocka_unit_test(test_tet10),
