@@ -46,9 +46,9 @@ int bcs_healing_tols_for(const char *fidelity, bcs_healing_tols *t, bcs_err *e) 
   t->dt_min_h = 1e-3;
   t->stagger_max = 30;
   const char *f = fidelity && *fidelity ? fidelity : "standard";
-  if (!strncmp(f, "quick", 5)) { /* the coarse mesh, tolerances x2-3 (bench/speed_error.sh) */
+  if (!strncmp(f, "quick", 5)) { /* the coarse mesh, time tolerances and bounds x3 */
     t->dt_max_h = 168.0;
-    t->err_tol = 2.5e-2;
+    t->err_tol = 3e-2;
     t->stagger_tol = 3e-4;
     t->mech_atol = 1e-5;
     t->mech_utol = 1e-4; /* 1e-4 mm on a 30 mm cavity: V/V0 to ~1e-5 */
@@ -82,6 +82,8 @@ int bcs_healing_tols_for(const char *fidelity, bcs_healing_tols *t, bcs_err *e) 
   t->bound[2] = 0.1;  /* phi */
   t->bound[3] = 0.05; /* lp */
   t->bound[4] = 0.05; /* kappa */
+  if (!strncmp(f, "quick", 5)) /* the bounds, not the error estimate, limited quick's steps */
+    for (int i = 0; i < 5; i++) t->bound[i] *= 3.0;
   return BCS_OK;
 }
 
