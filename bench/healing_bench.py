@@ -892,8 +892,7 @@ def cmd_speed(argv):
     else:
         if a.params != rec.get("params"):
             die("no recorded reference for --params %s: give --ref CASE" % a.params)
-        refname = "recorded converged values (bench/converged_reference.json: %s)" % \
-            rec.get("description", "").split(".")[1].strip()
+        refname = "recorded converged values (bench/converged_reference.json: %s)" % rec.get("short", "?")
         refV = {t: rec["volume_fraction"]["%g" % t]["value"] for t in times}
         order = lambda c: ({"quick": 0, "coarse": 1, "standard": 2, "fine": 3}.get(parse_case(c)[0].replace("-p2", ""), 0)
                            + (0.5 if c.split("-tol")[0].endswith("-p2") else 0), -parse_case(c)[1])

@@ -39,11 +39,15 @@ typedef struct rp_ref {
    * file has no usable row: the report then does not compare the run's peak) */
   double peak_ref_rho, peak_ref_t;
   char peak_ref_src[768];
+  /* fidelity_levels.csv: the measured cost and error of each fidelity level (issue 9) */
+  int nfid;
+  char fid_level[12][24], fid_measured[12][64];
+  double fid_wall[12], fid_peak[12], fid_verr[12], fid_dent[12], fid_nip[12];
   /* the files above, by name, with their citations (in this order) */
-  rp_source src[5];
+  rp_source src[6];
 } rp_ref;
 
-enum { SRC_TARGETS, SRC_HISTOLOGY, SRC_CBVP, SRC_CLINICAL, SRC_PUBLISHED, NSRC };
+enum { SRC_TARGETS, SRC_HISTOLOGY, SRC_CBVP, SRC_CLINICAL, SRC_PUBLISHED, SRC_FIDELITY, NSRC };
 
 static const char *basename_of(const char *p) {
   const char *b = strrchr(p, '/');
@@ -62,13 +66,14 @@ static void load_refs(rp_ref *R, rp_msgs *warn) {
   const char *dd = bcs_data_dir();
   static const char *const files[NSRC] = {"cavity_contraction_human.csv", "porcine_histology.csv",
                                           "cbvp_limits.csv", "clinical_reference.csv",
-                                          "published_model_values.csv"};
+                                          "published_model_values.csv", "fidelity_levels.csv"};
   static const char *const used[NSRC] = {
       "calibration targets of the cavity V/V0 curve",
       "cavity-centre fibroblast density and collagen against histology",
       "CBVP limits of the cosmetic-risk summary",
       "nipple-displacement and dent-depth thresholds of the cosmetic-risk summary",
-      "the published model's cavity-centre fibroblast peak, against the run's"};
+      "the published model's cavity-centre fibroblast peak, against the run's",
+      "the measured cost and error of the run's fidelity level"};
   for (int k = 0; k < NSRC; k++) {
     snprintf(R->src[k].file, sizeof R->src[k].file, "%s", files[k]);
     snprintf(R->src[k].used_for, sizeof R->src[k].used_for, "%s", used[k]);
@@ -149,6 +154,24 @@ static void load_refs(rp_ref *R, rp_msgs *warn) {
     R->src[SRC_PUBLISHED].loaded = R->npub > 0;
     rp_csv_free(&c);
   } else rp_msg(warn, "data file %s could not be read (%s)", basename_of(path), e.msg);
+  bcs_path(path, sizeof path, dd, "fidelity_levels.csv");
+  if (rp_csv_read(path, &c, &e) == BCS_OK) {
+    int cl = rp_csv_col(&c, "level"), cw = rp_csv_col(&c, "wall_s"), cp = rp_csv_col(&c, "peak_mb"),
+        cv = rp_csv_col(&c, "vv0_err_max_pts"), cd = rp_csv_col(&c, "dent_err_pct"),
+        cn = rp_csv_col(&c, "nipple_err_pct"), cm = rp_csv_col(&c, "measured");
+    for (int i = 0; i < c.nrow && cl >= 0 && cv >= 0 && R->nfid < 12; i++) {
+      int k = R->nfid++;
+      snprintf(R->fid_level[k], sizeof R->fid_level[k], "%s", c.cell[i][cl]);
+      R->fid_wall[k] = cw >= 0 ? csv_num(c.cell[i][cw]) : NAN;
+      R->fid_peak[k] = cp >= 0 ? csv_num(c.cell[i][cp]) : NAN;
+      R->fid_verr[k] = csv_num(c.cell[i][cv]);
+      R->fid_dent[k] = cd >= 0 ? csv_num(c.cell[i][cd]) : NAN;
+      R->fid_nip[k] = cn >= 0 ? csv_num(c.cell[i][cn]) : NAN;
+      snprintf(R->fid_measured[k], sizeof R->fid_measured[k], "%s", cm >= 0 ? c.cell[i][cm] : "");
+    }
+    R->src[SRC_FIDELITY].loaded = R->nfid > 0;
+    rp_csv_free(&c);
+  } else rp_msg(warn, "data file %s could not be read (%s)", basename_of(path), e.msg);
   R->peak_ref_rho = R->peak_ref_t = NAN;
   int kp = -1;
   for (int k = 0; k < R->npub && kp < 0; k++)
@@ -163,6 +186,29 @@ static void load_refs(rp_ref *R, rp_msgs *warn) {
     rp_msg(warn, "the cavity-centre fibroblast peak is not compared with the published model: "
                  "published_model_values.csv has no usable row rho_centre_peak (columns key,value,unit,time_h; "
                  "a value > 0 in cells/mm^3 at a time > 0 h)");
+}
+
+/* Row of fidelity_levels.csv for the level (exact name, e.g. "standard-p2"), or -1. */
+static int fid_find(const rp_ref *R, const char *level) {
+  for (int k = 0; k < R->nfid; k++)
+    if (strcmp(R->fid_level[k], level[0] ? level : "standard") == 0) return k;
+  return -1;
+}
+
+/* One sentence: the level's measured error (or that it was not measured). */
+static void fid_text(const rp_ref *R, const char *level, char *out, size_t n) {
+  int k = fid_find(R, level);
+  const char *lv = level[0] ? level : "standard";
+  if (k < 0) {
+    snprintf(out, n, "%s (its error was not measured: no row in fidelity_levels.csv)", lv);
+    return;
+  }
+  char d[64] = "", nn[64] = "";
+  if (isfinite(R->fid_dent[k])) snprintf(d, sizeof d, ", dent depth within %.0f %% of the standard level's", R->fid_dent[k]);
+  if (isfinite(R->fid_nip[k])) snprintf(nn, sizeof nn, ", nipple displacement within %.0f %%", R->fid_nip[k]);
+  snprintf(out, n, "%s: measured on the reference patient, V/V0 within %.1f points of the converged answer "
+           "(1 week to 16 weeks)%s%s (fidelity_levels.csv%s%s)", lv, R->fid_verr[k], d, nn,
+           R->fid_measured[k][0] ? ", " : "", R->fid_measured[k]);
 }
 
 static int clin_find(const rp_ref *R, const char *key) {
@@ -949,6 +995,23 @@ static json_object *build_json(rp_ctx *c) {
   jset(ro, "bcsplan_version", json_object_new_string(c->pat.version));
   jset(ro, "input_hash", json_object_new_string(c->pat.input_hash));
   jset(ro, "fidelity", json_object_new_string(p->fidelity));
+  {
+    const rp_ref *R = &c->ref;
+    int k = fid_find(R, p->fidelity);
+    json_object *fe = NULL;
+    if (k >= 0) {
+      fe = json_object_new_object();
+      jset(fe, "level", json_object_new_string(R->fid_level[k]));
+      jset(fe, "vv0_err_max_pts", json_object_new_double(R->fid_verr[k]));
+      jset(fe, "dent_err_pct", isfinite(R->fid_dent[k]) ? json_object_new_double(R->fid_dent[k]) : NULL);
+      jset(fe, "nipple_err_pct", isfinite(R->fid_nip[k]) ? json_object_new_double(R->fid_nip[k]) : NULL);
+      jset(fe, "reference_wall_s", isfinite(R->fid_wall[k]) ? json_object_new_double(R->fid_wall[k]) : NULL);
+      jset(fe, "reference_peak_mb", isfinite(R->fid_peak[k]) ? json_object_new_double(R->fid_peak[k]) : NULL);
+      jset(fe, "measured", json_object_new_string(R->fid_measured[k]));
+      jset(fe, "source_file", json_object_new_string("fidelity_levels.csv"));
+    }
+    jset(ro, "fidelity_error", fe);
+  }
   if (c->solve) {
     json_object *so = NULL;
     json_object_deep_copy(c->solve, &so, NULL);
@@ -1498,7 +1561,11 @@ static void build_html(rp_ctx *c, rp_buf *b) {
     html_num(b, "element quality (min SICN)", jget_num(c->meshinfo, "quality_min"), "%.3f", "");
     html_num(b, "mesh time", jget_num(c->meshinfo, "t_mesh_s"), "%.2f", "s");
   }
-  html_row(b, "fidelity", p->fidelity);
+  {
+    char ft[512];
+    fid_text(&c->ref, p->fidelity, ft, sizeof ft);
+    html_row(b, "fidelity", ft);
+  }
   if (c->solve) {
     const char *st = jget_str(c->solve, "status");
     html_row(b, "solver status", st ? st : "?");

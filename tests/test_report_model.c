@@ -415,6 +415,51 @@ static void assert_peak_omitted(const char *dir) {
   free(html);
 }
 
+/* The run's fidelity level and its measured error (data/fidelity_levels.csv, issue 9): the
+ * report shows the row of the run's own level and follows the file; without a row for the
+ * level, or without the file, it says the error was not measured (and warns for the file). */
+static void test_fidelity_error_from_file(void **st) {
+  (void)st;
+  char dir[4096], data[4096];
+  peak_folder(dir, sizeof dir, "fid_err", 7);
+  data_copy(data, sizeof data, "report_model_data_fid");
+  data_dir_env(data);
+  run_report(dir);
+  json_object *j = load_json(dir);
+  const char *lv = gets_(j, "run.fidelity");
+  char level[32];
+  snprintf(level, sizeof level, "%s", lv[0] ? lv : "standard");
+  json_object_put(j);
+  sh("printf '# test\\nlevel,wall_s,cpu_s,peak_mb,vv0_err_max_pts,dent_err_pct,nipple_err_pct,measured\\n"
+     "other,1,1,1,1.5,,,x\\n%s,12,20,300,9.25,33,,test row\\n' > '%s/fidelity_levels.csv'", level, data);
+  run_report(dir);
+  j = load_json(dir);
+  assert_true(getd(j, "run.fidelity_error.vv0_err_max_pts") == 9.25);
+  assert_true(getd(j, "run.fidelity_error.dent_err_pct") == 33);
+  assert_null(get(j, "run.fidelity_error.nipple_err_pct"));
+  assert_string_equal(gets_(j, "run.fidelity_error.level"), level);
+  assert_string_equal(gets_(j, "run.fidelity_error.measured"), "test row");
+  json_object_put(j);
+  char *html = slurp(dir, "report.html");
+  assert_non_null(strstr(html, "V/V0 within 9.2 points of the converged answer"));
+  free(html);
+  /* no row for the level */
+  sh("printf 'level,vv0_err_max_pts\\nother,1.5\\n' > '%s/fidelity_levels.csv'", data);
+  run_report(dir);
+  j = load_json(dir);
+  assert_null(get(j, "run.fidelity_error"));
+  json_object_put(j);
+  html = slurp(dir, "report.html");
+  assert_non_null(strstr(html, "its error was not measured"));
+  free(html);
+  /* no file */
+  sh("rm '%s/fidelity_levels.csv'", data);
+  run_report(dir);
+  j = load_json(dir);
+  assert_true(has_warning(j, "fidelity_levels.csv", "could not be read"));
+  json_object_put(j);
+}
+
 static void test_peak_reference_from_file(void **st) {
   (void)st;
   char dir[4096], data[4096];
@@ -434,7 +479,7 @@ static void test_peak_reference_from_file(void **st) {
   assert_string_equal(gets_(j, "cavity.rho_centre_peak.reference_source"), "test source X");
   assert_false(has_warning(j, "published_model_values.csv", NULL));
   json_object *ds = get(j, "data_sources");
-  assert_int_equal((int)json_object_array_length(ds), 5);
+  assert_int_equal((int)json_object_array_length(ds), 6);
   json_object *pub = json_object_array_get_idx(ds, 4);
   assert_string_equal(gets_(pub, "file"), "published_model_values.csv");
   assert_true(json_object_get_boolean(get(pub, "loaded")));
@@ -579,7 +624,7 @@ static void test_no_absolute_paths(void **st) {
   assert_true(seen_data);
   assert_string_equal(gets_(j, "model.name"), "mine.json");
   json_object *ds = get(j, "data_sources");
-  assert_int_equal((int)json_object_array_length(ds), 5);
+  assert_int_equal((int)json_object_array_length(ds), 6);
   json_object *hist = json_object_array_get_idx(ds, 1);
   assert_string_equal(gets_(hist, "file"), "porcine_histology.csv");
   assert_non_null(strstr(gets_(hist, "citation"), "Puls et al., Sci Rep 2021"));
@@ -632,6 +677,7 @@ int main(void) {
       cmocka_unit_test(test_targets_table),      cmocka_unit_test(test_within_sd),
       cmocka_unit_test(test_histology_table),
       cmocka_unit_test_teardown(test_peak_reference_from_file, restore_data_dir),
+      cmocka_unit_test_teardown(test_fidelity_error_from_file, restore_data_dir),
       cmocka_unit_test(test_scrub_unit),
       cmocka_unit_test_teardown(test_no_absolute_paths, restore_data_dir)};
   return cmocka_run_group_tests(tests, NULL, NULL);
