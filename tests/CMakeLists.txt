@@ -1,5 +1,11 @@
 # Every area registers its tests in tests/<area>.cmake with bcs_add_test().
 # Tests use cmocka; CTest prints the pass/fail count.
+# Under -DBCS_SANITIZE=ON every test (and the bcsplan it starts) stops at the first report.
+if(BCS_SANITIZE)
+  set(BCS_SAN_ENV "ASAN_OPTIONS=abort_on_error=1:detect_leaks=1:strict_string_checks=1"
+                  "UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1"
+                  "LSAN_OPTIONS=suppressions=${CMAKE_CURRENT_SOURCE_DIR}/lsan.supp:print_suppressions=0")
+endif()
 function(bcs_add_test name)
   cmake_parse_arguments(T "" "TIMEOUT" "SOURCES;LIBS;ARGS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
@@ -13,10 +19,22 @@ function(bcs_add_test name)
   if(TARGET bcsplan)
     list(APPEND bcs_env "BCSPLAN=$<TARGET_FILE:bcsplan>")
   endif()
+  list(APPEND bcs_env ${BCS_SAN_ENV})
   set_tests_properties(${name} PROPERTIES TIMEOUT ${T_TIMEOUT} ENVIRONMENT "${bcs_env}")
 endfunction()
 
 file(GLOB BCS_TEST_CMAKES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cmake)
 foreach(f ${BCS_TEST_CMAKES})
   include(${f})
+endforeach()
+
+# The "fast" label: tests of a few seconds to a minute each (unit tests, the command line,
+# short coarse runs), which scripts/test.sh also runs in the sanitizer build (build-asan).
+set(BCS_FAST_TESTS test_fem_mesh test_inputs test_cli test_material test_paramset
+    test_mesher_unit test_report_metrics test_report_run test_report_model test_stiffness
+    test_mech test_transport_space test_transport_cyt test_reliability)
+foreach(t ${BCS_FAST_TESTS})
+  if(TEST ${t})
+    set_tests_properties(${t} PROPERTIES LABELS fast)
+  endif()
 endforeach()
