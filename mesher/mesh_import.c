@@ -4,11 +4,14 @@
  * the mesh stage of an imported mesh.  The pure steps are in mesh_boundary.c.
  */
 #include <errno.h>
+#include <fcntl.h>
 #include <gmshc.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include "bcs_fs.h"
 #include "bcs_mesher.h"
@@ -288,15 +291,10 @@ static int read_model(const char *path, const bcs_import_opts *o, raw *r, size_t
   return BCS_OK;
 }
 
-int bcs_mesh_import(const char *path, const bcs_import_opts *o, bcs_mesh *m,
-                    bcs_import_info *ii, bcs_err *e) {
-  memset(m, 0, sizeof *m);
-  bcs_import_info local;
-  if (!ii) ii = &local;
-  memset(ii, 0, sizeof *ii);
-  FILE *f = fopen(path, "rb");
-  if (!f) return bcs_fail(e, BCS_EINPUT, "--mesh '%s': cannot read it: %s", path, strerror(errno));
-  fclose(f);
+/* Everything read through gmsh: initialise, open path, read the groups, elements and nodes
+ * (read_model), finalise. */
+static int gmsh_read(const char *path, const bcs_import_opts *o, raw *r, size_t **ntag,
+                     size_t *nn, double **coord, bcs_import_info *ii, bcs_err *e) {
   int ierr = 0;
   gmshInitialize(0, NULL, 0, &ierr);
   if (ierr) return bcs_fail(e, BCS_ELIB, "gmsh could not be initialised");
@@ -310,17 +308,96 @@ int bcs_mesh_import(const char *path, const bcs_import_opts *o, bcs_mesh *m,
                     path, e->msg);
     }
   }
+  if (rc == BCS_OK) rc = read_model(path, o, r, ntag, nn, coord, ii, e);
+  gmshFinalize(&ierr);
+  return rc;
+}
+
+/* gmsh 4.8's reader (Debian libgmsh4.8) can crash on a malformed file: a double free or a
+ * SEGV while it frees the half-read model (in gmshOpen's clean-up or gmshFinalize; found by
+ * tests/fuzz/fuzz_mesh_import, e.g. a "$Nodes" header line with trailing bytes).  So the file
+ * is first read by gmsh_read in a child process: if the child dies, the file is refused with
+ * an input error; if gmsh rejects the file, the child's error is returned (gmsh is never run
+ * on it in this process); only a file the child read completely is read here.  Costs one
+ * more read of a valid mesh (fractions of a second for the meshes bcsplan takes). */
+static int probe_in_child(const char *path, const bcs_import_opts *o, bcs_err *e) {
+  int fds[2];
+  if (pipe(fds) != 0) return BCS_OK; /* no pipe: read in this process as before */
+  fflush(NULL);
+  pid_t pid = fork();
+  if (pid < 0) {
+    close(fds[0]);
+    close(fds[1]);
+    return BCS_OK;
+  }
+  if (pid == 0) {
+    close(fds[0]);
+    int devnull = open("/dev/null", O_WRONLY);
+    if (devnull >= 0) dup2(devnull, 2); /* gmsh's or a sanitizer's last words stay quiet */
+    bcs_err ce;
+    bcs_err_clear(&ce);
+    raw r;
+    memset(&r, 0, sizeof r);
+    size_t *ntag = NULL, nn = 0;
+    double *coord = NULL;
+    bcs_import_info ii;
+    memset(&ii, 0, sizeof ii);
+    ce.code = gmsh_read(path, o, &r, &ntag, &nn, &coord, &ii, &ce);
+    ssize_t w = write(fds[1], &ce, sizeof ce);
+    _exit(w == (ssize_t)sizeof ce ? 0 : 1);
+  }
+  close(fds[1]);
+  bcs_err ce;
+  size_t got = 0;
+  while (got < sizeof ce) {
+    ssize_t k = read(fds[0], (char *)&ce + got, sizeof ce - got);
+    if (k < 0 && errno == EINTR) continue;
+    if (k <= 0) break;
+    got += (size_t)k;
+  }
+  close(fds[0]);
+  int st = 0;
+  while (waitpid(pid, &st, 0) < 0 && errno == EINTR) {
+  }
+  if (WIFSIGNALED(st) || got != sizeof ce)
+    return bcs_fail(e, BCS_EINPUT, "%s: gmsh's reader crashed on this file (%s %d): it is not a "
+                    "well-formed gmsh .msh 4.1 or 2.2 file; re-export it from gmsh or the tool "
+                    "that wrote it", path, WIFSIGNALED(st) ? "signal" : "status",
+                    WIFSIGNALED(st) ? WTERMSIG(st) : WEXITSTATUS(st));
+  if (ce.code != BCS_OK) {
+    ce.msg[sizeof ce.msg - 1] = '\0';
+    return bcs_fail(e, ce.code, "%s", ce.msg);
+  }
+  return BCS_OK;
+}
+
+int bcs_mesh_import(const char *path, const bcs_import_opts *o, bcs_mesh *m,
+                    bcs_import_info *ii, bcs_err *e) {
+  memset(m, 0, sizeof *m);
+  bcs_import_info local;
+  if (!ii) ii = &local;
+  memset(ii, 0, sizeof *ii);
+  FILE *f = fopen(path, "rb");
+  if (!f) return bcs_fail(e, BCS_EINPUT, "--mesh '%s': cannot read it: %s", path, strerror(errno));
+  fclose(f);
+  int rc = probe_in_child(path, o, e);
+  if (rc) return rc;
   raw r;
   memset(&r, 0, sizeof r);
   size_t *ntag = NULL, nn = 0;
   double *coord = NULL;
-  if (rc == BCS_OK) rc = read_model(path, o, &r, &ntag, &nn, &coord, ii, e);
-  gmshFinalize(&ierr);
+  rc = gmsh_read(path, o, &r, &ntag, &nn, &coord, ii, e);
   int64_t *idx = NULL;
   size_t maxtag = 0;
   for (size_t i = 0; i < nn; i++)
     if (ntag[i] > maxtag) maxtag = ntag[i];
   int npe = r.type == 11 ? 10 : 4;
+  /* nodes are indexed by tag: refuse tags far beyond the node count (gmsh hands a negative tag
+   * in the file over as a huge size_t; found by fuzz_mesh_import) */
+  if (rc == BCS_OK && maxtag > 64 * (size_t)nn + 1000000)
+    rc = bcs_fail(e, BCS_EINPUT, "%s: node tag %zu for %zu nodes: tags must be positive and at "
+                  "most 64 x the node count + 10^6 (renumber the mesh in gmsh: Mesh.RenumberNodes)",
+                  path, maxtag, nn);
   if (rc == BCS_OK && !(idx = malloc(sizeof *idx * (maxtag + 1))))
     rc = bcs_fail(e, BCS_ENOMEM, "out of memory reading %s", path);
   int64_t nused = 0;
