@@ -50,6 +50,7 @@ const char *bcs_status_name(int code) {
     case BCS_ENUM: return "numerical failure";
     case BCS_EMESH: return "mesh error";
     case BCS_ESTATE: return "run folder error";
+    case BCS_ESTOPPED: return "stopped (checkpoint saved)";
     default: return "error";
   }
 }

@@ -18,7 +18,8 @@ enum bcs_status {
   BCS_ELIB = 5,     /* a library (gmsh, HDF5, CHOLMOD, ...) reported failure */
   BCS_ENUM = 6,     /* numerical failure: no convergence, inverted element, NaN */
   BCS_EMESH = 7,    /* mesh rejected (quality, topology) */
-  BCS_ESTATE = 8    /* run folder incomplete or inconsistent */
+  BCS_ESTATE = 8,   /* run folder incomplete or inconsistent */
+  BCS_ESTOPPED = 9  /* stopped on request (SIGINT/SIGTERM) after saving a checkpoint */
 };
 
 #define BCS_ERR_MSG 2048

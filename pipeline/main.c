@@ -6,8 +6,12 @@
  * If plan/mesh fail before the mesh stage has finished, the files and folders they created
  * are removed again (run_undo); later stages leave a meshed folder that can be re-run.
  * This is the only place that ends the process; errors print "bcsplan: error: <msg>" on
- * stderr and the exit status is the bcs_status code (2 = input error).
+ * stderr and the exit status is the bcs_status code (2 = input error, 6 = numerical failure,
+ * 8 = run folder error, including a run folder in use by another bcsplan; 9 = stopped by
+ * SIGINT/SIGTERM during the solve after saving the checkpoint: `bcsplan solve --resume DIR`).
+ * Every command that writes into a run folder holds its lock (bcs_runlock.h) until it ends.
  */
+#include <signal.h>
 #include <stdio.h>
 #include <string.h>
 #include <unistd.h>
@@ -16,6 +20,7 @@
 #include "bcs_mesher.h"
 #include "bcs_pipeline.h"
 #include "bcs_report.h"
+#include "bcs_runlock.h"
 #include "bcs_solver.h"
 
 /* Run-folder files written by the stages after patient.json; removed when patient.json is
@@ -33,7 +38,7 @@ static const char *STAGE_FILES[] = {
 static const char *UNDO_FILES[] = {
     "params.json", "params.json.tmp", "patient.json", "patient.json.tmp", "mesh.tmp.msh",
     "mesh.msh",    "mesh.h5",         "mesh.h5.tmp",  "mesh.xdmf",        "mesh.xdmf.tmp",
-    "mesh.json",   "mesh.json.tmp"};
+    "mesh.json",   "mesh.json.tmp",   BCS_RUNLOCK_FILE};
 #define N_UNDO_FILES (sizeof UNDO_FILES / sizeof UNDO_FILES[0])
 #define MAX_UNDO_DIRS 64
 typedef struct run_undo {
@@ -194,6 +199,11 @@ static int run_mesh(const bcs_patient *p, const bcs_cli *cli, const bcs_mesh *im
   return BCS_OK;
 }
 
+/* SIGINT/SIGTERM during the solve: the time loop checkpoints at its next boundary and ends
+ * with BCS_ESTOPPED (bcs_solver_request_stop).  SA_RESETHAND: a second signal ends the
+ * process at once (the last checkpoint written stays valid). */
+static void on_stop_signal(int sig) { bcs_solver_request_stop(sig); }
+
 static int run_solve(const bcs_cli *cli, bcs_err *e) {
   bcs_solve_opts o;
   bcs_solve_opts_default(&o);
@@ -204,7 +214,16 @@ static int run_solve(const bcs_cli *cli, bcs_err *e) {
   o.progress = isatty(2);
   o.verbose = cli->verbose;
   double t0 = bcs_wtime();
+  struct sigaction sa, old_int, old_term;
+  memset(&sa, 0, sizeof sa);
+  sa.sa_handler = on_stop_signal;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = SA_RESETHAND;
+  sigaction(SIGINT, &sa, &old_int);
+  sigaction(SIGTERM, &sa, &old_term);
   int rc = bcs_solver_run(cli->dir, &o, e);
+  sigaction(SIGINT, &old_int, NULL);
+  sigaction(SIGTERM, &old_term, NULL);
   if (rc) return bcs_err_context(e, "solve stage");
   printf("bcsplan: solve: done in %.1f s -> %s/fields.xdmf, curves.csv\n", bcs_wtime() - t0,
          cli->dir);
@@ -240,8 +259,19 @@ static int check_run_folder(const char *dir, bcs_err *e) {
   return bcs_patient_read_json(&p, path, e);
 }
 
+/* The command line as one string (quoted by a refused second process), at most n - 1 chars. */
+static void command_line(int argc, char **argv, char *out, size_t n) {
+  size_t k = 0;
+  out[0] = '\0';
+  for (int i = 0; i < argc && k + 1 < n; i++)
+    k += (size_t)snprintf(out + k, n - k, "%s%s", i ? " " : "", i ? argv[i] : "bcsplan");
+}
+
 int main(int argc, char **argv) {
   static bcs_cli cli; /* holds the resolved parameter set (~70 kB) */
+  bcs_runlock lock = {-1};
+  char cmdline[400];
+  command_line(argc, argv, cmdline, sizeof cmdline);
   bcs_patient p;
   bcs_mesh imported;
   memset(&imported, 0, sizeof imported);
@@ -263,6 +293,7 @@ int main(int argc, char **argv) {
       run_undo undo;
       undo_begin(&undo, cli.dir);
       if ((rc = bcs_mkdirs(cli.dir, &e)) == BCS_OK &&
+          (rc = bcs_runlock_acquire(&lock, cli.dir, cmdline, &e)) == BCS_OK &&
           (rc = write_params(&cli.params, cli.dir, &e)) == BCS_OK &&
           (rc = write_patient(&p, cli.dir, &e)) == BCS_OK) {
         print_patient(&p, cli.dir);
@@ -285,14 +316,17 @@ int main(int argc, char **argv) {
       return 0;
     case BCS_CMD_SOLVE:
       if ((rc = check_run_folder(cli.dir, &e))) return fail(&e, rc);
+      if ((rc = bcs_runlock_acquire(&lock, cli.dir, cmdline, &e))) return fail(&e, rc);
       if ((rc = run_solve(&cli, &e))) return fail(&e, rc);
       return 0;
     case BCS_CMD_STIFFNESS:
       if ((rc = check_run_folder(cli.dir, &e))) return fail(&e, rc);
+      if ((rc = bcs_runlock_acquire(&lock, cli.dir, cmdline, &e))) return fail(&e, rc);
       if ((rc = run_stiffness(&cli, &e))) return fail(&e, rc);
       return 0;
     case BCS_CMD_REPORT:
       if ((rc = check_run_folder(cli.dir, &e))) return fail(&e, rc);
+      if ((rc = bcs_runlock_acquire(&lock, cli.dir, cmdline, &e))) return fail(&e, rc);
       if ((rc = run_report(&cli, &e))) return fail(&e, rc);
       return 0;
     default:

@@ -63,6 +63,16 @@ typedef struct bcs_solve_opts {
 } bcs_solve_opts;
 
 void bcs_solve_opts_default(bcs_solve_opts *o);
+
+/* Stop request (SIGINT/SIGTERM; issue 12).  bcs_solver_request_stop only stores sig, so a
+ * signal handler may call it.  A running time loop then saves the checkpoint at its next
+ * checkpoint boundary (at most CK_BOUNDARY accepted steps later, so that the resumed run
+ * repeats the uninterrupted one bitwise), writes curves.csv, the fields reached and solve.json
+ * with status "interrupted", and returns BCS_ESTOPPED naming the signal and the time;
+ * `bcsplan solve --resume DIR` continues it.  bcs_solver_stop_signal() is the stored signal
+ * (0: none).  Test hook: env BCS_CHECKPOINT_EVERY=N replaces opts.checkpoint_every. */
+void bcs_solver_request_stop(int sig);
+int bcs_solver_stop_signal(void);
 int bcs_solver_run(const char *dir, const bcs_solve_opts *o, bcs_err *e);
 
 /* ---- stiffness-map stage (solver/stiffness.c) ----

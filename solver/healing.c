@@ -17,6 +17,7 @@
  * the checkpoint taken at a step boundary, so it repeats the uninterrupted run bitwise.
  */
 #include <math.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -32,6 +33,12 @@
  * (coarse reference to 672 h: 45 s -> 20.7 s with one BLAS thread, CPU 22 s -> 13 s) for
  * the same results.  The time loop therefore runs BLAS single-threaded. */
 extern void openblas_set_num_threads(int num_threads);
+
+/* The stop request of bcs_solver_request_stop (written by a signal handler, read at step
+ * boundaries). */
+static volatile sig_atomic_t stop_signal;
+void bcs_solver_request_stop(int sig) { stop_signal = sig > 0 ? sig : SIGTERM; }
+int bcs_solver_stop_signal(void) { return (int)stop_signal; }
 
 const char *bcs_cut_reason_name(int r) {
   static const char *n[BCS_CUT_NREASONS] = {"mechanics", "inverted", "transport",
@@ -267,6 +274,9 @@ static int init_options(hctx *H, int *stop_after, bcs_err *e) {
   *stop_after = o->stop_after_steps;
   const char *env = getenv("BCS_STOP_AFTER_STEPS");
   if (*stop_after <= 0 && env && *env) *stop_after = atoi(env);
+  const char *cke = getenv("BCS_CHECKPOINT_EVERY"); /* fault-injection tests through the CLI */
+  H->ck_steps = o->checkpoint_every;
+  if (cke && atoi(cke) > 0) H->ck_steps = atoi(cke);
   return BCS_OK;
 }
 
@@ -586,16 +596,23 @@ static int step_outputs(hctx *H, double dt, const step_info *si, int stop_after,
   hl_progress(H, 0);
   /* checkpoints (and forced stops) only at checkpoint boundaries, see reuse_factor */
   int boundary = ((long)H->steps % H->ck_every) == 0;
-  int ck_due = boundary && ((o->checkpoint_every > 0 &&
-                             H->steps - H->last_ckpt_step >= o->checkpoint_every) ||
+  int ck_due = boundary && ((H->ck_steps > 0 && H->steps - H->last_ckpt_step >= H->ck_steps) ||
                             (o->checkpoint_minutes > 0 &&
                              bcs_wtime() - H->last_ckpt_wall > 60.0 * o->checkpoint_minutes));
-  int stop_now = boundary && stop_after > 0 && steps_session >= stop_after;
+  int sig = (int)stop_signal;
+  int stop_now = boundary && ((stop_after > 0 && steps_session >= stop_after) || sig);
   if (ck_due || stop_now) {
     int rc = hl_checkpoint_io(H, 1, e);
     if (rc) return rc;
     H->last_ckpt_wall = bcs_wtime();
     H->last_ckpt_step = H->steps;
+  }
+  if (stop_now && sig) {
+    if (H->progress_shown) fputc('\n', stderr);
+    return bcs_fail(e, BCS_ESTOPPED, "stopped by %s at t = %.6g h (step %.0f) after saving the "
+                    "checkpoint; continue with `bcsplan solve --resume %s`",
+                    sig == SIGINT ? "SIGINT" : sig == SIGTERM ? "SIGTERM" : "a signal", H->t,
+                    H->steps, H->dir);
   }
   if (stop_now) {
     if (H->progress_shown) fputc('\n', stderr);
@@ -663,12 +680,12 @@ static int finish_complete(hctx *H, bcs_err *e) {
 
 /* The run cannot go on: keep what was reached (status partial); the failure is reported by
  * the caller's error. */
-static void finish_partial(hctx *H) {
+static void finish_partial(hctx *H, const char *status) {
   bcs_err e2;
   bcs_err_clear(&e2);
   hl_progress(H, 1);
   if (!hl_write_curves(H, &e2) && !bcs_results_commit(H->R, &e2))
-    hl_write_solve_json(H, "partial", &e2);
+    hl_write_solve_json(H, status, &e2);
 }
 
 int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
@@ -690,7 +707,8 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   if (!rc) {
     rc = step_loop(H, stop_after, &partial, e);
     if (!rc) rc = finish_complete(H, e);
-    else if (partial) finish_partial(H);
+    else if (partial) finish_partial(H, "partial");
+    else if (rc == BCS_ESTOPPED) finish_partial(H, "interrupted");
   }
   hctx_free(H);
   return rc;

@@ -105,6 +105,7 @@ typedef struct hctx {
   int last_stagger, last_newton;
   double last_err;
   int ck_every; /* checkpoint boundary period (steps) */
+  int ck_steps; /* accepted steps between checkpoints (opts, or env BCS_CHECKPOINT_EVERY) */
   double tol_scale; /* opts.tol_scale times env BCS_TOL_SCALE */
   int fbar;         /* tet4 F-bar patches on (bcs_mech_set_fbar) */
   double last_ckpt_step;

@@ -276,6 +276,15 @@ static void ckpt_put_scalars(const hctx *H, double *sc) {
   sc[j++] = H->omega_last;
   sc[j++] = H->dt_failed;
   sc[j++] = H->failed_left;
+  /* the run's end time and step cap (0 in older checkpoints): a resume without --until /
+   * --max-dt continues the interrupted run to its own end, not to patient.json's */
+  sc[j++] = H->until;
+  sc[j++] = H->max_dt;
+  /* the lazy-update statistics of solve.json, so that a resumed run reports the whole run's */
+  double skipped = 0;
+  for (int i = 0; i < BCS_PARFOR_MAX_THREADS; i++) skipped += H->lu_skipped[i];
+  sc[j++] = skipped;
+  sc[j++] = H->lu_evals;
 }
 
 /* Restores the scalars of the checkpoint; fails if it belongs to another mesh, F-bar setting or
@@ -326,6 +335,12 @@ static int ckpt_get_scalars(hctx *H, const double *sc, bcs_err *e) {
   H->omega_last = sc[j++];
   H->dt_failed = sc[j++];
   H->failed_left = (int)sc[j++];
+  if (sc[j] > 0 && H->o->until_h <= 0) H->until = sc[j];
+  if (sc[j] > 0 && H->o->max_dt_h <= 0) H->max_dt = sc[j + 1];
+  j += 2;
+  for (int i = 0; i < BCS_PARFOR_MAX_THREADS; i++) H->lu_skipped[i] = 0;
+  H->lu_skipped[0] = sc[j++];
+  H->lu_evals = sc[j++];
   return rc;
 }
 

@@ -32,7 +32,7 @@ endforeach()
 # short coarse runs), which scripts/test.sh also runs in the sanitizer build (build-asan).
 set(BCS_FAST_TESTS test_fem_mesh test_inputs test_cli test_material test_paramset
     test_mesher_unit test_report_metrics test_report_run test_report_model test_stiffness
-    test_mech test_transport_space test_transport_cyt test_reliability)
+    test_mech test_transport_space test_transport_cyt)
 foreach(t ${BCS_FAST_TESTS})
   if(TEST ${t})
     set_tests_properties(${t} PROPERTIES LABELS fast)
