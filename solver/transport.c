@@ -348,6 +348,10 @@ static void free_pattern(bcs_transport *T) {
   T->have_factor = 0;
   free(T->rp); free(T->ci); free(T->K[0]); free(T->K[1]);
   free(T->dk); free(T->Ap); free(T->Ai); free(T->J[0]); free(T->J[1]);
+  /* build_blocks allocates the work vectors too: a re-pattern (mode switch) must not leak
+   * them (found by LeakSanitizer, test_transport_space tet10 P2) */
+  free(T->b); free(T->x); free(T->xo);
+  T->b = T->x = T->xo = NULL;
   T->rp = T->ci = T->dk = NULL;
   T->K[0] = T->K[1] = T->J[0] = T->J[1] = NULL;
   T->Ap = T->Ai = NULL;

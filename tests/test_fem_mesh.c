@@ -154,6 +154,7 @@ static void test_box_mesh(void **st) {
   assert_memory_equal(r.x, m2.x, sizeof(double) * 3 * (size_t)r.nnodes);
   assert_memory_equal(r.cells, m2.cells, sizeof(int64_t) * 10 * (size_t)r.nelem);
   assert_memory_equal(r.tris, m2.tris, sizeof(int64_t) * 6 * (size_t)r.ntri);
+  bcs_mesh_free(&r); /* bcs_mesh_read_h5 starts from an empty mesh */
   assert_int_not_equal(bcs_mesh_read_h5(&r, "no_such_mesh.h5", &e), 0);
   assert_non_null(strstr(e.msg, "no_such_mesh.h5"));
   bcs_mesh_free(&r);
