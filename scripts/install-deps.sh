@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # Install (from Debian 12 packages) whatever bcsplan needs and is missing.
 #   scripts/install-deps.sh          build + run dependencies
-#   scripts/install-deps.sh --test   also what the tests need (headless Chromium)
+#   scripts/install-deps.sh --test   also what the tests need (headless Chromium; clang and its
+#                                    runtime libraries for the libFuzzer targets)
 set -euo pipefail
 pkgs=(cmake make gcc g++ pkg-config libgmsh-dev libcgal-dev libboost-dev libsuitesparse-dev
       libhdf5-dev hdf5-tools libgsl-dev liblapacke-dev libopenblas-dev libjson-c-dev
       libcairo2-dev libcmocka-dev)
-if [ "${1:-}" = "--test" ]; then pkgs+=(chromium); fi
+if [ "${1:-}" = "--test" ]; then pkgs+=(chromium clang libclang-rt-14-dev); fi
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
