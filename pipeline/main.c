@@ -13,6 +13,7 @@
  */
 #include <signal.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
 
@@ -248,6 +249,17 @@ static int run_report(const bcs_cli *cli, bcs_err *e) {
   return BCS_OK;
 }
 
+/* 1 if DIR/solve.json says the solver stopped with status partial (its last good state). */
+static int solve_partial(const char *dir) {
+  char path[4200], *text = NULL;
+  size_t n = 0;
+  bcs_err ignore;
+  if (bcs_read_text(bcs_path(path, sizeof path, dir, "solve.json"), &text, &n, &ignore)) return 0;
+  int partial = strstr(text, "\"status\": \"partial\"") != NULL;
+  free(text);
+  return partial;
+}
+
 /* solve/report need a run folder made by plan or mesh. */
 static int check_run_folder(const char *dir, bcs_err *e) {
   char path[4200];
@@ -310,7 +322,18 @@ int main(int argc, char **argv) {
       if (cli.command == BCS_CMD_MESH) return 0;
       cli.has_until = cli.has_max_dt = cli.has_fidelity = 0; /* patient.json holds them */
       fflush(stdout);
-      if ((rc = run_solve(&cli, &e))) return fail(&e, rc);
+      if ((rc = run_solve(&cli, &e))) {
+        /* a numerical failure keeps the last good state (solve.json "partial"): report it,
+         * marked partial, and still end with the solver's status */
+        if (rc != BCS_ENUM || !solve_partial(cli.dir)) return fail(&e, rc);
+        fail(&e, rc);
+        fflush(stderr);
+        bcs_err e2;
+        bcs_err_clear(&e2);
+        int rr = run_report(&cli, &e2);
+        if (rr) fail(&e2, rr);
+        return rc;
+      }
       fflush(stdout);
       if ((rc = run_report(&cli, &e))) return fail(&e, rc);
       return 0;

@@ -274,6 +274,10 @@ static int init_options(hctx *H, int *stop_after, bcs_err *e) {
   *stop_after = o->stop_after_steps;
   const char *env = getenv("BCS_STOP_AFTER_STEPS");
   if (*stop_after <= 0 && env && *env) *stop_after = atoi(env);
+  /* test hook: a larger smallest step, so a test can reach "no convergence at the smallest
+   * step" with a few cuts instead of the ~10 halvings from 0.25 h to 1e-3 h */
+  const char *dme = getenv("BCS_DT_MIN");
+  if (dme && atof(dme) > 0) H->tol.dt_min_h = atof(dme);
   const char *cke = getenv("BCS_CHECKPOINT_EVERY"); /* fault-injection tests through the CLI */
   H->ck_steps = o->checkpoint_every;
   if (cke && atoi(cke) > 0) H->ck_steps = atoi(cke);
@@ -506,9 +510,11 @@ static int cut_step(hctx *H, double dt, int reason, const step_info *si, bcs_err
     H->failed_left = FAIL_MEMORY;
   }
   if (H->dt < H->tol.dt_min_h)
-    return bcs_fail(e, BCS_ENUM, "the time step fell below %g h at t = %.6g h (last cut: %s: "
-                    "%s); the run stops here with status partial", H->tol.dt_min_h, H->t,
-                    bcs_cut_reason_name(reason), si->why);
+    return bcs_fail(e, BCS_ENUM, "no convergence even at the smallest time step (%g h) at t = "
+                    "%.6g h (last cut: %s: %s); the run stops here with status partial: the last "
+                    "good state (t = %.6g h) is saved in fields.h5, curves.csv and checkpoint.h5 "
+                    "and the report marks the run partial", H->tol.dt_min_h, H->t,
+                    bcs_cut_reason_name(reason), si->why, H->t);
   return BCS_OK;
 }
 
@@ -684,8 +690,38 @@ static void finish_partial(hctx *H, const char *status) {
   bcs_err e2;
   bcs_err_clear(&e2);
   hl_progress(H, 1);
-  if (!hl_write_curves(H, &e2) && !bcs_results_commit(H->R, &e2))
+  /* the last good state: the accepted state at H->t joins the fields (unless t is a save
+   * time, already written) and, after a numerical failure, the checkpoint (an interrupted
+   * run has just written it) */
+  int ok = is_save_time(H, H->t) || hl_save_fields(H, &e2) == BCS_OK;
+  if (ok && strcmp(status, "partial") == 0) ok = hl_checkpoint_io(H, 1, &e2) == BCS_OK;
+  if (ok && !hl_write_curves(H, &e2) && !bcs_results_commit(H->R, &e2))
     hl_write_solve_json(H, status, &e2);
+  if (e2.msg[0])
+    fprintf(stderr, "bcsplan: warning: saving the last good state at t = %g h failed: %s\n",
+            H->t, e2.msg);
+}
+
+void hl_node_where(const hctx *H, int64_t a, char *buf, size_t n) {
+  const bcs_mesh *m = H->m;
+  int64_t npe = m->order == 2 ? 10 : 4, el = -1;
+  for (int64_t k = 0; k < m->nelem && el < 0; k++)
+    for (int64_t j = 0; j < npe; j++)
+      if (m->cells[npe * k + j] == a) {
+        el = k;
+        break;
+      }
+  static const char *rn[4] = {"?", "breast", "cavity", "chest wall"};
+  int r = el >= 0 ? m->region[el] : 0;
+  snprintf(buf, n, "node %lld at (%.2f, %.2f, %.2f) mm, element %lld (region %s)",
+           (long long)a, m->x[3 * a], m->x[3 * a + 1], m->x[3 * a + 2], (long long)el,
+           rn[r >= 1 && r <= 3 ? r : 0]);
+}
+
+const char *hl_region_name(const hctx *H, int64_t el) {
+  static const char *rn[4] = {"?", "breast", "cavity", "chest wall"};
+  int r = el >= 0 && el < H->m->nelem ? H->m->region[el] : 0;
+  return rn[r >= 1 && r <= 3 ? r : 0];
 }
 
 int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,

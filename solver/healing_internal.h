@@ -156,5 +156,9 @@ int hl_write_solve_json(hctx *H, const char *status, bcs_err *e);
 int hl_checkpoint_io(hctx *H, int write, bcs_err *e);
 void hl_progress(hctx *H, int final);
 void hl_report_cut(hctx *H, double dt, int reason, const char *why);
+/* Where node a is, for messages: "node A at (x, y, z) mm, element K (region R)" (healing.c). */
+void hl_node_where(const hctx *H, int64_t a, char *buf, size_t n);
+/* Region name of element el ("breast", "cavity", "chest wall"). */
+const char *hl_region_name(const hctx *H, int64_t el);
 
 #endif

@@ -251,8 +251,15 @@ static int transport_solve(hctx *H, double dt, int k, step_info *si, bcs_err *e)
   }
   /* see NEG_TOL */
   if (ts.min_rho < -NEG_TOL * rp || ts.min_c < -NEG_TOL * cm) {
-    snprintf(si->why, sizeof si->why, "negative density: min rho = %.3g, min c = %.3g",
-             ts.min_rho, ts.min_c);
+    int64_t worst = 0; /* the node of the largest scaled undershoot */
+    for (int64_t a = 1; a < N; a++)
+      if (fmin(H->rhot[a] / rp, H->ct[a] / cm) < fmin(H->rhot[worst] / rp, H->ct[worst] / cm))
+        worst = a;
+    char where[256];
+    hl_node_where(H, worst, where, sizeof where);
+    snprintf(si->why, sizeof si->why, "negative density beyond the clamp tolerance (%g of the "
+             "physiological value): min rho = %.3g, min c = %.3g; worst at %s", NEG_TOL,
+             ts.min_rho, ts.min_c, where);
     return BCS_CUT_NEGATIVE;
   }
   return -1;
@@ -438,13 +445,13 @@ static int check_admissible(const hctx *H, step_info *si) {
     const bcs_ipstate *qi = &H->qt[i];
     if (!isfinite(qi->phi) || !isfinite(qi->kappa) || !isfinite(qi->lp[0]) ||
         !isfinite(qi->lp[1]) || !isfinite(qi->lp[2])) {
-      snprintf(si->why, sizeof si->why, "non-finite internal variable at element %lld",
-               (long long)(i / H->nqp));
+      snprintf(si->why, sizeof si->why, "non-finite internal variable at element %lld (region "
+               "%s)", (long long)(i / H->nqp), hl_region_name(H, i / H->nqp));
       return BCS_CUT_NAN;
     }
     if (qi->phi < 0) {
-      snprintf(si->why, sizeof si->why, "phi = %.3g < 0 at element %lld", qi->phi,
-               (long long)(i / H->nqp));
+      snprintf(si->why, sizeof si->why, "phi = %.3g < 0 at element %lld (region %s)", qi->phi,
+               (long long)(i / H->nqp), hl_region_name(H, i / H->nqp));
       return BCS_CUT_NEGATIVE;
     }
   }

@@ -13,6 +13,9 @@
  *   - determinism: two `plan`s of the same inputs give byte-identical files (solve.json,
  *     report.json, report.html up to their wall times; checkpoint.h5 compared value by value
  *     through h5diff except its scalars' wall-time entry).
+ *   - numerical failure at the smallest step (a negative density beyond the clamp tolerance):
+ *     status 6, a message naming time, cause, node, element and region, solve.json "partial",
+ *     the last good state in fields.h5 and checkpoint.h5, the report marked partial.
  * Checkpoints every 5 accepted steps (env BCS_CHECKPOINT_EVERY, the solver's test hook), so
  * a kill loses at most 5 steps of work.
  */
@@ -24,6 +27,7 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <math.h>
 #include <signal.h>
 #include <spawn.h>
 #include <stdio.h>
@@ -416,6 +420,66 @@ static void test_determinism(void **state) {
   assert_same_checkpoint(d[0], d[1]);
 }
 
+/* A numerical failure that persists at the smallest step: plan ends with status 6 and a message
+ * naming the time, the cause, the element and the region; solve.json "partial" at that time;
+ * the last good state in fields.h5 (its last time) and checkpoint.h5; the report (which plan
+ * still writes) marks the run partial.  The failure is real (a cut of the solver's own
+ * checks); BCS_DT_MIN (the solver's test hook) makes the first cut final instead of the ~10th
+ * halving, so the case runs in seconds. */
+static void numerical_failure(const char *name, const char *const *args, const char *reason,
+                              const char *const *want) {
+  char dir[4200], p[4300];
+  snprintf(dir, sizeof dir, "%s/%s", TMP, name);
+  char cmd[4400];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+  assert_int_equal(system(cmd), 0);
+  const char *a[24];
+  int n = 0;
+  a[n++] = "plan";
+  for (int i = 0; args[i]; i++) a[n++] = args[i];
+  a[n++] = "--out";
+  a[n++] = dir;
+  a[n] = NULL;
+  setenv("BCS_DT_MIN", "1000", 1);
+  int rc = run(a);
+  unsetenv("BCS_DT_MIN");
+  fprintf(stderr, "%s: status %d: %s", name, rc, ERR);
+  assert_int_equal(rc, 6);
+  assert_non_null(strstr(ERR, "no convergence even at the smallest time step"));
+  assert_non_null(strstr(ERR, reason));
+  for (int i = 0; want[i]; i++)
+    if (!strstr(ERR, want[i])) fail_msg("%s: the message does not name '%s'", name, want[i]);
+  const char *at = strstr(ERR, "at t = ");
+  assert_non_null(at);
+  double t = atof(at + 7);
+  char *sj = slurp(bcs_path(p, sizeof p, dir, "solve.json"), NULL);
+  assert_non_null(sj);
+  assert_non_null(strstr(sj, "\"status\": \"partial\""));
+  const char *tr = strstr(sj, "\"t_reached_h\": ");
+  assert_non_null(tr);
+  assert_true(fabs(atof(tr + 15) - t) <= 1e-6 * fmax(1.0, t));
+  free(sj);
+  assert_true(bcs_exists(bcs_path(p, sizeof p, dir, "checkpoint.h5")));
+  /* fields.h5's last saved time is the last good state */
+  snprintf(cmd, sizeof cmd, "h5dump -d /times -w 1 -y '%.4000s/fields.h5' | grep -q '%.6g'",
+           dir, t);
+  if (system(cmd) != 0) fail_msg("fields.h5 of %s lacks the last good state t = %g h", name, t);
+  char *rj = slurp(bcs_path(p, sizeof p, dir, "report.json"), NULL);
+  assert_non_null(rj);
+  assert_non_null(strstr(rj, "\"partial\":true"));
+  free(rj);
+  assert_non_null(strstr(OUT, "PARTIAL"));
+}
+
+static void test_failure_negative_density(void **state) {
+  (void)state;
+  /* fast proliferation (p_rho 0.3 /h, calibrated 1e-3): the cytokine front undershoots */
+  const char *args[] = {"--fidelity", "coarse", "--until", "100", "--set", "p_rho=0.3", NULL};
+  const char *want[] = {"negative density beyond the clamp tolerance", "node ", "element ",
+                        "(region ", NULL};
+  numerical_failure("fail_negative", args, "last cut: negative", want);
+}
+
 int main(void) {
   BIN = getenv("BCSPLAN");
   if (!BIN) {
@@ -444,6 +508,7 @@ int main(void) {
       cmocka_unit_test(test_sigterm_resume),
       cmocka_unit_test(test_sigkill_random),
       cmocka_unit_test(test_determinism),
+      cmocka_unit_test(test_failure_negative_density),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
