@@ -63,11 +63,14 @@ int bcs_results_create(bcs_results **Rout, const char *dir, const bcs_mesh *m, b
   snprintf(R->tmp, sizeof R->tmp, "%s/fields.h5.tmp", dir);
   snprintf(R->final, sizeof R->final, "%s/fields.h5", dir);
   R->m = m;
-  R->f = bcs_h5_create(R->tmp);
+  /* Built in memory and written out by bcs_results_commit (bcs_h5.h): a write that fails
+   * (disk full, file-size limit) is an I/O error naming the file, never an H5Fclose that
+   * crashes at exit, and a killed run leaves no fields.h5.tmp behind.  Costs the file's size
+   * in memory (coarse 16 weeks ~6 MB, standard ~40 MB). */
+  R->f = bcs_h5_create_mem();
   if (R->f < 0) {
     free(R);
-    return bcs_fail(e, BCS_EIO, "cannot create '%s/fields.h5.tmp': check that the run folder is "
-                    "writable", dir);
+    return bcs_fail(e, BCS_EIO, "cannot create the fields of '%s/fields.h5' in memory", dir);
   }
   hid_t g = bcs_h5_group(R->f, "mesh");
   int bad = g < 0;
@@ -80,9 +83,8 @@ int bcs_results_create(bcs_results **Rout, const char *dir, const bcs_mesh *m, b
   }
   if (bad) {
     H5Fclose(R->f);
-    remove(R->tmp);
     free(R);
-    return bcs_fail(e, BCS_EIO, "writing the mesh into '%s/fields.h5.tmp' failed", dir);
+    return bcs_fail(e, BCS_EIO, "writing the mesh into the fields of '%s/fields.h5' failed", dir);
   }
   *Rout = R;
   return BCS_OK;
@@ -130,7 +132,6 @@ int bcs_results_write_step(bcs_results *R, double t_h, const bcs_result_fields *
     bad |= bcs_h5_write(g, "a0", H5T_NATIVE_DOUBLE, 2, E, 3, fl->a0);
     H5Gclose(g);
   }
-  if (!bad) bad |= H5Fflush(R->f, H5F_SCOPE_LOCAL) < 0;
   if (bad || push_time(R, t_h))
     return bcs_fail(e, BCS_EIO, "writing %s (t = %g h) into '%s' failed (disk full?)", name, t_h,
                     R->tmp);
@@ -208,9 +209,15 @@ int bcs_results_write_xdmf(const char *xdmf_path, const char *h5, const bcs_mesh
 int bcs_results_commit(bcs_results *R, bcs_err *e) {
   if (R->f >= 0) {
     int bad = bcs_h5_write(R->f, "times", H5T_NATIVE_DOUBLE, 1, (hsize_t)R->nsaved, 0, R->times);
-    if (H5Fclose(R->f) < 0) bad = 1;
+    if (bad) {
+      H5Fclose(R->f);
+      R->f = -1;
+      return bcs_fail(e, BCS_EIO, "finishing the fields of '%s' failed", R->final);
+    }
+    int rc = bcs_h5_save_mem(R->f, R->tmp); /* closes R->f on every path */
     R->f = -1;
-    if (bad) return bcs_fail(e, BCS_EIO, "finishing '%s' failed", R->tmp);
+    if (rc) return bcs_fail(e, BCS_EIO, "writing '%s' failed: %s (disk full or a file-size "
+                            "limit?); nothing was replaced", R->tmp, strerror(errno));
   }
   char xp[4200];
   snprintf(xp, sizeof xp, "%s/fields.xdmf", R->dir);
@@ -232,8 +239,6 @@ int bcs_checkpoint_write(const char *dir, const bcs_ckpt_var *v, int nv, const c
   char path[4200], tmp[4200];
   snprintf(path, sizeof path, "%s/checkpoint.h5", dir);
   snprintf(tmp, sizeof tmp, "%s/checkpoint.h5.tmp", dir);
-  if (R && R->f >= 0 && H5Fflush(R->f, H5F_SCOPE_LOCAL) < 0)
-    return bcs_fail(e, BCS_EIO, "flushing '%s' before the checkpoint failed", R->tmp);
   /* Built in memory and written with stdio to the .tmp name (bcs_h5.h): a failed write (disk
    * full, file-size limit) never reaches H5Fclose, which in HDF5 1.10 would leave an id that
    * crashes at exit. */

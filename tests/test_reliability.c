@@ -16,6 +16,8 @@
  *   - numerical failure at the smallest step (a negative density beyond the clamp tolerance):
  *     status 6, a message naming time, cause, node, element and region, solve.json "partial",
  *     the last good state in fields.h5 and checkpoint.h5, the report marked partial.
+ *   - disk full during the solve (file-size limit): status 3 naming the file, nothing left
+ *     half-written, no crash at exit.
  * Checkpoints every 5 accepted steps (env BCS_CHECKPOINT_EVERY, the solver's test hook), so
  * a kill loses at most 5 steps of work.
  */
@@ -33,6 +35,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <time.h>
@@ -480,6 +483,32 @@ static void test_failure_negative_density(void **state) {
   numerical_failure("fail_negative", args, "last cut: negative", want);
 }
 
+/* Disk full while the solve writes (a 1 MB file-size limit, SIGXFSZ ignored so writes fail
+ * with EFBIG): an I/O error (status 3) naming the file, no crash at exit, no temporary file
+ * left, no result file half-written. */
+static void test_disk_full(void **state) {
+  (void)state;
+  char dir[4200], p[4300];
+  mesh_folder(dir, sizeof dir, "diskfull");
+  struct rlimit old, lim;
+  assert_int_equal(getrlimit(RLIMIT_FSIZE, &old), 0);
+  lim = old;
+  lim.rlim_cur = 1 << 20;
+  void (*prev)(int) = signal(SIGXFSZ, SIG_IGN);
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &lim), 0);
+  const char *a[] = {"solve", dir, "--until", "24", NULL};
+  int rc = run(a);
+  assert_int_equal(setrlimit(RLIMIT_FSIZE, &old), 0);
+  signal(SIGXFSZ, prev);
+  fprintf(stderr, "disk full: status %d: %s", rc, ERR);
+  assert_int_equal(rc, 3);
+  assert_non_null(strstr(ERR, ".h5.tmp"));
+  const char *none[] = {"checkpoint.h5.tmp", "fields.h5.tmp", "checkpoint.h5", "fields.h5",
+                        "solve.json.tmp", "curves.csv.tmp"};
+  for (size_t i = 0; i < sizeof none / sizeof none[0]; i++)
+    if (bcs_exists(bcs_path(p, sizeof p, dir, none[i]))) fail_msg("%s was left", none[i]);
+}
+
 int main(void) {
   BIN = getenv("BCSPLAN");
   if (!BIN) {
@@ -509,6 +538,7 @@ int main(void) {
       cmocka_unit_test(test_sigkill_random),
       cmocka_unit_test(test_determinism),
       cmocka_unit_test(test_failure_negative_density),
+      cmocka_unit_test(test_disk_full),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
