@@ -1044,7 +1044,14 @@ const char *bcs_usage(void) {
          "parameter set to DIR/params.json; the set is fixed at plan/mesh time (`bcsplan solve`\n"
          "uses DIR/params.json).  Patient-file keys \"params\" (string) and \"set\" (object\n"
          "name -> number) do the same; the command line overrides them.  A value outside the\n"
-         "published calibration range is allowed, printed as a warning and recorded.\n";
+         "published calibration range is allowed, printed as a warning and recorded.\n"
+         "\n"
+         "One bcsplan at a time per run folder (a second is refused, naming the first).\n"
+         "Ctrl-C or SIGTERM during the solve saves a checkpoint and exits with status 9;\n"
+         "`bcsplan solve --resume DIR` continues it to the same result.  Exit status: 0 done,\n"
+         "2 input error, 3 I/O error (e.g. disk full), 6 numerical failure (the last good state\n"
+         "and a report marked partial are kept), 7 mesh rejected, 8 run folder in use or\n"
+         "inconsistent, 9 stopped by a signal (resumable).\n";
 }
 
 static int copy_path(char *dst, size_t n, const char *src, const char *what, bcs_err *e) {
