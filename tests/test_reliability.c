@@ -476,7 +476,9 @@ static void numerical_failure(const char *name, const char *const *args, const c
 
 static void test_failure_negative_density(void **state) {
   (void)state;
-  /* fast proliferation (p_rho 0.3 /h, calibrated 1e-3): the cytokine front undershoots */
+  /* The first cut of this run is a cytokine undershoot below the clamp tolerance (t = 15.75 h
+   * with p_rho = 0.3 /h; the calibrated set has the same kind of cut at 7.75 h, which a
+   * halved step resolves there): with BCS_DT_MIN it is final. */
   const char *args[] = {"--fidelity", "coarse", "--until", "100", "--set", "p_rho=0.3", NULL};
   const char *want[] = {"negative density beyond the clamp tolerance", "node ", "element ",
                         "(region ", NULL};
