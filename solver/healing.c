@@ -17,6 +17,7 @@
  * the checkpoint taken at a step boundary, so it repeats the uninterrupted run bitwise.
  */
 #include <math.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -32,6 +33,12 @@
  * (coarse reference to 672 h: 45 s -> 20.7 s with one BLAS thread, CPU 22 s -> 13 s) for
  * the same results.  The time loop therefore runs BLAS single-threaded. */
 extern void openblas_set_num_threads(int num_threads);
+
+/* The stop request of bcs_solver_request_stop (written by a signal handler, read at step
+ * boundaries). */
+static volatile sig_atomic_t stop_signal;
+void bcs_solver_request_stop(int sig) { stop_signal = sig > 0 ? sig : SIGTERM; }
+int bcs_solver_stop_signal(void) { return (int)stop_signal; }
 
 const char *bcs_cut_reason_name(int r) {
   static const char *n[BCS_CUT_NREASONS] = {"mechanics", "inverted", "transport",
@@ -277,6 +284,13 @@ static int init_options(hctx *H, int *stop_after, bcs_err *e) {
   *stop_after = o->stop_after_steps;
   const char *env = getenv("BCS_STOP_AFTER_STEPS");
   if (*stop_after <= 0 && env && *env) *stop_after = atoi(env);
+  /* test hook: a larger smallest step, so a test can reach "no convergence at the smallest
+   * step" with a few cuts instead of the ~10 halvings from 0.25 h to 1e-3 h */
+  const char *dme = getenv("BCS_DT_MIN");
+  if (dme && atof(dme) > 0) H->tol.dt_min_h = atof(dme);
+  const char *cke = getenv("BCS_CHECKPOINT_EVERY"); /* fault-injection tests through the CLI */
+  H->ck_steps = o->checkpoint_every;
+  if (cke && atoi(cke) > 0) H->ck_steps = atoi(cke);
   return BCS_OK;
 }
 
@@ -506,9 +520,11 @@ static int cut_step(hctx *H, double dt, int reason, const step_info *si, bcs_err
     H->failed_left = FAIL_MEMORY;
   }
   if (H->dt < H->tol.dt_min_h)
-    return bcs_fail(e, BCS_ENUM, "the time step fell below %g h at t = %.6g h (last cut: %s: "
-                    "%s); the run stops here with status partial", H->tol.dt_min_h, H->t,
-                    bcs_cut_reason_name(reason), si->why);
+    return bcs_fail(e, BCS_ENUM, "no convergence even at the smallest time step (%g h) at t = "
+                    "%.6g h (last cut: %s: %s); the run stops here with status partial: the last "
+                    "good state (t = %.6g h) is saved in fields.h5, curves.csv and checkpoint.h5 "
+                    "and the report marks the run partial", H->tol.dt_min_h, H->t,
+                    bcs_cut_reason_name(reason), si->why, H->t);
   return BCS_OK;
 }
 
@@ -596,16 +612,23 @@ static int step_outputs(hctx *H, double dt, const step_info *si, int stop_after,
   hl_progress(H, 0);
   /* checkpoints (and forced stops) only at checkpoint boundaries, see reuse_factor */
   int boundary = ((long)H->steps % H->ck_every) == 0;
-  int ck_due = boundary && ((o->checkpoint_every > 0 &&
-                             H->steps - H->last_ckpt_step >= o->checkpoint_every) ||
+  int ck_due = boundary && ((H->ck_steps > 0 && H->steps - H->last_ckpt_step >= H->ck_steps) ||
                             (o->checkpoint_minutes > 0 &&
                              bcs_wtime() - H->last_ckpt_wall > 60.0 * o->checkpoint_minutes));
-  int stop_now = boundary && stop_after > 0 && steps_session >= stop_after;
+  int sig = (int)stop_signal;
+  int stop_now = boundary && ((stop_after > 0 && steps_session >= stop_after) || sig);
   if (ck_due || stop_now) {
     int rc = hl_checkpoint_io(H, 1, e);
     if (rc) return rc;
     H->last_ckpt_wall = bcs_wtime();
     H->last_ckpt_step = H->steps;
+  }
+  if (stop_now && sig) {
+    if (H->progress_shown) fputc('\n', stderr);
+    return bcs_fail(e, BCS_ESTOPPED, "stopped by %s at t = %.6g h (step %.0f) after saving the "
+                    "checkpoint; continue with `bcsplan solve --resume %s`",
+                    sig == SIGINT ? "SIGINT" : sig == SIGTERM ? "SIGTERM" : "a signal", H->t,
+                    H->steps, H->dir);
   }
   if (stop_now) {
     if (H->progress_shown) fputc('\n', stderr);
@@ -673,12 +696,42 @@ static int finish_complete(hctx *H, bcs_err *e) {
 
 /* The run cannot go on: keep what was reached (status partial); the failure is reported by
  * the caller's error. */
-static void finish_partial(hctx *H) {
+static void finish_partial(hctx *H, const char *status) {
   bcs_err e2;
   bcs_err_clear(&e2);
   hl_progress(H, 1);
-  if (!hl_write_curves(H, &e2) && !bcs_results_commit(H->R, &e2))
-    hl_write_solve_json(H, "partial", &e2);
+  /* the last good state: the accepted state at H->t joins the fields (unless t is a save
+   * time, already written) and, after a numerical failure, the checkpoint (an interrupted
+   * run has just written it) */
+  int ok = is_save_time(H, H->t) || hl_save_fields(H, &e2) == BCS_OK;
+  if (ok && strcmp(status, "partial") == 0) ok = hl_checkpoint_io(H, 1, &e2) == BCS_OK;
+  if (ok && !hl_write_curves(H, &e2) && !bcs_results_commit(H->R, &e2))
+    hl_write_solve_json(H, status, &e2);
+  if (e2.msg[0])
+    fprintf(stderr, "bcsplan: warning: saving the last good state at t = %g h failed: %s\n",
+            H->t, e2.msg);
+}
+
+void hl_node_where(const hctx *H, int64_t a, char *buf, size_t n) {
+  const bcs_mesh *m = H->m;
+  int64_t npe = m->order == 2 ? 10 : 4, el = -1;
+  for (int64_t k = 0; k < m->nelem && el < 0; k++)
+    for (int64_t j = 0; j < npe; j++)
+      if (m->cells[npe * k + j] == a) {
+        el = k;
+        break;
+      }
+  static const char *rn[4] = {"?", "breast", "cavity", "chest wall"};
+  int r = el >= 0 ? m->region[el] : 0;
+  snprintf(buf, n, "node %lld at (%.2f, %.2f, %.2f) mm, element %lld (region %s)",
+           (long long)a, m->x[3 * a], m->x[3 * a + 1], m->x[3 * a + 2], (long long)el,
+           rn[r >= 1 && r <= 3 ? r : 0]);
+}
+
+const char *hl_region_name(const hctx *H, int64_t el) {
+  static const char *rn[4] = {"?", "breast", "cavity", "chest wall"};
+  int r = el >= 0 && el < H->m->nelem ? H->m->region[el] : 0;
+  return rn[r >= 1 && r <= 3 ? r : 0];
 }
 
 int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
@@ -700,7 +753,8 @@ int bcs_healing_run(const char *dir, const bcs_mesh *m, const bcs_patient *p,
   if (!rc) {
     rc = step_loop(H, stop_after, &partial, e);
     if (!rc) rc = finish_complete(H, e);
-    else if (partial) finish_partial(H);
+    else if (partial) finish_partial(H, "partial");
+    else if (rc == BCS_ESTOPPED) finish_partial(H, "interrupted");
   }
   hctx_free(H);
   return rc;

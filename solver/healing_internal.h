@@ -105,6 +105,7 @@ typedef struct hctx {
   int last_stagger, last_newton;
   double last_err;
   int ck_every; /* checkpoint boundary period (steps) */
+  int ck_steps; /* accepted steps between checkpoints (opts, or env BCS_CHECKPOINT_EVERY) */
   double tol_scale; /* opts.tol_scale times env BCS_TOL_SCALE */
   int fbar;         /* tet4 F-bar patches on (bcs_mech_set_fbar) */
   double last_ckpt_step;
@@ -155,5 +156,9 @@ int hl_write_solve_json(hctx *H, const char *status, bcs_err *e);
 int hl_checkpoint_io(hctx *H, int write, bcs_err *e);
 void hl_progress(hctx *H, int final);
 void hl_report_cut(hctx *H, double dt, int reason, const char *why);
+/* Where node a is, for messages: "node A at (x, y, z) mm, element K (region R)" (healing.c). */
+void hl_node_where(const hctx *H, int64_t a, char *buf, size_t n);
+/* Region name of element el ("breast", "cavity", "chest wall"). */
+const char *hl_region_name(const hctx *H, int64_t el);
 
 #endif
