@@ -15,7 +15,17 @@ export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0"
 export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1"
 export LSAN_OPTIONS="suppressions=$(dirname "$0")/../lsan.supp:print_suppressions=0"
 set +e
-"$fz" -max_total_time="$secs" -timeout=20 -rss_limit_mb=2048 -max_len=65536 \
+# CI must be reproducible: a fixed seed and, per target, a cap on the executions (below what 45 s
+# reach on the development machine), so a clean checkout fuzzes the same inputs on any machine;
+# the time limit only guards a slow one.  BCS_FUZZ_SEED / BCS_FUZZ_RUNS (0 = no cap) for
+# longer exploratory runs.
+case "$name" in
+  fuzz_mesh_import) runs=120 ;; # gmsh starts twice per input (~0.2 s each)
+  *) runs=15000 ;;
+esac
+runs=${BCS_FUZZ_RUNS:-$runs}
+[ "$runs" -gt 0 ] 2>/dev/null || runs=-1
+"$fz" -seed="${BCS_FUZZ_SEED:-1}" -runs="$runs" -max_total_time="$secs" -timeout=20 -rss_limit_mb=2048 -max_len=65536 \
       -print_final_stats=1 -artifact_prefix="$work/artifacts/$name-" \
       "$work/corpus/$name" "$seeds" >"$log" 2>&1
 rc=$?
