@@ -146,6 +146,14 @@ void bcs_patient_input_init(bcs_patient_input *in);
  * the list above, malformed JSON (with line and column) and contradictory pairs fail). */
 int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err *e);
 
+/* The same from an already parsed JSON object (a json_object *, not consumed): where names
+ * the source in messages (a file name, or e.g. "design row 3"), path (may be NULL) is the
+ * file that relative "params" file paths are relative to (its folder). */
+int bcs_patient_input_from_json(const void *obj, const char *where, const char *path,
+                                bcs_patient_input *in, bcs_err *e);
+/* 1 if key is a patient-file key (the list above, "params" and "set" included). */
+int bcs_patient_key_known(const char *key);
+
 /* Resolve raw values into a complete patient (defaults, centre, size, fit, parameter set,
  * material under the set's stiffness rule).  ps (may be NULL) receives the resolved set. */
 int bcs_inputs_resolve_full(const bcs_patient_input *in, bcs_patient *p, bcs_paramset *ps,

@@ -785,24 +785,37 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
     if (rc == BCS_EIO) rc = bcs_fail(e, BCS_EINPUT, "patient file: %s", e->msg);
     return rc;
   }
-  json_object *o = vo;
-  if (!json_object_is_type(o, json_type_object)) {
-    json_object_put(o);
+  rc = bcs_patient_input_from_json(vo, path, path, in, e);
+  json_object_put((json_object *)vo);
+  return rc;
+}
+
+int bcs_patient_key_known(const char *key) {
+  if (!strcmp(key, "params") || !strcmp(key, "set")) return 1;
+  for (int i = 0; i < NFIELDS; i++)
+    if (!strcmp(key, FIELDS[i].key)) return 1;
+  return 0;
+}
+
+int bcs_patient_input_from_json(const void *obj, const char *where, const char *path,
+                                bcs_patient_input *in, bcs_err *e) {
+  bcs_patient_input_init(in);
+  json_object *o = (json_object *)obj;
+  if (!json_object_is_type(o, json_type_object))
     return bcs_fail(e, BCS_EINPUT, "patient file %s: the top level must be a JSON object "
-                    "{\"cbvp\": 8.7, ...}", path);
-  }
-  rc = BCS_OK;
+                    "{\"cbvp\": 8.7, ...}", where);
+  int rc = BCS_OK;
   json_object_object_foreach(o, key, val) {
     if (strcmp(key, "params") == 0) {
       if (!json_object_is_type(val, json_type_string) || !*json_object_get_string(val) ||
           strlen(json_object_get_string(val)) >= sizeof in->params) {
         rc = bcs_fail(e, BCS_EINPUT, "\"params\" (%s) must be a parameter-set name (e.g. "
-                      "\"harbin2023\") or the path of a parameter file", path);
+                      "\"harbin2023\") or the path of a parameter file", where);
         break;
       }
       /* a relative file path is relative to the patient file's folder, as a user who keeps
        * a patient and its parameter file side by side expects (not to the working folder) */
-      const char *ps = json_object_get_string(val), *sl = strrchr(path, '/');
+      const char *ps = json_object_get_string(val), *sl = path ? strrchr(path, '/') : NULL;
       int n = 0;
       if (bcs_paramset_is_file_spec(ps) && ps[0] != '/' && sl)
         n = snprintf(in->params, sizeof in->params, "%.*s/%s", (int)(sl - path), path, ps);
@@ -810,7 +823,7 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
         n = snprintf(in->params, sizeof in->params, "%s", ps);
       if (n < 0 || (size_t)n >= sizeof in->params) {
         rc = bcs_fail(e, BCS_EINPUT, "\"params\" (%s): the path of the parameter file is longer "
-                      "than %zu characters", path, sizeof in->params - 1);
+                      "than %zu characters", where, sizeof in->params - 1);
         break;
       }
       in->params_from_file = 1;
@@ -819,7 +832,7 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
     if (strcmp(key, "set") == 0) {
       if (!json_object_is_type(val, json_type_object)) {
         rc = bcs_fail(e, BCS_EINPUT, "\"set\" (%s) must be an object of parameter overrides, "
-                      "e.g. {\"t_rho\": 3e-7}", path);
+                      "e.g. {\"t_rho\": 3e-7}", where);
         break;
       }
       char origin[64];
@@ -828,18 +841,18 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
         enum json_type pt = json_object_get_type(pv);
         if (pt != json_type_double && pt != json_type_int) {
           rc = bcs_fail(e, BCS_EINPUT, "\"set\".%s (%s) = %s is not a number (accepted: a "
-                        "finite number, e.g. {\"%s\": 3e-7})", pk, path,
+                        "finite number, e.g. {\"%s\": 3e-7})", pk, where,
                         json_object_to_json_string(pv), pk);
           break;
         }
         if (in->noverrides >= BCS_PS_MAX) {
-          rc = bcs_fail(e, BCS_EINPUT, "\"set\" (%s): more than %d overrides", path, BCS_PS_MAX);
+          rc = bcs_fail(e, BCS_EINPUT, "\"set\" (%s): more than %d overrides", where, BCS_PS_MAX);
           break;
         }
         rc = bcs_param_override_make(pk, json_object_get_double(pv), origin,
                                      &in->overrides[in->noverrides], e);
         if (rc) {
-          bcs_err_context(e, "\"set\" (%s)", path);
+          bcs_err_context(e, "\"set\" (%s)", where);
           break;
         }
         in->noverrides++;
@@ -850,7 +863,7 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
     const fdef *f = NULL;
     for (int i = 0; i < NFIELDS; i++)
       if (strcmp(key, FIELDS[i].key) == 0) f = &FIELDS[i];
-    fname fn = name_of(f ? f->bit : 0, path);
+    fname fn = name_of(f ? f->bit : 0, where);
     if (!f) {
       json_object *tmp;
       int resolved = json_object_object_get_ex(o, "input_hash", &tmp) ||
@@ -858,7 +871,7 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
       rc = bcs_fail(e, BCS_EINPUT, "patient file %s: unknown key \"%s\"; accepted keys: cbvp, "
                     "location, clock, side, distance, depth, density, fibroglandular, "
                     "breast_volume, cavity, axes, cavity_rotation, fidelity, until, max_dt, "
-                    "intact, params, set%s", path, key,
+                    "intact, params, set%s", where, key,
                     resolved ? " (this looks like a run folder's resolved patient.json: re-run "
                     "its stages with `bcsplan solve DIR` / `bcsplan report DIR`, or write a "
                     "patient file with the keys above)" : "");
@@ -938,10 +951,9 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
     rc = apply(in, f->bit, v, fn.s, e);
     if (rc) break;
   }
-  json_object_put(o);
   if (rc) return rc;
   in->from_file = in->set;
-  return check_pairs(in, path, e);
+  return check_pairs(in, where, e);
 }
 
 /* File values overridden by command-line ones; exclusive pairs override as a pair. */
@@ -990,6 +1002,14 @@ const char *bcs_usage(void) {
          "  bcsplan solve DIR [--until H] [--max-dt H] [--resume] [--fidelity L]\n"
          "  bcsplan stiffness DIR                          stiffness-map stage alone\n"
          "  bcsplan report DIR\n"
+         "  bcsplan cohort DESIGN --out DIR [--jobs N] [--until H] [--fidelity L] [--retry-failed]\n"
+         "                                                 a study: every design row a run folder\n"
+         "                                                 DIR/rows/NNNN, results in DIR/cohort.csv\n"
+         "                                                 (--jobs default: half the cores)\n"
+         "  bcsplan cohort DESIGN --out DIR --row I         one row (resumable; for Slurm, parallel, xargs)\n"
+         "  bcsplan cohort DESIGN --out DIR --slurm [--partition P] [--time T] [--cpus N] [--chunk K]\n"
+         "                                                 write DIR/cohort.sbatch (a job array)\n"
+         "  bcsplan cohort --collect DIR                   gather DIR/cohort.csv, cohort.json\n"
          "  bcsplan --help | --version\n"
          "\n"
          "patient options (patient-file: JSON with the same keys without dashes, e.g.\n"
@@ -1131,7 +1151,7 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
   else if (!strcmp(cmd, "report")) cli->command = BCS_CMD_REPORT;
   else if (!strcmp(cmd, "stiffness")) cli->command = BCS_CMD_STIFFNESS;
   else
-    return bcs_fail(e, BCS_EINPUT, "unknown command '%s': use plan, mesh, stiffness, solve or report (see "
+    return bcs_fail(e, BCS_EINPUT, "unknown command '%s': use plan, mesh, stiffness, solve, report or cohort (see "
                     "bcsplan --help)", cmd);
   int patient_cmd = cli->command == BCS_CMD_PLAN || cli->command == BCS_CMD_MESH;
   bcs_patient_input in;

@@ -3,6 +3,8 @@
  *   plan : mkdir DIR -> DIR/params.json, patient.json -> mesh -> stiffness map -> solve -> report
  *   mesh : mkdir DIR -> DIR/params.json, patient.json -> mesh -> stiffness map
  *   solve DIR / report DIR : one stage on an existing run folder.
+ *   cohort ...: a study of many run folders (cohorts/bcs_cohort.h), which runs the stages as
+ *          child processes of this binary.
  * If plan/mesh fail before the mesh stage has finished, the files and folders they created
  * are removed again (run_undo); later stages leave a meshed folder that can be re-run.
  * This is the only place that ends the process; errors print "bcsplan: error: <msg>" on
@@ -12,6 +14,7 @@
 #include <string.h>
 #include <unistd.h>
 
+#include "bcs_cohort.h"
 #include "bcs_fs.h"
 #include "bcs_mesher.h"
 #include "bcs_pipeline.h"
@@ -247,6 +250,10 @@ int main(int argc, char **argv) {
   memset(&imported, 0, sizeof imported);
   bcs_err e;
   bcs_err_clear(&e);
+  if (argc >= 2 && !strcmp(argv[1], "cohort")) { /* cohorts/bcs_cohort.h */
+    int crc = bcs_cohort_main(argc, argv, &e);
+    return crc ? fail(&e, crc) : 0;
+  }
   int rc = bcs_inputs_parse(argc, argv, &cli, &p, &e);
   if (rc) return fail(&e, rc);
   switch (cli.command) {
