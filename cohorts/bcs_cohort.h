@@ -109,7 +109,7 @@ enum bcs_row_status {
 };
 typedef struct bcs_row_state {
   int status;            /* bcs_row_status */
-  int interrupted;       /* pending with a checkpoint: will resume */
+  int interrupted;       /* pending or failed with a checkpoint: runs resume from it */
   int stale;             /* input.json differs from the design's row (re-run from scratch) */
   double wall_s;         /* wall time of the attempts so far */
   int attempts;

@@ -335,7 +335,7 @@ static int lhs(build *b, json_object *o, json_object *ranges, bcs_err *e) {
 
 /* The fixed part: "fixed" (patient keys, "params", "set", and parameter names, which move
  * into "set"), then "until" / "fidelity". */
-static int fixed_part(build *b, json_object *o, bcs_err *e) {
+static int fixed_part(build *b, json_object *o, const bcs_design_opts *opt, bcs_err *e) {
   bcs_design *d = b->d;
   b->base = json_object_new_object();
   json_object *f;
@@ -361,10 +361,16 @@ static int fixed_part(build *b, json_object *o, bcs_err *e) {
       set_var(b->base, k, is_param, v, b->folder);
     }
   }
+  /* the shorthands, each replaced by its command-line override (in the same place, so that
+   * the self-contained design, which holds the override, gives the same row text) */
   static const char *shorthand[2] = {"until", "fidelity"};
   for (int s = 0; s < 2; s++) {
     json_object *v;
-    if (json_object_object_get_ex(o, shorthand[s], &v))
+    if (s == 0 && opt && opt->has_until)
+      json_object_object_add(b->base, "until", json_num(opt->until_h));
+    else if (s == 1 && opt && opt->has_fidelity)
+      json_object_object_add(b->base, "fidelity", json_object_new_string(opt->fidelity));
+    else if (json_object_object_get_ex(o, shorthand[s], &v))
       json_object_object_add(b->base, shorthand[s], json_object_get(v));
   }
   return BCS_OK;
@@ -395,7 +401,7 @@ static int from_object(json_object *o, const char *path, const bcs_design_opts *
   snprintf(d->kind, sizeof d->kind, "%.7s", json_object_get_string(k));
   if (json_object_object_get_ex(o, "name", &v) && json_object_is_type(v, json_type_string))
     snprintf(d->name, sizeof d->name, "%s", json_object_get_string(v));
-  int rc = fixed_part(&b, o, e);
+  int rc = fixed_part(&b, o, opt, e);
   /* the kind's own keys, and no other kind's */
   static const char *own[3][5] = {{"csv", "rows", NULL}, {"vary", NULL},
                                   {"ranges", "samples", "seed", "maximin", "candidates"}};
@@ -438,7 +444,12 @@ static int from_object(json_object *o, const char *path, const bcs_design_opts *
                     "[0.43, 8.7], ...}", P);
     else rc = lhs(&b, o, v, e);
   }
-  /* rows: base + varied values + command-line overrides */
+  /* rows: base (with the command-line overrides) + varied values */
+  for (int j = 0; !rc && j < d->nvars; j++)
+    if ((opt && opt->has_until && !strcmp(d->var[j].name, "until")) ||
+        (opt && opt->has_fidelity && !strcmp(d->var[j].name, "fidelity")))
+      rc = bcs_fail(e, BCS_EINPUT, "design %s varies \"%s\": drop --%s from the command line "
+                    "(it would replace every row's value)", P, d->var[j].name, d->var[j].name);
   if (!rc) {
     d->row_json = calloc((size_t)d->nrows, sizeof *d->row_json);
     d->row_val = calloc((size_t)d->nrows * (d->nvars ? d->nvars : 1), sizeof *d->row_val);
@@ -460,8 +471,6 @@ static int from_object(json_object *o, const char *path, const bcs_design_opts *
       }
       d->row_val[(size_t)i * d->nvars + j] = strdup(t);
     }
-    if (opt && opt->has_until) json_object_object_add(row, "until", json_num(opt->until_h));
-    if (opt && opt->has_fidelity) json_object_object_add(row, "fidelity", json_object_new_string(opt->fidelity));
     d->row_json[i] = strdup(json_object_to_json_string_ext(row, JSON_C_TO_STRING_PRETTY |
                                                                 JSON_C_TO_STRING_SPACED |
                                                                 JSON_C_TO_STRING_NOSLASHESCAPE));

@@ -5,7 +5,8 @@
  *   run.log      stdout and stderr of the row's stage processes, every attempt appended
  * plus the ordinary run-folder files (checkpoint.h5, solve.json, report.json, metrics.csv).
  * "running" whose process is gone (same host, no such pid) is an interrupted row: pending,
- * resumed from checkpoint.h5 when there is one. */
+ * resumed from checkpoint.h5 when there is one (so is a failed row retried with
+ * --retry-failed). */
 #include <errno.h>
 #include <json-c/json.h>
 #include <signal.h>
@@ -90,6 +91,6 @@ void bcs_row_state_read(const char *row_dir, const char *row_json, bcs_row_state
                 (s->pid > 0 && (kill((pid_t)s->pid, 0) == 0 || errno == EPERM));
     if (alive) s->status = BCS_ROW_RUNNING;
   }
-  if (s->status == BCS_ROW_PENDING)
+  if (s->status == BCS_ROW_PENDING || s->status == BCS_ROW_FAILED)
     s->interrupted = bcs_exists(bcs_path(path, sizeof path, row_dir, "checkpoint.h5"));
 }
