@@ -6,7 +6,7 @@ set -euo pipefail
 pkgs=(cmake make gcc g++ pkg-config libgmsh-dev libcgal-dev libboost-dev libsuitesparse-dev
       libhdf5-dev hdf5-tools libgsl-dev liblapacke-dev libopenblas-dev libjson-c-dev
       libcairo2-dev libcmocka-dev)
-if [ "${1:-}" = "--test" ]; then pkgs+=(chromium); fi
+if [ "${1:-}" = "--test" ]; then pkgs+=(chromium slurmctld slurmd slurm-client munge); fi  # Slurm: test_cohort_slurm
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
