@@ -362,6 +362,27 @@ static void test_collect_states(void **st) {
   bcs_design_free(&d);
 }
 
+/* every design shipped in cohorts/designs/ expands and validates */
+static void test_shipped_designs(void **st) {
+  (void)st;
+  const char *src = getenv("BCS_SOURCE_DIR");
+  if (!src) skip();
+  static const char *names[] = {"cbvp.json", "fibroglandular.json", "location.json",
+                                "cbvp_location.json", "sensitivity_lhs.json"};
+  static const int rows[] = {9, 11, 5, 25, 20};
+  for (int k = 0; k < 5; k++) {
+    char p[4300];
+    snprintf(p, sizeof p, "%s/cohorts/designs/%s", src, names[k]);
+    bcs_design d;
+    bcs_err e;
+    bcs_err_clear(&e);
+    if (bcs_design_load(p, NULL, &d, &e) || bcs_design_validate(&d, -1, &e))
+      fail_msg("%s: %s", names[k], e.msg);
+    assert_int_equal(d.nrows, rows[k]);
+    bcs_design_free(&d);
+  }
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_csv_quotes_crlf),
@@ -372,6 +393,7 @@ int main(void) {
       cmocka_unit_test(test_table_csv_and_lhs_design),
       cmocka_unit_test(test_curves_value_at),
       cmocka_unit_test(test_collect_states),
+      cmocka_unit_test(test_shipped_designs),
   };
   return cmocka_run_group_tests(tests, setup, teardown);
 }
