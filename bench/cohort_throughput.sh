@@ -13,6 +13,7 @@ UNTIL="${2:-336}"
 P="${PATIENTS:-20}"   # for a quick check of the script: PATIENTS=2 ROWS=100
 [ -x "$B" ] || { echo "build first (scripts/build.sh); $B not found" >&2; exit 1; }
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
+cp "$B" "$tmp/bcsplan" && B="$tmp/bcsplan" # a rebuild while the bench runs does not change it
 cat > "$tmp/lhs.json" <<EOF
 {"kind": "lhs", "name": "throughput", "ranges": {"cbvp": [1, 8.7], "fibroglandular": [0, 100]},
  "samples": $P, "seed": 1, "maximin": true, "fidelity": "coarse", "until": $UNTIL}
@@ -25,6 +26,8 @@ for j in 1 2; do
   "$B" cohort "$tmp/lhs.json" --out "$tmp/study$j" --jobs "$j" >"$tmp/log$j" 2>&1 || true
   t1=$(date +%s.%N)
   nf=$(awk -F, 'NR == 1 {for (i = 1; i <= NF; i++) if ($i == "status") c = i} NR > 1 && $c != "complete" {n++} END {print n + 0}' "$tmp/study$j/cohort.csv")
+  awk -F, 'NR == 1 {for (i = 1; i <= NF; i++) {if ($i == "status") c = i; if ($i == "error") x = i}}
+           NR > 1 && $c != "complete" {print "  row " $1 " " $c ": " $x}' "$tmp/study$j/cohort.csv" | head -n 3 >&2
   awk -v p="$P" -v j="$j" -v a="$t0" -v b="$t1" -v f="$nf" 'BEGIN {w = b - a; printf "%-6d %10.1f %10.2f %12.1f %14.2f %8d\n", j, w, w / p, 3600 * p / w, 100 * w / p / 3600, f}'
 done
 # determinism: the two studies give the same results (wall times aside)

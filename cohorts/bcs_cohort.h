@@ -157,6 +157,10 @@ int bcs_cohort_collect(const bcs_design *d, const char *out_dir, int counts[4], 
  * t is after the last row or the text has no such column. */
 double bcs_curves_value_at(const char *curves_text, const char *column, double t);
 
+/* ---- report (cohorts/report.c) ---- */
+/* DIR/cohort.html (self-contained) from DIR/cohort.csv and the complete rows' curves.csv. */
+int bcs_cohort_report(const bcs_design *d, const char *out_dir, bcs_err *e);
+
 /* ---- Slurm (cohorts/slurm.c) ---- */
 /* DIR/cohort.sbatch: a job array, each task running `bcsplan cohort DIR/design.json --out DIR
  * --row I` for its chunk of rows. */

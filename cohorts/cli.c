@@ -125,9 +125,10 @@ int bcs_cohort_main(int argc, char **argv, bcs_err *e) {
     BCS_TRY(bcs_design_load(path, NULL, &d, e));
     double t0 = bcs_wtime();
     rc = bcs_cohort_collect(&d, o.out, counts, e);
+    if (!rc) rc = bcs_cohort_report(&d, o.out, e);
     if (!rc)
       printf("bcsplan: cohort: collected %d rows in %.2f s: %d complete, %d failed, %d running, "
-             "%d pending -> %s/cohort.csv, cohort.json\n", d.nrows, bcs_wtime() - t0,
+             "%d pending -> %s/cohort.csv, cohort.json, cohort.html\n", d.nrows, bcs_wtime() - t0,
              counts[BCS_ROW_COMPLETE], counts[BCS_ROW_FAILED], counts[BCS_ROW_RUNNING],
              counts[BCS_ROW_PENDING], o.out);
     bcs_design_free(&d);
@@ -166,9 +167,10 @@ int bcs_cohort_main(int argc, char **argv, bcs_err *e) {
   int nfailed = 0;
   if (!rc) rc = bcs_cohort_run_all(&d, &o, &nfailed, e);
   if (!rc) rc = bcs_cohort_collect(&d, o.out, counts, e);
+  if (!rc) rc = bcs_cohort_report(&d, o.out, e);
   if (!rc) {
     printf("bcsplan: cohort: %d rows: %d complete, %d failed, %d running, %d pending -> "
-           "%s/cohort.csv, cohort.json\n", d.nrows, counts[BCS_ROW_COMPLETE],
+           "%s/cohort.csv, cohort.json, cohort.html\n", d.nrows, counts[BCS_ROW_COMPLETE],
            counts[BCS_ROW_FAILED], counts[BCS_ROW_RUNNING], counts[BCS_ROW_PENDING], o.out);
     if (counts[BCS_ROW_FAILED])
       rc = bcs_fail(e, BCS_ESTATE, "%d of %d rows failed (their errors are in %s/cohort.csv and "

@@ -165,6 +165,16 @@ static void test_interrupt_resume_retry_idempotent(void **st) {
   assert_int_equal(run((const char *[]){"cohort", a, "--out", out, "--row", "3", NULL}), 2);
   assert_non_null(strstr(ERR, "rows 0-2"));
   free(csv);
+  /* the cohort report: self-contained, the contraction curves drawn, the grid table */
+  snprintf(path, sizeof path, "%s/cohort.html", out);
+  char *html = slurp(path);
+  assert_non_null(html);
+  assert_non_null(strstr(html, "<img alt=\"cavity volume V/V0 against time"));
+  assert_non_null(strstr(html, "src=\"data:image/png;base64,"));
+  assert_non_null(strstr(html, "Published trends"));
+  assert_null(strstr(html, "<script"));
+  assert_null(strstr(html, TMP)); /* no absolute path */
+  free(html);
   snprintf(path, sizeof path, "%s/cohort.json", out);
   char *js = slurp(path);
   assert_non_null(strstr(js, "\"complete\": 3"));
