@@ -550,17 +550,27 @@ void bcs_design_row_name(const bcs_design *d, int i, char *out, size_t n) {
     snprintf(out, n, "design row %d", i);
 }
 
+/* The parameter set of in as a text key: the set's name/file and every override in order. */
+static void set_key(const bcs_patient_input *in, char *k, size_t n) {
+  size_t w = (size_t)snprintf(k, n, "%s|", in->params);
+  for (int q = 0; q < in->noverrides && w < n; q++)
+    w += (size_t)snprintf(k + w, n - w, "%s=%.17g;", in->overrides[q].name, in->overrides[q].value);
+}
+
+#define SET_CACHE 4
 int bcs_design_validate(const bcs_design *d, int i, bcs_err *e) {
   int lo = i < 0 ? 0 : i, hi = i < 0 ? d->nrows : i + 1;
   if (i >= d->nrows)
     return bcs_fail(e, BCS_EINPUT, "--row %d: the design has rows 0-%d", i, d->nrows - 1);
-  bcs_paramset *ps = malloc(sizeof *ps);
+  /* rows mostly share a few parameter sets: each distinct set is resolved once */
+  bcs_paramset *ps = malloc(SET_CACHE * sizeof *ps);
   bcs_patient_input *in = malloc(sizeof *in);
-  if (!ps || !in) {
-    free(ps), free(in);
+  char (*key)[8192] = calloc(SET_CACHE, sizeof *key), *k = malloc(8192);
+  if (!ps || !in || !key || !k) {
+    free(ps), free(in), free(key), free(k);
     return bcs_fail(e, BCS_ENOMEM, "design: out of memory");
   }
-  int rc = BCS_OK;
+  int rc = BCS_OK, nkeys = 0, next = 0;
   for (int r = lo; r < hi && !rc; r++) {
     char where[160];
     bcs_design_row_name(d, r, where, sizeof where);
@@ -572,11 +582,26 @@ int bcs_design_validate(const bcs_design *d, int i, bcs_err *e) {
     rc = bcs_patient_input_from_json(o, where, NULL, in, e);
     json_object_put(o);
     bcs_patient p;
-    if (!rc) rc = bcs_inputs_resolve_full(in, &p, ps, e);
+    if (!rc) {
+      set_key(in, k, 8192);
+      int hit = -1;
+      for (int q = 0; q < nkeys && hit < 0; q++)
+        if (!strcmp(key[q], k)) hit = q;
+      if (hit >= 0) {
+        rc = bcs_inputs_resolve_with_set(in, &ps[hit], &p, e);
+      } else {
+        key[next][0] = '\0'; /* the slot is being replaced: no stale hit if this fails */
+        rc = bcs_inputs_resolve_full(in, &p, &ps[next], e);
+        if (!rc) {
+          snprintf(key[next], sizeof key[next], "%s", k);
+          if (nkeys < SET_CACHE) nkeys++;
+          next = (next + 1) % SET_CACHE;
+        }
+      }
+    }
     if (rc && !strstr(e->msg, where)) bcs_err_context(e, "%s", where);
   }
-  free(ps);
-  free(in);
+  free(ps), free(in), free(key), free(k);
   return rc;
 }
 

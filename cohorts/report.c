@@ -177,7 +177,9 @@ int bcs_cohort_report(const bcs_design *d, const char *out_dir, bcs_err *e) {
   int ncomplete = 0;
   for (int i = 0; i < n; i++) ncomplete += complete(&r, i);
   rp_buf b = {0};
-  rp_buf_printf(&b, "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>");
+  rp_buf_printf(&b, "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n"
+                    "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; "
+                    "img-src data:; style-src 'unsafe-inline'\">\n<title>");
   rp_buf_html(&b, d->name[0] ? d->name : "bcsplan cohort");
   rp_buf_printf(&b, "</title><style>body{font-family:sans-serif;max-width:60em;margin:1em auto;"
                     "padding:0 1em}table{border-collapse:collapse}td,th{border:1px solid #bbb;"
@@ -212,7 +214,13 @@ int bcs_cohort_report(const bcs_design *d, const char *out_dir, bcs_err *e) {
   double **tw = calloc((size_t)(n ? n : 1), sizeof *tw);
   char (*lab)[96] = calloc((size_t)(n ? n : 1), sizeof *lab);
   if (!s || !cvs || !tw || !lab) rc = bcs_fail(e, BCS_ENOMEM, "cohort report: out of memory");
-  int ns = 0, ilo = -1, ihi = -1;
+  int ns = 0, ilo = -1, ihi = -1, lv = cv >= 0 ? cv : d->nvars > 0 ? 0 : -1;
+  /* hours for short studies, weeks from 2 weeks on */
+  double tmax = 0;
+  int c_tend = col(&r.t, "t_end_h");
+  for (int i = 0; i < n; i++)
+    if (complete(&r, i) && cell_num(&r, i, c_tend) > tmax) tmax = cell_num(&r, i, c_tend);
+  double tunit = tmax >= 336 ? 168.0 : 1.0;
   for (int i = 0; !rc && i < n; i++) {
     if (!complete(&r, i)) continue;
     char row[4200], cp[4400];
@@ -224,14 +232,21 @@ int bcs_cohort_report(const bcs_design *d, const char *out_dir, bcs_err *e) {
     if (rp_curves_read(bcs_path(cp, sizeof cp, row, "curves.csv"), &cvs[i], &warn, &ce)) continue;
     tw[i] = malloc((size_t)(cvs[i].n ? cvs[i].n : 1) * sizeof **tw);
     if (!tw[i]) continue;
-    for (int k = 0; k < cvs[i].n; k++) tw[i][k] = cvs[i].v[RC_T][k] / 168.0;
-    double x = cv >= 0 ? cell_num(&r, i, r.c_var[cv]) : NAN;
+    for (int k = 0; k < cvs[i].n; k++) tw[i][k] = cvs[i].v[RC_T][k] / tunit;
+    /* colour: the numeric variable's value, else the row's place in the design */
+    double x = cv >= 0 ? cell_num(&r, i, r.c_var[cv]) : (double)i;
+    double xl = cv >= 0 ? vlo : 0, xh = cv >= 0 ? vhi : n - 1;
     rp_series t = {tw[i], cvs[i].v[RC_VF], NULL, NULL, cvs[i].n, {0, 0, 0}, 0, NULL};
-    ramp(vhi > vlo ? (x - vlo) / (vhi - vlo) : 0.5, t.rgb);
-    if (ilo < 0 || x < cell_num(&r, ilo, r.c_var[cv])) ilo = i;
-    if (ihi < 0 || x > cell_num(&r, ihi, r.c_var[cv])) ihi = i;
-    snprintf(lab[i], sizeof lab[i], "row %d%s%s = %s", i, cv >= 0 ? ": " : "",
-             cv >= 0 ? d->var[cv].name : "", cv >= 0 ? bcs_csv_get(&r.t, i + 1, r.c_var[cv]) : "");
+    ramp(xh > xl ? (x - xl) / (xh - xl) : 0.5, t.rgb);
+    double xlo = ilo < 0 ? INFINITY : cv >= 0 ? cell_num(&r, ilo, r.c_var[cv]) : ilo;
+    double xhi = ihi < 0 ? -INFINITY : cv >= 0 ? cell_num(&r, ihi, r.c_var[cv]) : ihi;
+    if (x < xlo) ilo = i;
+    if (x > xhi) ihi = i;
+    size_t w = (size_t)snprintf(lab[i], sizeof lab[i], "row %d", i);
+    for (int v = 0; v < d->nvars && w < sizeof lab[i]; v++) /* the colouring variable first */
+      w += (size_t)snprintf(lab[i] + w, sizeof lab[i] - w, "%s%.24s = %.24s", v ? ", " : ": ",
+                            d->var[v == 0 ? lv : v == lv ? 0 : v].name,
+                            bcs_csv_get(&r.t, i + 1, r.c_var[v == 0 ? lv : v == lv ? 0 : v]));
     t.label = n <= 8 ? lab[i] : NULL;
     s[ns++] = t;
   }
@@ -246,10 +261,11 @@ int bcs_cohort_report(const bcs_design *d, const char *out_dir, bcs_err *e) {
     snprintf(png.name, sizeof png.name, "curves.png");
     snprintf(png.alt, sizeof png.alt, "cavity volume V/V0 against time for every complete row");
     char cap[512];
-    snprintf(cap, sizeof cap, "Cavity volume V/V0 against time, one curve per complete row%s%s%s.",
-             cv >= 0 ? ", coloured by " : "", cv >= 0 ? d->var[cv].name : "",
-             cv >= 0 ? " (blue: smallest, red: largest)" : "");
-    rc = rp_plot_xy(&png, 760, 420, "Contraction curves", "time (weeks)", "V/V0", s, ns, 0, 1.05, e);
+    snprintf(cap, sizeof cap, "Cavity volume V/V0 against time, one curve per complete row, "
+             "coloured by %s (blue: smallest, red: largest).", cv >= 0 ? d->var[cv].name
+             : "the row number");
+    rc = rp_plot_xy(&png, 760, 420, "Contraction curves", tunit > 1 ? "time (weeks)" : "time (h)",
+                    "V/V0", s, ns, 0, 1.05, e);
     if (!rc) rc = figure(&b, &png, cap);
   }
   /* against CBVP and against the fibroglandular percentage */

@@ -148,7 +148,8 @@ int bcs_cohort_run_row(const bcs_design *d, int i, const bcs_cohort_opts *o, bcs
   st->attempts++;
   st->error[0] = '\0';
   BCS_TRY(write_status(row, "running", st, 0, 0, e));
-  exe_path(o, exe, sizeof exe);
+  exe_path(o, exe, sizeof exe); /* for the log; the stages exec the running binary itself */
+  const char *run_exe = o->exe[0] ? o->exe : "/proc/self/exe"; /* immune to a rebuild meanwhile */
   long off = file_size(log);
   double t0 = bcs_wtime();
   int resume = !st->stale && bcs_exists(bcs_path(path, sizeof path, row, "checkpoint.h5")) &&
@@ -160,17 +161,17 @@ int bcs_cohort_run_row(const bcs_design *d, int i, const bcs_cohort_opts *o, bcs
     if (!solve_complete(row)) {
       const char *a[] = {"solve", row, "--resume", NULL};
       log_line(log, "== bcsplan cohort: resuming from the checkpoint: %s solve %s --resume\n", exe, row);
-      ws = spawn_wait(exe, a, log);
+      ws = spawn_wait(run_exe, a, log);
     }
     if (ws == 0) {
       const char *a[] = {"report", row, NULL};
       log_line(log, "== bcsplan cohort: %s report %s\n", exe, row);
-      ws = spawn_wait(exe, a, log);
+      ws = spawn_wait(run_exe, a, log);
     }
   } else {
     const char *a[] = {"plan", inp, "--out", row, NULL};
     log_line(log, "== bcsplan cohort: %s plan input.json --out %s\n", exe, row);
-    ws = spawn_wait(exe, a, log);
+    ws = spawn_wait(run_exe, a, log);
   }
   st->wall_s += bcs_wtime() - t0;
   int code = 0, sig = 0;

@@ -28,6 +28,8 @@ int bcs_cohort_write_sbatch(const bcs_design *d, const bcs_cohort_opts *o, bcs_e
   else {
     ssize_t k = readlink("/proc/self/exe", exe, sizeof exe - 1);
     if (k > 0) exe[k] = '\0';
+    char *del = strstr(exe, " (deleted)"); /* rebuilt while running: the new file */
+    if (del && !del[10]) *del = '\0';
   }
   int chunk = o->chunk > 0 ? o->chunk : 1, ntask = (d->nrows + chunk - 1) / chunk;
   int cpus = o->cpus > 0 ? o->cpus : 2;

@@ -158,6 +158,11 @@ int bcs_patient_key_known(const char *key);
  * material under the set's stiffness rule).  ps (may be NULL) receives the resolved set. */
 int bcs_inputs_resolve_full(const bcs_patient_input *in, bcs_patient *p, bcs_paramset *ps,
                             bcs_err *e);
+/* The same with the parameter set already resolved: ps must be the result of
+ * bcs_paramset_resolve(in->params, in->overrides) (callers resolving many patients of one
+ * set, e.g. a cohort's validation, resolve it once). */
+int bcs_inputs_resolve_with_set(const bcs_patient_input *in, const bcs_paramset *ps,
+                                bcs_patient *out, bcs_err *e);
 /* bcs_inputs_resolve_full without the set. */
 int bcs_inputs_resolve(const bcs_patient_input *in, bcs_patient *p, bcs_err *e);
 

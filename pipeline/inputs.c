@@ -504,8 +504,22 @@ int bcs_inputs_resolve(const bcs_patient_input *in, bcs_patient *out, bcs_err *e
   return bcs_inputs_resolve_full(in, out, NULL, e);
 }
 
+static int resolve(const bcs_patient_input *in, const bcs_paramset *given, bcs_patient *out,
+                   bcs_paramset *psout, bcs_err *e);
+
 int bcs_inputs_resolve_full(const bcs_patient_input *in, bcs_patient *out, bcs_paramset *psout,
                             bcs_err *e) {
+  return resolve(in, NULL, out, psout, e);
+}
+
+int bcs_inputs_resolve_with_set(const bcs_patient_input *in, const bcs_paramset *ps,
+                                bcs_patient *out, bcs_err *e) {
+  return resolve(in, ps, out, NULL, e);
+}
+
+/* given: the set of in, already resolved (NULL: resolve it here, into psout if not NULL). */
+static int resolve(const bcs_patient_input *in, const bcs_paramset *given, bcs_patient *out,
+                   bcs_paramset *psout, bcs_err *e) {
   bcs_patient p;
   geo g;
   char where[256];
@@ -515,15 +529,16 @@ int bcs_inputs_resolve_full(const bcs_patient_input *in, bcs_patient *out, bcs_p
   double f = BCS_REF_FIBRO_FRAC;
   if (in->set & BCS_IN_FIBRO) f = in->fibro_pct / 100.0;
   else if (in->set & BCS_IN_DENSITY) f = midpoint_of_band(in->density);
-  bcs_paramset *ps = psout ? psout : malloc(sizeof *ps);
-  if (!ps) return bcs_fail(e, BCS_ENOMEM, "out of memory resolving the parameter set");
-  int prc = resolve_params(in, ps, e);
+  bcs_paramset *ps = given ? NULL : psout ? psout : malloc(sizeof *ps);
+  if (!given && !ps) return bcs_fail(e, BCS_ENOMEM, "out of memory resolving the parameter set");
+  int prc = given ? BCS_OK : resolve_params(in, ps, e);
   if (!prc) {
-    bcs_patient_set_material(&p, f, &ps->rule);
-    snprintf(p.params_name, sizeof p.params_name, "%s", ps->name);
-    p.params_hash = ps->hash;
+    const bcs_paramset *set = given ? given : ps;
+    bcs_patient_set_material(&p, f, &set->rule);
+    snprintf(p.params_name, sizeof p.params_name, "%s", set->name);
+    p.params_hash = set->hash;
   }
-  if (!psout) free(ps);
+  if (!given && !psout) free(ps);
   if (prc) return prc;
   /* cavity size: the reference sizes are kept bit-exact when nothing changes them */
   int same_size = !(in->set & (BCS_IN_CBVP | BCS_IN_BREAST_VOLUME)) &&

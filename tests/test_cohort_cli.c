@@ -175,6 +175,10 @@ static void test_interrupt_resume_retry_idempotent(void **st) {
   assert_null(strstr(html, "<script"));
   assert_null(strstr(html, TMP)); /* no absolute path */
   free(html);
+  /* kept for the browser check (test_cohort_html, tests/report_html_check.sh) */
+  char cmd[8800];
+  snprintf(cmd, sizeof cmd, "cp '%s' cohort_report.html", path);
+  assert_int_equal(system(cmd), 0);
   snprintf(path, sizeof path, "%s/cohort.json", out);
   char *js = slurp(path);
   assert_non_null(strstr(js, "\"complete\": 3"));

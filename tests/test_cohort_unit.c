@@ -362,6 +362,23 @@ static void test_collect_states(void **st) {
   bcs_design_free(&d);
 }
 
+/* rows share resolved parameter sets (a small cache): more distinct sets than the cache holds,
+ * repeats, and a bad value after the cache has turned over are all judged as on their own */
+static void test_validate_set_cache(void **st) {
+  (void)st;
+  bcs_design d;
+  bcs_err e;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_design_parse("{\"kind\": \"grid\", \"vary\": {\"t_rho\": [2e-7, 2.1e-7, "
+                                    "2.2e-7, 2.3e-7, 2.4e-7, 2.5e-7, 2e-7, 2.2e-7, -1e-7]}}", NULL,
+                                    NULL, &d, &e), BCS_OK);
+  for (int i = 0; i < 8; i++) assert_int_equal(bcs_design_validate(&d, i, &e), BCS_OK);
+  assert_int_equal(bcs_design_validate(&d, -1, &e), BCS_EINPUT);
+  assert_non_null(strstr(e.msg, "design row 8"));
+  assert_non_null(strstr(e.msg, "t_rho"));
+  bcs_design_free(&d);
+}
+
 /* every design shipped in cohorts/designs/ expands and validates */
 static void test_shipped_designs(void **st) {
   (void)st;
@@ -393,6 +410,7 @@ int main(void) {
       cmocka_unit_test(test_table_csv_and_lhs_design),
       cmocka_unit_test(test_curves_value_at),
       cmocka_unit_test(test_collect_states),
+      cmocka_unit_test(test_validate_set_cache),
       cmocka_unit_test(test_shipped_designs),
   };
   return cmocka_run_group_tests(tests, setup, teardown);
