@@ -740,7 +740,7 @@ static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char 
     }
     case BCS_IN_FIDELITY:
       if (!bcs_fidelity_valid(v) || strlen(v) >= sizeof in->fidelity)
-        return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted coarse, standard or fine, optionally "
+        return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted quick, coarse, standard or fine, optionally "
                         "with -p2 for quadratic (tet10) elements, e.g. standard-p2", fn, v);
       snprintf(in->fidelity, sizeof in->fidelity, "%s", v);
       break;
@@ -1044,7 +1044,12 @@ const char *bcs_usage(void) {
          "  --cavity-rotation X:Y:Z:DEG   rotate the ellipsoid by DEG degrees (-180..180, right\n"
          "                          hand) about the axis (X, Y, Z) through its centre; file key\n"
          "                          \"cavity_rotation\": {\"axis\": [0, 1, 0], \"deg\": 63}\n"
-         "  --fidelity LEVEL        coarse | standard | fine, optional -p2 (tet10)\n"
+         "  --fidelity LEVEL        quick | coarse | standard (default) | fine, optional -p2\n"
+         "                          (tet10).  Measured on the reference patient, 16 weeks, 2 cores\n"
+         "                          (bench/speed_error.sh; CPU s / largest V/V0 error against the\n"
+         "                          converged answer): quick 58 s / 5.8 points, coarse 67 s / 6.8,\n"
+         "                          standard 450 s / 3.2, fine ~0.7 points (hours); every report\n"
+         "                          states its level's error (data/fidelity_levels.csv)\n"
          "  --until H               end time in hours, 1-5376 (default 2688 = 16 weeks)\n"
          "  --max-dt H              cap on the time step, >= 0.01 (default automatic)\n"
          "  --intact                no cavity (intact breast)\n"
