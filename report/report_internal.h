@@ -101,6 +101,26 @@ int rp_plot_xy(rp_png *out, int w, int h, const char *title, const char *xlabel,
                const char *ylabel, const rp_series *s, int ns, double ymin_hint,
                double ymax_hint, bcs_err *e);
 
+/* Contour lines (report_contour.c): the segments of the line f = level over the rectilinear
+ * grid x[nx] by y[ny] (each increasing), f[j * nx + i] the value at (x[i], y[j]).  Marching
+ * squares: a corner is above when f >= level; the crossing on an edge is linear between its
+ * corners; a saddle cell is resolved by the mean of its corners; a cell with a non-finite corner
+ * has no line.  Writes at most cap segments (seg may be NULL when cap is 0) and returns how
+ * many there are in all. */
+typedef struct rp_seg {
+  double x0, y0, x1, y1;
+} rp_seg;
+int rp_contour_segments(const double *x, int nx, const double *y, int ny, const double *f,
+                        double level, rp_seg *seg, int cap);
+
+/* Contour map of that grid field: colour (sequential map, bilinear between the grid values)
+ * with the contour lines at nice levels (labelled), the grid points as dots, axes labelled
+ * xlabel/ylabel, and a colour bar labelled cbar_label.  Cells with a non-finite corner are
+ * grey. */
+int rp_plot_contour(rp_png *out, int w, int h, const char *title, const char *xlabel,
+                    const char *ylabel, const double *x, int nx, const double *y, int ny,
+                    const double *f, const char *cbar_label, bcs_err *e);
+
 /* Surface picture of the skin (linear triangles over skin-node positions xd), coloured by
  * value w (diverging map symmetric about 0), with the outline of xi (intact) drawn dashed.
  * view 0: frontal (from +z: +x right, +y up); view 1: lateral for `side` (from the outer

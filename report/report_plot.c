@@ -1,6 +1,7 @@
 /* report_plot.c - the report's pictures, drawn with cairo into PNG buffers: x-y plots with
  * axes, ticks, units and legends; skin views coloured by inward displacement; a mesh
- * cross-section coloured by an element field.  Every picture has a colour bar or legend. */
+ * cross-section coloured by an element field; contour maps of a grid field (the cohort
+ * report).  Every picture has a colour bar or legend. */
 #include <cairo/cairo.h>
 #include <math.h>
 #include <stdio.h>
@@ -355,6 +356,106 @@ int rp_plot_xy(rp_png *out, int w, int h, const char *title, const char *xlabel,
     }
     ly += 15 * (nl > 0 ? nl : 1) + 10;
   }
+  return finish_png(surf, cr, out, e);
+}
+
+/* ---------------------------------------------------------------- contour maps */
+/* f at (px, py) in data coordinates: bilinear in the grid cell holding it (NaN outside or
+ * when a corner is not finite). */
+static double bilinear(const double *x, int nx, const double *y, int ny, const double *f, double px,
+                       double py) {
+  int i = 0, j = 0;
+  while (i + 2 < nx && px > x[i + 1]) i++;
+  while (j + 2 < ny && py > y[j + 1]) j++;
+  double a = (px - x[i]) / (x[i + 1] - x[i]), b = (py - y[j]) / (y[j + 1] - y[j]);
+  if (a < -1e-9 || a > 1 + 1e-9 || b < -1e-9 || b > 1 + 1e-9) return NAN;
+  return (1 - a) * (1 - b) * f[j * nx + i] + a * (1 - b) * f[j * nx + i + 1] +
+         a * b * f[(j + 1) * nx + i + 1] + (1 - a) * b * f[(j + 1) * nx + i];
+}
+
+int rp_plot_contour(rp_png *out, int w, int h, const char *title, const char *xlabel,
+                    const char *ylabel, const double *x, int nx, const double *y, int ny,
+                    const double *f, const char *cbar_label, bcs_err *e) {
+  if (nx < 2 || ny < 2) return bcs_fail(e, BCS_EINPUT, "contour map '%s': needs at least 2 x 2 grid values", out->name);
+  double lo = INFINITY, hi = -INFINITY;
+  for (int k = 0; k < nx * ny; k++)
+    if (isfinite(f[k])) lo = fmin(lo, f[k]), hi = fmax(hi, f[k]);
+  cairo_surface_t *surf;
+  cairo_t *cr;
+  BCS_TRY(start(&surf, &cr, w, h, e));
+  frame fr;
+  double xs = nice_step(x[nx - 1] - x[0], 8), ys = nice_step(y[ny - 1] - y[0], 6);
+  fr.x0 = x[0], fr.x1 = x[nx - 1], fr.y0 = y[0], fr.y1 = y[ny - 1];
+  fr.px0 = 90, fr.px1 = w - 150, fr.py0 = 36, fr.py1 = h - 52;
+  title_at(cr, 0.5 * (fr.px0 + fr.px1), 8, title);
+  int flat = !(hi > lo);
+  double clo = lo, chi = hi, step = 1;
+  if (isfinite(lo)) nice_range(&clo, &chi, &step, 8); /* contour levels: multiples of step */
+  if (!isfinite(lo)) clo = 0, chi = 1;
+  /* colour: sub-rectangles of about 3 px, bilinear value at their centre */
+  int sx = (int)((fr.px1 - fr.px0) / 3), sy = (int)((fr.py1 - fr.py0) / 3);
+  for (int q = 0; q < sy; q++)
+    for (int p = 0; p < sx; p++) {
+      double X0 = fr.px0 + p * (fr.px1 - fr.px0) / sx, Y0 = fr.py0 + q * (fr.py1 - fr.py0) / sy;
+      double dx = fr.x0 + (p + 0.5) / sx * (fr.x1 - fr.x0), dy = fr.y1 - (q + 0.5) / sy * (fr.y1 - fr.y0);
+      double v = bilinear(x, nx, y, ny, f, dx, dy), rgb[3] = {0.8, 0.8, 0.8};
+      if (isfinite(v)) cmap_seq(flat ? 0.5 : (v - clo) / (chi - clo), rgb);
+      cairo_set_source_rgb(cr, rgb[0], rgb[1], rgb[2]);
+      cairo_rectangle(cr, X0, Y0, (fr.px1 - fr.px0) / sx + 0.6, (fr.py1 - fr.py0) / sy + 0.6);
+      cairo_fill(cr);
+    }
+  /* contour lines, each labelled at the middle of its longest segment */
+  int cap = 4 * nx * ny + 8;
+  rp_seg *seg = malloc((size_t)cap * sizeof *seg);
+  if (!seg) {
+    cairo_destroy(cr);
+    cairo_surface_destroy(surf);
+    return bcs_fail(e, BCS_ENOMEM, "contour map '%s': out of memory", out->name);
+  }
+  cairo_save(cr);
+  cairo_rectangle(cr, fr.px0, fr.py0, fr.px1 - fr.px0, fr.py1 - fr.py0);
+  cairo_clip(cr);
+  cairo_set_line_cap(cr, CAIRO_LINE_CAP_ROUND);
+  for (double c = clo + step; !flat && c < chi - 1e-9 * step; c += step) {
+    int ns = rp_contour_segments(x, nx, y, ny, f, c, seg, cap);
+    if (ns > cap) ns = cap;
+    double best = -1, lx = 0, ly = 0;
+    cairo_set_source_rgb(cr, 0, 0, 0);
+    cairo_set_line_width(cr, 1.4);
+    for (int k = 0; k < ns; k++) {
+      double ax = FX(&fr, seg[k].x0), ay = FY(&fr, seg[k].y0), bx = FX(&fr, seg[k].x1), by = FY(&fr, seg[k].y1);
+      cairo_move_to(cr, ax, ay);
+      cairo_line_to(cr, bx, by);
+      double len = hypot(bx - ax, by - ay);
+      if (len > best) best = len, lx = 0.5 * (ax + bx), ly = 0.5 * (ay + by);
+    }
+    cairo_stroke(cr);
+    if (best > 0) {
+      char b[32];
+      cairo_text_extents_t te;
+      fmt_tick(b, sizeof b, c, step);
+      cairo_set_font_size(cr, 11);
+      cairo_text_extents(cr, b, &te);
+      cairo_set_source_rgb(cr, 1, 1, 1);
+      cairo_rectangle(cr, lx - 0.5 * te.x_advance - 2, ly - 7, te.x_advance + 4, 14);
+      cairo_fill(cr);
+      cairo_set_source_rgb(cr, 0, 0, 0);
+      text_at(cr, lx, ly, 0.5, 0.5, b);
+      cairo_set_font_size(cr, 12);
+    }
+  }
+  /* the grid points (the design's rows) */
+  for (int j = 0; j < ny; j++)
+    for (int i = 0; i < nx; i++) {
+      cairo_set_source_rgb(cr, 0, 0, 0);
+      cairo_arc(cr, FX(&fr, x[i]), FY(&fr, y[j]), isfinite(f[j * nx + i]) ? 2.5 : 4, 0, 2 * M_PI);
+      if (isfinite(f[j * nx + i])) cairo_fill(cr);
+      else cairo_stroke(cr);
+    }
+  cairo_restore(cr);
+  free(seg);
+  draw_axes(cr, &fr, xs, ys, xlabel, ylabel, 0);
+  colour_bar(cr, fr.px1 + 20, fr.py0, 18, fr.py1 - fr.py0, clo, chi, 0, cbar_label);
   return finish_png(surf, cr, out, e);
 }
 
