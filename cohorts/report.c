@@ -5,8 +5,10 @@
  *   V/V0 at 1 and 4 weeks against CBVP (when the design varies cbvp);
  *   V/V0 at 4 weeks and dent depth against the fibroglandular percentage, BI-RADS band edges
  *   (25, 50, 75 %) dashed (when it varies fibroglandular);
- *   for a design of two variables, a table of V/V0 at 4 weeks and the risk category over them
- *   (e.g. CBVP x location);
+ *   for a design of two variables: over two numeric ones on a full grid, a contour map of V/V0
+ *   at 4 weeks (as the paper's Figures 7-9; rp_plot_contour); and a heat-map table of the risk
+ *   category with V/V0 at 4 weeks, rows the categorical variable (e.g. location), columns the
+ *   numeric one (e.g. CBVP);
  *   the published trends and whether this study reproduces them (Spearman rank correlation
  *   over the complete rows; "not testable" when the rows end before 4 weeks or fewer than 3
  *   are complete).
@@ -18,6 +20,7 @@
 
 #include "bcs_cohort.h"
 #include "bcs_fs.h"
+#include "bcs_paramset.h"
 #include "report_internal.h"
 
 typedef struct cr_rows {
@@ -142,6 +145,116 @@ static int scatter(rp_buf *b, const cr_rows *r, int n, int cx, const int *cy, co
   snprintf(png.alt, sizeof png.alt, "%s", title);
   int rc = rp_plot_xy(&png, 760, 420, title, xlabel, ylabel, s, ns, NAN, NAN, e);
   if (!rc) rc = figure(b, &png, caption);
+  free(x);
+  return rc;
+}
+
+/* Axis label of a design variable with its unit: the patient keys' units, a model parameter's
+ * from the first complete row's params.json (the resolved set), else the bare name. */
+static void var_label(const bcs_design *d, int v, const cr_rows *r, int n, const char *out_dir,
+                      char *out, size_t cap) {
+  static const char *const units[][2] = {{"cbvp", "CBVP (%)"}, {"fibroglandular", "fibroglandular (%)"},
+                                         {"distance", "distance (mm)"}, {"depth", "depth (mm)"},
+                                         {"clock", "clock position (h)"}, {"breast_volume", "breast volume (cm^3)"},
+                                         {"until", "until (h)"}, {"max_dt", "max_dt (h)"}};
+  for (size_t k = 0; k < sizeof units / sizeof units[0]; k++)
+    if (!strcmp(d->var[v].name, units[k][0])) {
+      snprintf(out, cap, "%s", units[k][1]);
+      return;
+    }
+  snprintf(out, cap, "%s", d->var[v].name);
+  if (!d->var[v].is_param) return;
+  for (int i = 0; i < n; i++) {
+    if (!complete(r, i)) continue;
+    char row[4200], p[4400];
+    bcs_row_dir(out_dir, i, n, row, sizeof row);
+    bcs_paramset *ps = malloc(sizeof *ps);
+    bcs_err ce;
+    bcs_err_clear(&ce);
+    if (ps && !bcs_paramset_read_json(bcs_path(p, sizeof p, row, "params.json"), ps, &ce)) {
+      const bcs_ps_value *pv = bcs_paramset_find(ps, d->var[v].name);
+      if (pv && pv->unit[0] && strcmp(pv->unit, "1"))
+        snprintf(out, cap, "%s (%s)", d->var[v].name, pv->unit);
+    }
+    free(ps);
+    return;
+  }
+}
+
+/* The distinct values of variable column c in design order, sorted by value when numeric;
+ * returns how many (at most n). */
+static int distinct(const cr_rows *r, int n, int c, int numeric, char (*u)[64]) {
+  int m = 0;
+  for (int i = 0; i < n; i++) {
+    const char *v = bcs_csv_get(&r->t, i + 1, c);
+    int found = 0;
+    for (int k = 0; k < m && !found; k++) found = !strcmp(u[k], v);
+    if (!found) snprintf(u[m++], 64, "%s", v);
+  }
+  for (int k = 1; numeric && k < m; k++) /* insertion sort by value */
+    for (int q = k; q > 0 && strtod(u[q - 1], NULL) > strtod(u[q], NULL); q--) {
+      char t[64];
+      memcpy(t, u[q], 64), memcpy(u[q], u[q - 1], 64), memcpy(u[q - 1], t, 64);
+    }
+  return m;
+}
+
+/* The row with values va of variable column ca and vb of cb, -1 if none. */
+static int row_at(const cr_rows *r, int n, int ca, const char *va, int cb, const char *vb) {
+  for (int i = 0; i < n; i++)
+    if (!strcmp(bcs_csv_get(&r->t, i + 1, ca), va) && !strcmp(bcs_csv_get(&r->t, i + 1, cb), vb))
+      return i;
+  return -1;
+}
+
+/* Two numeric variables on a full grid: the contour map of V/V0 at 4 weeks (or at the rows'
+ * common last time when they end earlier) from each row's curves.csv. */
+static int contour_map(rp_buf *b, const bcs_design *d, const cr_rows *r, int n, const rp_curves *cvs,
+                       const char *out_dir, char (*ux)[64], int nx, char (*uy)[64], int ny, bcs_err *e) {
+  const int cx = r->c_var[0], cy = r->c_var[1];
+  double tq = 672;
+  int c_tend = col(&r->t, "t_end_h"), ncomp = 0;
+  for (int i = 0; i < n; i++)
+    if (complete(r, i) && cvs[i].n > 0) {
+      ncomp++;
+      double te = cell_num(r, i, c_tend);
+      if (isfinite(te) && te < tq) tq = te;
+    }
+  if (ncomp < 4) {
+    rp_buf_printf(b, "<p><b>Contour map</b>: fewer than 4 complete rows; drawn when the grid has "
+                     "finished.</p>\n");
+    return BCS_OK;
+  }
+  double *x = malloc(((size_t)nx + ny + (size_t)nx * ny) * sizeof *x);
+  if (!x) return bcs_fail(e, BCS_ENOMEM, "cohort report: out of memory");
+  double *y = x + nx, *f = y + ny;
+  for (int i = 0; i < nx; i++) x[i] = strtod(ux[i], NULL);
+  for (int j = 0; j < ny; j++) y[j] = strtod(uy[j], NULL);
+  for (int j = 0; j < ny; j++)
+    for (int i = 0; i < nx; i++) {
+      int k = row_at(r, n, cx, ux[i], cy, uy[j]), ex;
+      f[j * nx + i] = k >= 0 && complete(r, k) && cvs[k].n > 0 ? rp_curve_at(&cvs[k], RC_VF, tq, &ex) : NAN;
+    }
+  char xl[160], yl[160], when[32], title[224], cap[768];
+  var_label(d, 0, r, n, out_dir, xl, sizeof xl);
+  var_label(d, 1, r, n, out_dir, yl, sizeof yl);
+  if (tq >= 672) snprintf(when, sizeof when, "4 weeks");
+  else snprintf(when, sizeof when, "%g h", tq);
+  snprintf(title, sizeof title, "V/V0 at %s over %s x %s", when, d->var[0].name, d->var[1].name);
+  rp_png png;
+  memset(&png, 0, sizeof png);
+  snprintf(png.name, sizeof png.name, "contour.png");
+  snprintf(png.alt, sizeof png.alt, "contour map of V/V0 at %s over %s and %s", when,
+           d->var[0].name, d->var[1].name);
+  char cb[96];
+  snprintf(cb, sizeof cb, "V/V0 at %s", when);
+  int rc = rp_plot_contour(&png, 760, 480, title, xl, yl, x, nx, y, ny, f, cb, e);
+  snprintf(cap, sizeof cap, "Cavity volume V/V0 at %s%s over the %d x %d grid of %s and %s (as "
+           "the paper's Figures 7-9): colour bilinear between the grid rows (dots; a ring: the row "
+           "has not completed, its cells grey), contour lines by linear interpolation along the "
+           "cell edges (marching squares).", when, tq >= 672 ? "" : " (the rows' common last time; "
+           "they end before 4 weeks)", nx, ny, d->var[0].name, d->var[1].name);
+  if (!rc) rc = figure(b, &png, cap);
   free(x);
   return rc;
 }
@@ -296,21 +409,42 @@ int bcs_cohort_report(const bcs_design *d, const char *out_dir, bcs_err *e) {
                    "Largest inward skin displacement at the last time against the fibroglandular "
                    "percentage.", e);
   }
-  /* two-variable designs: V/V0 at 4 weeks and risk over the grid */
+  /* two-variable designs: a contour map over two numeric inputs on a full grid; the risk
+   * category (with V/V0 at 4 weeks) as a heat-map table, rows the categorical input if one is
+   * (e.g. location), columns the numeric one (e.g. CBVP) in increasing order */
   if (!rc && d->nvars == 2) {
-    const int a = 0, c = 1;
-    char (*ua)[64] = calloc((size_t)n, sizeof *ua), (*uc)[64] = calloc((size_t)n, sizeof *uc);
-    int na = 0, nc = 0;
-    for (int i = 0; ua && uc && i < n; i++) {
-      const char *va = bcs_csv_get(&r.t, i + 1, r.c_var[a]), *vb = bcs_csv_get(&r.t, i + 1, r.c_var[c]);
-      int fa = 0, fc = 0;
-      for (int k = 0; k < na; k++) fa |= !strcmp(ua[k], va);
-      for (int k = 0; k < nc; k++) fc |= !strcmp(uc[k], vb);
-      if (!fa) snprintf(ua[na++], 64, "%s", va);
-      if (!fc) snprintf(uc[nc++], 64, "%s", vb);
+    int num[2] = {1, 1};
+    for (int v = 0; v < 2; v++)
+      for (int i = 0; i < n; i++)
+        if (!isfinite(cell_num(&r, i, r.c_var[v]))) num[v] = 0;
+    const int a = !num[0] && num[1] ? 0 : num[0] && !num[1] ? 1 : 0, c = 1 - a;
+    char (*ua)[64] = calloc((size_t)(n ? n : 1), sizeof *ua), (*uc)[64] = calloc((size_t)(n ? n : 1), sizeof *uc);
+    if (!ua || !uc) rc = bcs_fail(e, BCS_ENOMEM, "cohort report: out of memory");
+    int na = rc ? 0 : distinct(&r, n, r.c_var[a], num[a], ua);
+    int nc = rc ? 0 : distinct(&r, n, r.c_var[c], num[c], uc);
+    int full = na >= 2 && nc >= 2;
+    for (int p = 0; full && p < na; p++)
+      for (int k = 0; full && k < nc; k++) full = row_at(&r, n, r.c_var[a], ua[p], r.c_var[c], uc[k]) >= 0;
+    if (!rc && num[0] && num[1]) {
+      if (full) /* x: the first variable, y: the second */
+        rc = contour_map(&b, d, &r, n, cvs, out_dir, a == 0 ? ua : uc, a == 0 ? na : nc,
+                         a == 0 ? uc : ua, a == 0 ? nc : na, e);
+      else
+        rp_buf_printf(&b, "<p><b>Contour map</b>: drawn for a full grid of the two variables; this "
+                          "design does not hold every combination of their values.</p>\n");
     }
-    rp_buf_printf(&b, "<h2>V/V0 at 4 weeks and risk category over %s x %s</h2>\n<table><tr><th>%s \\ %s</th>",
-                  d->var[a].name, d->var[c].name, d->var[a].name, d->var[c].name);
+    char la[160], lc[160];
+    var_label(d, a, &r, n, out_dir, la, sizeof la);
+    var_label(d, c, &r, n, out_dir, lc, sizeof lc);
+    rp_buf_printf(&b, "<h2>Risk category over ");
+    rp_buf_html(&b, lc);
+    rp_buf_printf(&b, " x ");
+    rp_buf_html(&b, la);
+    rp_buf_printf(&b, "</h2>\n<table class=\"riskmap\"><tr><th>");
+    rp_buf_html(&b, d->var[a].name);
+    rp_buf_printf(&b, " \\ ");
+    rp_buf_html(&b, lc);
+    rp_buf_printf(&b, "</th>");
     for (int k = 0; k < nc; k++) {
       rp_buf_printf(&b, "<th>");
       rp_buf_html(&b, uc[k]);
@@ -322,26 +456,26 @@ int bcs_cohort_report(const bcs_design *d, const char *out_dir, bcs_err *e) {
       rp_buf_html(&b, ua[p]);
       rp_buf_printf(&b, "</th>");
       for (int k = 0; k < nc; k++) {
-        int hit = -1;
-        for (int i = 0; i < n && hit < 0; i++)
-          if (!strcmp(bcs_csv_get(&r.t, i + 1, r.c_var[a]), ua[p]) &&
-              !strcmp(bcs_csv_get(&r.t, i + 1, r.c_var[c]), uc[k]))
-            hit = i;
+        int hit = row_at(&r, n, r.c_var[a], ua[p], r.c_var[c], uc[k]);
         if (hit < 0 || !complete(&r, hit)) {
           rp_buf_printf(&b, "<td>%s</td>", hit < 0 ? "" : bcs_csv_get(&r.t, hit + 1, r.c_status));
           continue;
         }
         const char *risk = bcs_csv_get(&r.t, hit + 1, r.c_risk);
         double v = cell_num(&r, hit, r.c_vv672);
-        rp_buf_printf(&b, "<td class=\"n %s\">", risk);
-        if (isfinite(v)) rp_buf_printf(&b, "%.3f ", v);
+        rp_buf_printf(&b, "<td class=\"n ");
         rp_buf_html(&b, risk);
+        rp_buf_printf(&b, "\"><b>");
+        rp_buf_html(&b, risk);
+        rp_buf_printf(&b, "</b>");
+        if (isfinite(v)) rp_buf_printf(&b, " %.3f", v);
         rp_buf_printf(&b, "</td>");
       }
       rp_buf_printf(&b, "</tr>\n");
     }
-    rp_buf_printf(&b, "</table>\n<p class=\"small\">Cells: V/V0 at 4 weeks (empty when the rows end "
-                      "earlier) and the patient report's cosmetic-risk category (colour).</p>\n");
+    rp_buf_printf(&b, "</table>\n<p class=\"small\">Cell colour and word: the patient report's "
+                      "cosmetic-risk category (green low, yellow moderate, red high); the number: "
+                      "V/V0 at 4 weeks (absent when the rows end earlier).</p>\n");
     free(ua);
     free(uc);
   }

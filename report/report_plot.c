@@ -444,7 +444,9 @@ int rp_plot_contour(rp_png *out, int w, int h, const char *title, const char *xl
       cairo_set_font_size(cr, 12);
     }
   }
-  /* the grid points (the design's rows) */
+  cairo_restore(cr);
+  free(seg);
+  /* the grid points (the design's rows; not clipped, so the edge ones show whole) */
   for (int j = 0; j < ny; j++)
     for (int i = 0; i < nx; i++) {
       cairo_set_source_rgb(cr, 0, 0, 0);
@@ -452,8 +454,6 @@ int rp_plot_contour(rp_png *out, int w, int h, const char *title, const char *xl
       if (isfinite(f[j * nx + i])) cairo_fill(cr);
       else cairo_stroke(cr);
     }
-  cairo_restore(cr);
-  free(seg);
   draw_axes(cr, &fr, xs, ys, xlabel, ylabel, 0);
   colour_bar(cr, fr.px1 + 20, fr.py0, 18, fr.py1 - fr.py0, clo, chi, 0, cbar_label);
   return finish_png(surf, cr, out, e);

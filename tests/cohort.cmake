@@ -8,11 +8,13 @@ bcs_add_test(test_cohort_cli SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cohort_cli
 add_dependencies(test_cohort_cli bcsplan)
 bcs_add_test(test_cohort_slurm SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cohort_slurm.c TIMEOUT 300)
 add_dependencies(test_cohort_slurm bcsplan)
-# cohort.html in headless Chromium: every image loads, nothing but data: URIs, no console output
+# cohort.html (test_cohort_cli's CBVP x fibroglandular grid) in headless Chromium: every image
+# loads, the contour map is there and rendered, nothing but data: URIs, no console output
 set_tests_properties(test_cohort_cli PROPERTIES FIXTURES_SETUP cohort_report)
 add_test(NAME test_cohort_html
          COMMAND sh ${CMAKE_CURRENT_LIST_DIR}/report_html_check.sh
                  ${CMAKE_BINARY_DIR}/tests/cohort_report.html
-                 ${CMAKE_BINARY_DIR}/tests/cohort_html_artefacts)
+                 ${CMAKE_BINARY_DIR}/tests/cohort_html_artefacts
+                 "contour map of V/V0 at")
 set_tests_properties(test_cohort_html PROPERTIES FIXTURES_REQUIRED cohort_report
                      SKIP_RETURN_CODE 77 TIMEOUT 180)

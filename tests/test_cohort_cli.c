@@ -2,7 +2,8 @@
  * few hours: a bad design writes nothing; an interrupted study (BCS_STOP_AFTER_STEPS) records
  * failures, keeps them without --retry-failed, resumes an interrupted row from its checkpoint
  * (bitwise equal to an uninterrupted plan), is idempotent, and --collect / --row agree; a stage
- * that crashes (SIGSEGV sent to it) fails its row only. */
+ * that crashes (SIGSEGV sent to it) fails its row only; two-variable designs get the contour
+ * map (two numeric inputs) and the risk heat map (rows the categorical input). */
 #include <dirent.h>
 #include <setjmp.h>
 #include <signal.h>
@@ -175,15 +176,59 @@ static void test_interrupt_resume_retry_idempotent(void **st) {
   assert_null(strstr(html, "<script"));
   assert_null(strstr(html, TMP)); /* no absolute path */
   free(html);
-  /* kept for the browser check (test_cohort_html, tests/report_html_check.sh) */
-  char cmd[8800];
-  snprintf(cmd, sizeof cmd, "cp '%s' cohort_report.html", path);
-  assert_int_equal(system(cmd), 0);
   snprintf(path, sizeof path, "%s/cohort.json", out);
   char *js = slurp(path);
   assert_non_null(strstr(js, "\"complete\": 3"));
   assert_non_null(strstr(js, "\"design\": {"));
   free(js);
+}
+
+/* Two-variable designs in cohort.html: over two numeric inputs on a full grid (CBVP x
+ * fibroglandular) the contour map of V/V0, axes named with units; over a numeric and a
+ * categorical input (CBVP x density) the risk heat map with the categorical input as rows and
+ * the numeric one as columns in increasing order.  The first report is kept for the browser
+ * check (test_cohort_html), which requires the contour map to render. */
+static void test_two_variable_report(void **st) {
+  (void)st;
+  char des[4200], out[4200], path[4400];
+  snprintf(des, sizeof des, "%s/grid2.json", TMP);
+  snprintf(out, sizeof out, "%s/grid2", TMP);
+  put(des, "{\"kind\": \"grid\", \"name\": \"cbvp x fibroglandular\", \"fidelity\": \"coarse\", "
+           "\"until\": 6, \"vary\": {\"cbvp\": [6, 2], \"fibroglandular\": [10, 50, 90]}}");
+  assert_int_equal(run((const char *[]){"cohort", des, "--out", out, "--jobs", "2", NULL}), 0);
+  snprintf(path, sizeof path, "%s/cohort.html", out);
+  char *html = slurp(path);
+  assert_non_null(html);
+  /* the curves end at 6 h: the map is of V/V0 at that common last time, and says so */
+  assert_non_null(strstr(html, "<img alt=\"contour map of V/V0 at 6 h over cbvp and fibroglandular\" "
+                               "src=\"data:image/png;base64,"));
+  assert_non_null(strstr(html, "they end before 4 weeks"));
+  assert_non_null(strstr(html, "2 x 3 grid of cbvp and fibroglandular"));
+  /* the risk table: both numeric, so rows the first variable, columns the second, sorted */
+  assert_non_null(strstr(html, "<h2>Risk category over fibroglandular (%) x CBVP (%)</h2>"));
+  const char *r2 = strstr(html, "<tr><th>2</th>"), *r6 = strstr(html, "<tr><th>6</th>");
+  assert_true(r2 && r6 && r2 < r6);
+  assert_non_null(strstr(html, "<th>10</th><th>50</th><th>90</th></tr>"));
+  assert_null(strstr(html, "<script"));
+  char cmd[8800];
+  snprintf(cmd, sizeof cmd, "cp '%s' cohort_report.html", path);
+  assert_int_equal(system(cmd), 0);
+  free(html);
+  /* numeric x categorical, categorical first in the design: rows density, columns CBVP */
+  snprintf(des, sizeof des, "%s/grid_cat.json", TMP);
+  snprintf(out, sizeof out, "%s/grid_cat", TMP);
+  put(des, "{\"kind\": \"grid\", \"fidelity\": \"coarse\", \"until\": 6, "
+           "\"vary\": {\"cbvp\": [6, 2], \"density\": [\"D\", \"A\"]}}");
+  assert_int_equal(run((const char *[]){"cohort", des, "--out", out, "--jobs", "2", NULL}), 0);
+  snprintf(path, sizeof path, "%s/cohort.html", out);
+  html = slurp(path);
+  assert_non_null(html);
+  assert_null(strstr(html, "<img alt=\"contour map"));
+  assert_non_null(strstr(html, "<h2>Risk category over CBVP (%) x density</h2>"));
+  assert_non_null(strstr(html, "<tr><th>density \\ CBVP (%)</th><th>2</th><th>6</th></tr>"));
+  const char *rd = strstr(html, "<tr><th>D</th><td class=\"n "), *ra = strstr(html, "<tr><th>A</th><td class=\"n ");
+  assert_true(rd && ra && rd < ra); /* design order for a categorical variable */
+  free(html);
 }
 
 /* The pid of a child of pid (Linux /proc), 0 if none. */
@@ -242,6 +287,7 @@ int main(void) {
       cmocka_unit_test(test_bad_design_writes_nothing),
       cmocka_unit_test(test_interrupt_resume_retry_idempotent),
       cmocka_unit_test(test_crash_fails_only_its_row),
+      cmocka_unit_test(test_two_variable_report),
   };
   return cmocka_run_group_tests(tests, setup, teardown);
 }
