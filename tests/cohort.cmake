@@ -4,7 +4,7 @@
 # (skipped, saying why, when slurmctld/slurmd/munged cannot be started).
 bcs_add_test(test_cohort_unit SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cohort_unit.c
              LIBS bcs_cohort TIMEOUT 60)
-bcs_add_test(test_cohort_cli SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cohort_cli.c TIMEOUT 300)
+bcs_add_test(test_cohort_cli SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cohort_cli.c TIMEOUT 600)
 add_dependencies(test_cohort_cli bcsplan)
 bcs_add_test(test_cohort_slurm SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cohort_slurm.c TIMEOUT 300)
 add_dependencies(test_cohort_slurm bcsplan)

@@ -3,7 +3,9 @@
  * failures, keeps them without --retry-failed, resumes an interrupted row from its checkpoint
  * (bitwise equal to an uninterrupted plan), is idempotent, and --collect / --row agree; a stage
  * that crashes (SIGSEGV sent to it) fails its row only; two-variable designs get the contour
- * map (two numeric inputs) and the risk heat map (rows the categorical input). */
+ * map (two numeric inputs) and the risk heat map (rows the categorical input); a `--row` task
+ * killed mid-run (SIGKILL, as a preempted or requeued array task) resumes from its checkpoint
+ * when run again, byte-identical to an uninterrupted run. */
 #include <dirent.h>
 #include <setjmp.h>
 #include <signal.h>
@@ -282,12 +284,78 @@ static void test_crash_fails_only_its_row(void **st) {
   free(csv);
 }
 
+/* A requeued or preempted array task: `--row 0` is killed mid-run (SIGKILL to its process
+ * group: the supervisor and the solve stage at once, as when a node is taken away), after the
+ * row's first checkpoint; the same `--row 0` command then resumes the row from that checkpoint
+ * and its curves.csv is byte-identical to an uninterrupted plan of the row's patient file.
+ * (test_cohort_slurm does the same through `scontrol requeue` when a local Slurm starts.) */
+static void test_row_killed_resumes(void **st) {
+  (void)st;
+  char des[4200], out[4200], path[4400], ckpt[4400], curves[4400], fo[4200];
+  snprintf(des, sizeof des, "%s/kill.json", TMP);
+  snprintf(out, sizeof out, "%s/kill", TMP);
+  put(des, "{\"kind\": \"table\", \"fidelity\": \"coarse\", \"until\": 168, \"rows\": [{\"cbvp\": 3, "
+           "\"max_dt\": 3}]}");
+  snprintf(ckpt, sizeof ckpt, "%s/rows/0000/checkpoint.h5", out);
+  snprintf(curves, sizeof curves, "%s/rows/0000/curves.csv", out);
+  snprintf(fo, sizeof fo, "%s/kill.out", TMP);
+  char *argv[] = {(char *)BIN, "cohort", des, "--out", out, "--row", "0", NULL};
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, 1, fo, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&fa, 1, 2);
+  posix_spawnattr_t at;
+  posix_spawnattr_init(&at);
+  posix_spawnattr_setflags(&at, POSIX_SPAWN_SETPGROUP);
+  posix_spawnattr_setpgroup(&at, 0); /* its own process group, killed whole */
+  pid_t pid;
+  assert_int_equal(posix_spawn(&pid, BIN, &fa, &at, argv, environ), 0);
+  posix_spawn_file_actions_destroy(&fa);
+  posix_spawnattr_destroy(&at);
+  /* wait for the first checkpoint (every 25 steps; at least 56 steps of 3 h at most to 168 h),
+   * then a little more solving after it (120 s at most) */
+  int ok = 0, ws;
+  for (int k = 0; k < 1200 && !ok; k++) {
+    ok = access(ckpt, F_OK) == 0;
+    assert_int_equal(waitpid(pid, &ws, WNOHANG), 0); /* still running: not finished early */
+    nanosleep(&(struct timespec){0, 100000000}, NULL);
+  }
+  assert_true(ok);
+  nanosleep(&(struct timespec){0, 700000000}, NULL);
+  assert_int_equal(waitpid(pid, &ws, WNOHANG), 0);
+  assert_int_equal(kill(-pid, SIGKILL), 0);
+  assert_int_equal(waitpid(pid, &ws, 0), pid);
+  assert_true(WIFSIGNALED(ws) && WTERMSIG(ws) == SIGKILL);
+  snprintf(path, sizeof path, "%s/rows/0000/status.json", out);
+  char *s = slurp(path);
+  assert_non_null(strstr(s, "\"running\"")); /* as the killed task left it */
+  free(s);
+  /* the requeued task: the same command */
+  assert_int_equal(run((const char *[]){"cohort", des, "--out", out, "--row", "0", NULL}), 0);
+  assert_non_null(strstr(OUT, "row 0 complete"));
+  snprintf(path, sizeof path, "%s/rows/0000/run.log", out);
+  char *log = slurp(path);
+  assert_non_null(strstr(log, "resuming from the checkpoint"));
+  free(log);
+  char fresh[4200], in[4400], a[4400];
+  snprintf(fresh, sizeof fresh, "%s/kill_fresh", TMP);
+  snprintf(in, sizeof in, "%s/rows/0000/input.json", out);
+  assert_int_equal(run((const char *[]){"plan", in, "--out", fresh, NULL}), 0);
+  snprintf(a, sizeof a, "%s/curves.csv", fresh);
+  char *ca = slurp(a), *cb = slurp(curves);
+  assert_non_null(ca);
+  assert_non_null(cb);
+  assert_string_equal(ca, cb);
+  free(ca), free(cb);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_bad_design_writes_nothing),
       cmocka_unit_test(test_interrupt_resume_retry_idempotent),
       cmocka_unit_test(test_crash_fails_only_its_row),
       cmocka_unit_test(test_two_variable_report),
+      cmocka_unit_test(test_row_killed_resumes),
   };
   return cmocka_run_group_tests(tests, setup, teardown);
 }
