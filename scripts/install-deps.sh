@@ -7,7 +7,9 @@ set -euo pipefail
 pkgs=(cmake make gcc g++ pkg-config libgmsh-dev libcgal-dev libboost-dev libsuitesparse-dev
       libhdf5-dev hdf5-tools libgsl-dev liblapacke-dev libopenblas-dev libjson-c-dev
       libcairo2-dev libcmocka-dev)
-if [ "${1:-}" = "--test" ]; then pkgs+=(chromium clang libclang-rt-14-dev); fi
+# --test: headless Chromium (report tests), clang + its runtime (fuzzing, sanitizers), a local
+# Slurm with munge (test_cohort_slurm)
+if [ "${1:-}" = "--test" ]; then pkgs+=(chromium clang libclang-rt-14-dev slurmctld slurmd slurm-client munge); fi
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
