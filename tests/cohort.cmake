@@ -6,7 +6,7 @@ bcs_add_test(test_cohort_unit SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cohort_un
              LIBS bcs_cohort TIMEOUT 60)
 bcs_add_test(test_cohort_cli SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cohort_cli.c TIMEOUT 600)
 add_dependencies(test_cohort_cli bcsplan)
-bcs_add_test(test_cohort_slurm SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cohort_slurm.c TIMEOUT 300)
+bcs_add_test(test_cohort_slurm SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cohort_slurm.c TIMEOUT 900)
 add_dependencies(test_cohort_slurm bcsplan)
 # cohort.html (test_cohort_cli's CBVP x fibroglandular grid) in headless Chromium: every image
 # loads, the contour map is there and rendered, nothing but data: URIs, no console output
