@@ -4,6 +4,8 @@
 #   fuzz_paramset     user parameter-set file (solver/paramset.c)
 #   fuzz_runfolder    patient.json / params.json / curves.csv as solve and report re-read them
 #   fuzz_mesh_import  --mesh FILE (mesher/mesh_import.c through gmsh's reader)
+#   fuzz_cohort_design  cohort design file (cohorts/design.c, csv.c, lhs.c; every row validated,
+#                     none run), with an optional rows.csv after a NUL byte
 # Each CTest entry fuzz_<name> runs the target for BCS_FUZZ_SECONDS (default 45) from the seed
 # corpus (tests/fuzz/run.sh) and fails on any crash, leak, timeout or sanitizer report; the
 # input that caused it is left in build-fuzz/fuzz/artifacts/ (add it to the seed corpus with
@@ -15,10 +17,12 @@ set(fz_patient_SRC ${S}/pipeline/inputs.c ${S}/solver/paramset.c)
 set(fz_paramset_SRC ${S}/solver/paramset.c)
 set(fz_runfolder_SRC ${S}/solver/paramset.c ${BCS_FZ_REPORT_SRC})
 set(fz_mesh_import_SRC)
-foreach(t patient paramset runfolder mesh_import)
+set(fz_cohort_design_SRC ${S}/cohorts/design.c ${S}/cohorts/csv.c ${S}/cohorts/lhs.c
+    ${S}/pipeline/inputs.c ${S}/solver/paramset.c)
+foreach(t patient paramset runfolder mesh_import cohort_design)
   add_executable(fuzz_${t} ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_${t}.c ${fz_${t}_SRC})
   target_include_directories(fuzz_${t} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${S}/pipeline
-                             ${S}/solver ${S}/report ${CAIRO_INC})
+                             ${S}/solver ${S}/report ${S}/cohorts ${CAIRO_INC})
   target_link_libraries(fuzz_${t} PRIVATE bcs_common ${CAIRO_LIB} m)
   target_link_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)
   add_test(NAME fuzz_${t}
@@ -29,3 +33,4 @@ foreach(t patient paramset runfolder mesh_import)
   set_tests_properties(fuzz_${t} PROPERTIES TIMEOUT ${fz_timeout} LABELS fuzz)
 endforeach()
 target_link_libraries(fuzz_mesh_import PRIVATE bcs_mesher ${GMSH_LIB})
+target_link_libraries(fuzz_cohort_design PRIVATE GSL::gsl)
