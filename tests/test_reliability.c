@@ -18,9 +18,14 @@
  *     the last good state in fields.h5 and checkpoint.h5, the report marked partial.
  *   - disk full during the solve (file-size limit): status 3 naming the file, nothing left
  *     half-written, no crash at exit.
+ *   - the run folder made read-only during the solve (the run as uid 65534 when the test is
+ *     root, which ignores permission bits): status 3 naming the checkpoint and "Permission
+ *     denied", nothing half-written; `solve --resume` once writable ends like the reference.
+ * BCS_TEST_ONLY=NAME runs one test (cmocka's filter).
  * Checkpoints every 5 accepted steps (env BCS_CHECKPOINT_EVERY, the solver's test hook), so
  * a kill loses at most 5 steps of work.
  */
+#define _DEFAULT_SOURCE /* setgroups */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -37,6 +42,7 @@
 #include <string.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
+#include <grp.h>
 #include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
@@ -511,6 +517,86 @@ static void test_disk_full(void **state) {
     if (bcs_exists(bcs_path(p, sizeof p, dir, none[i]))) fail_msg("%s was left", none[i]);
 }
 
+/* Start $BCSPLAN args in the background like spawn_bg, but as an unprivileged user when the
+ * test runs as root (uid/gid 65534, the folder dir handed to it), so that permission bits
+ * apply to the run: root ignores them.  The child exits 126 if it cannot drop privileges or
+ * start the binary (e.g. a build folder other users cannot enter). */
+static pid_t spawn_unprivileged(const char *tag, const char *dir, const char *const *args,
+                                const char *const *env_extra) {
+  char *argv[64];
+  int n = 0;
+  argv[n++] = (char *)BIN;
+  for (int i = 0; args[i] && n < 63; i++) argv[n++] = (char *)args[i];
+  argv[n] = NULL;
+  char fo[4300], fe[4300];
+  snprintf(fo, sizeof fo, "%s/%s.out", TMP, tag);
+  snprintf(fe, sizeof fe, "%s/%s.err", TMP, tag);
+  int fdo = open(fo, O_WRONLY | O_CREAT | O_TRUNC, 0644), fde = open(fe, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  assert_true(fdo >= 0 && fde >= 0);
+  if (geteuid() == 0) {
+    char cmd[4400];
+    snprintf(cmd, sizeof cmd, "chown -R 65534:65534 '%s'", dir);
+    assert_int_equal(system(cmd), 0);
+  }
+  pid_t pid = fork();
+  assert_true(pid >= 0);
+  if (pid == 0) {
+    dup2(fdo, 1), dup2(fde, 2);
+    for (int i = 0; env_extra && env_extra[i]; i++) putenv((char *)env_extra[i]);
+    if (geteuid() == 0 && (setgroups(0, NULL) != 0 || setgid(65534) != 0 || setuid(65534) != 0)) {
+      fprintf(stderr, "cannot drop privileges: %s\n", strerror(errno));
+      _exit(126);
+    }
+    execv(BIN, argv);
+    fprintf(stderr, "cannot start %s as uid %ld: %s\n", BIN, (long)getuid(), strerror(errno));
+    _exit(126);
+  }
+  close(fdo), close(fde);
+  return pid;
+}
+
+/* The run folder becomes read-only during the solve (chmod 0555 after the first checkpoint,
+ * step 5; the run is unprivileged, see spawn_unprivileged): the next checkpoint cannot be
+ * written, the
+ * run ends with an I/O error (status 3) naming the file and the cause, nothing half-written
+ * is left; once the folder is writable again, `solve --resume` ends exactly like the
+ * uninterrupted reference (nothing lost). */
+static void test_readonly_folder(void **state) {
+  (void)state;
+  char dir[4200], p[4300];
+  mesh_folder(dir, sizeof dir, "readonly");
+  const char *sa[] = {"solve", dir, "--until", UNTIL, "-v", NULL};
+  pid_t pid = spawn_unprivileged("readonly", dir, sa, CK_ENV);
+  int st = 0;
+  /* after the first checkpoint (step 5): the run has a state to resume from */
+  if (!wait_steps(pid, "readonly", 6, &st)) {
+    if (WIFEXITED(st) && WEXITSTATUS(st) == 126) skip(); /* says why in readonly.err */
+    fail_msg("run ended before the folder became read-only: %s", err_of("readonly"));
+  }
+  if (!bcs_exists(bcs_path(p, sizeof p, dir, "checkpoint.h5"))) fail_msg("no checkpoint after 6 steps");
+  assert_int_equal(chmod(dir, 0555), 0);
+  int sig;
+  int rc = wait_exit(pid, &sig);
+  const char *err = err_of("readonly");
+  const char *last = err + strlen(err);
+  while (last > err && last[-1] == '\n') last--;
+  while (last > err && last[-1] != '\n') last--;
+  fprintf(stderr, "read-only folder: status %d: %s", rc, last);
+  assert_int_equal(chmod(dir, 0755), 0);
+  assert_int_equal(sig, 0);
+  assert_int_equal(rc, 3);
+  assert_non_null(strstr(last, "Permission denied"));
+  assert_non_null(strstr(last, dir));
+  const char *none[] = {"checkpoint.h5.tmp", "fields.h5.tmp", "solve.json.tmp", "curves.csv.tmp",
+                        "fields.h5", "curves.csv"};
+  for (size_t i = 0; i < sizeof none / sizeof none[0]; i++)
+    if (bcs_exists(bcs_path(p, sizeof p, dir, none[i]))) fail_msg("%s was left", none[i]);
+  const char *ra[] = {"solve", "--resume", dir, NULL};
+  rc = run(ra);
+  if (rc != 0) fail_msg("resume after the read-only folder: status %d: %s", rc, ERR);
+  assert_same_as_ref(dir);
+}
+
 int main(void) {
   BIN = getenv("BCSPLAN");
   if (!BIN) {
@@ -541,6 +627,8 @@ int main(void) {
       cmocka_unit_test(test_determinism),
       cmocka_unit_test(test_failure_negative_density),
       cmocka_unit_test(test_disk_full),
+      cmocka_unit_test(test_readonly_folder),
   };
+  if (getenv("BCS_TEST_ONLY")) cmocka_set_test_filter(getenv("BCS_TEST_ONLY")); /* one test, by name */
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
