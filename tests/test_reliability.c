@@ -570,7 +570,10 @@ static void test_readonly_folder(void **state) {
   int st = 0;
   /* after the first checkpoint (step 5): the run has a state to resume from */
   if (!wait_steps(pid, "readonly", 6, &st)) {
-    if (WIFEXITED(st) && WEXITSTATUS(st) == 126) skip(); /* says why in readonly.err */
+    if (WIFEXITED(st) && WEXITSTATUS(st) == 126) { /* cannot run unprivileged here */
+      fprintf(stderr, "read-only folder: skipped: %s", err_of("readonly"));
+      skip();
+    }
     fail_msg("run ended before the folder became read-only: %s", err_of("readonly"));
   }
   if (!bcs_exists(bcs_path(p, sizeof p, dir, "checkpoint.h5"))) fail_msg("no checkpoint after 6 steps");
