@@ -182,14 +182,20 @@ static void test_slurm_requeue(void **st) {
     if (!state[0]) break;
     nanosleep(&(struct timespec){0, 100000000}, NULL);
   }
-  /* wait for the array to leave the queue (300 s at most) */
-  for (int k = 0; k < 600; k++) {
+  /* wait until the requeued task has finished the row and left the queue (600 s at most):
+   * squeue alone is not enough, it can list nothing while the job passes from requeued to
+   * pending (seen in a fresh-clone CI run, where --collect then found the row running) */
+  int done = 0;
+  for (int k = 0; k < 1200 && !done; k++) {
     snprintf(cmd, sizeof cmd, "squeue -h -j %s -o %%T 2>/dev/null", jid);
     sh_out(cmd, state, sizeof state);
-    if (!state[0]) break;
-    nanosleep(&(struct timespec){0, 500000000}, NULL);
+    if (!state[0] && run((const char *[]){"cohort", "--collect", out, NULL}) == 0 &&
+        strstr(OUT, "1 complete, 0 failed"))
+      done = 1;
+    else
+      nanosleep(&(struct timespec){0, 500000000}, NULL);
   }
-  assert_string_equal(state, "");
+  assert_true(done);
   snprintf(cmd, sizeof cmd, "scontrol show job %s 2>/dev/null | grep -o 'Restarts=[0-9]*' | head -n 1", jid);
   sh_out(cmd, state, sizeof state);
   if (state[0]) assert_string_equal(state, "Restarts=1"); /* while slurmctld still knows the job */
