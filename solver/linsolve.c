@@ -2,6 +2,8 @@
 #include "bcs_linsolve.h"
 
 #include <cholmod.h>
+#include <dlfcn.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 #include <umfpack.h>
@@ -24,7 +26,27 @@ struct bcs_linsolve {
   bcs_linsolve_stats st;
 };
 
+/* Debian's CHOLMOD is built with OpenMP: cholmod_super_numeric opens parallel regions with a
+ * compile-time num_threads (4) around its copy and clear loops, on top of our own two-thread
+ * assembly, so the cores spend their time in libgomp barriers and futex wake-ups (measured,
+ * quick-p2 to 336 h, tet10 38,545 DOFs: 61 CPU s with OpenMP teams, 37 CPU s serial;
+ * bitwise-identical results, since those loops only move data).  A max-active-levels of 0
+ * makes every OpenMP region a team of one (OMP_NUM_THREADS cannot, as the clause overrides it;
+ * OMP_THREAD_LIMIT=1 in the environment does the same).  Looked up at run time so a CHOLMOD
+ * without OpenMP (no libgomp in the process) needs nothing.  BCS_CHOLMOD_OPENMP=1 keeps the
+ * library's teams (for measuring). */
+static void serial_openmp(void) {
+  const char *keep = getenv("BCS_CHOLMOD_OPENMP");
+  if (keep && !strcmp(keep, "1")) return;
+  void (*set_levels)(int) = NULL;
+  void *sym = dlsym(RTLD_DEFAULT, "omp_set_max_active_levels");
+  memcpy(&set_levels, &sym, sizeof set_levels);
+  if (set_levels) set_levels(0);
+}
+
 int bcs_linsolve_create(bcs_linsolve **out, int n, const int *Ap, const int *Ai, bcs_err *e) {
+  static pthread_once_t once = PTHREAD_ONCE_INIT;
+  pthread_once(&once, serial_openmp);
   *out = NULL;
   bcs_linsolve *L = calloc(1, sizeof *L);
   if (!L) return bcs_fail(e, BCS_ENOMEM, "linsolve: out of memory for the solver object");
