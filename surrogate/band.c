@@ -32,8 +32,36 @@ static const char *jstr(json_object *o, const char *k) {
   return json_object_object_get_ex(o, k, &v) ? json_object_get_string(v) : NULL;
 }
 
-/* The patient file that reproduces DIR's patient (centre through clock, distance and depth). */
-static int patient_json(const char *dir, bcs_sbuf *b, bcs_err *e) {
+/* The run's parameter set when it came from a user's file: patient.json keeps only the file's
+ * name, so the set is rebuilt from DIR/params.json (its base and every override), minus the
+ * parameters the posterior varies (names[nn]). */
+static int params_from_run(const char *dir, const char names[][64], int nn, bcs_sbuf *b, bcs_err *e) {
+  char path[4300];
+  json_object *p = json_object_from_file(bcs_path(path, sizeof path, dir, "params.json"));
+  json_object *base = NULL, *ov = NULL;
+  if (!p || !json_object_object_get_ex(p, "base", &base) || !json_object_object_get_ex(p, "overrides", &ov) ||
+      !json_object_is_type(ov, json_type_array)) {
+    if (p) json_object_put(p);
+    return bcs_fail(e, BCS_ESTATE, "%s/params.json: no readable \"base\" and \"overrides\" (the run's "
+                    "parameter set came from a file; re-plan the run)", dir);
+  }
+  bcs_sb_printf(b, ", \"params\": ");
+  bcs_sb_json_str(b, json_object_get_string(base));
+  for (size_t i = 0; i < json_object_array_length(ov); i++) {
+    json_object *o = json_object_array_get_idx(ov, i), *nm = NULL, *v = NULL;
+    if (!json_object_object_get_ex(o, "name", &nm) || !json_object_object_get_ex(o, "value", &v)) continue;
+    const char *name = json_object_get_string(nm);
+    int varied = 0;
+    for (int k = 0; k < nn; k++) varied |= !strcmp(names[k], name);
+    if (!varied) bcs_sb_printf(b, ", \"%s\": %.17g", name, json_object_get_double(v));
+  }
+  json_object_put(p);
+  return BCS_OK;
+}
+
+/* The patient file that reproduces DIR's patient (centre through clock, distance and depth);
+ * names[nn]: the parameters the posterior varies. */
+static int patient_json(const char *dir, const char names[][64], int nn, bcs_sbuf *b, bcs_err *e) {
   char path[4300];
   json_object *p = json_object_from_file(bcs_path(path, sizeof path, dir, "patient.json"));
   if (!p) return bcs_fail(e, BCS_ESTATE, "%s: no readable patient.json (run `bcsplan plan ... --out %s` first)", dir, dir);
@@ -68,7 +96,9 @@ static int patient_json(const char *dir, bcs_sbuf *b, bcs_err *e) {
                     json_object_get_double(json_object_array_get_idx(ax, 2)));
   }
   bcs_sb_printf(b, ", \"fidelity\": \"%s\", \"until\": %.17g", fid, until);
-  if (par) {
+  if (par && (strchr(par, '/') || strstr(par, ".json"))) {
+    rc = params_from_run(dir, names, nn, b, e);
+  } else if (par) {
     bcs_sb_printf(b, ", \"params\": ");
     bcs_sb_json_str(b, par);
   }
@@ -79,11 +109,11 @@ out:
 }
 
 /* posterior.csv -> design rows (comment lines '#', a header of parameter names, numbers). */
-static int posterior_rows(const char *file, bcs_sbuf *b, int *n, bcs_err *e) {
+static int posterior_rows(const char *file, bcs_sbuf *b, int *n, char names[16][64], int *nnames,
+                          bcs_err *e) {
   char *text = NULL;
   size_t len;
   BCS_TRY(bcs_read_text(file, &text, &len, e));
-  char names[16][64];
   int nn = 0, rc = BCS_OK;
   *n = 0;
   for (char *l = text; l && *l && !rc;) {
@@ -113,6 +143,7 @@ static int posterior_rows(const char *file, bcs_sbuf *b, int *n, bcs_err *e) {
     l = nl ? nl + 1 : NULL;
   }
   free(text);
+  *nnames = nn;
   if (!rc && *n < 2) rc = bcs_fail(e, BCS_EINPUT, "%s: a band needs at least 2 parameter samples (have %d)", file, *n);
   return rc;
 }
@@ -210,8 +241,9 @@ int bcs_band_main(int argc, char **argv, bcs_err *e) {
   }
   if (!dir || !post) return bcs_fail(e, BCS_EINPUT, "band: give DIR and --posterior FILE.csv (%s)", USAGE);
   bcs_sbuf fixed = {0}, rows = {0}, des = {0};
-  int n = 0, rc = patient_json(dir, &fixed, e);
-  if (!rc) rc = posterior_rows(post, &rows, &n, e);
+  char names[16][64];
+  int n = 0, nn = 0, rc = posterior_rows(post, &rows, &n, names, &nn, e);
+  if (!rc) rc = patient_json(dir, (const char(*)[64])names, nn, &fixed, e);
   char dpath[4300], bdir[4300];
   bcs_path(dpath, sizeof dpath, dir, "band.design.json");
   bcs_path(bdir, sizeof bdir, dir, "band");

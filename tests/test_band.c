@@ -106,6 +106,48 @@ static void test_band(void **st) {
   free(text);
 }
 
+/* A run planned with a parameter FILE: patient.json keeps only the file's name, so the band's
+ * sample runs must rebuild the set from the run's params.json: the base, every override the
+ * posterior does not vary (here tau_lp, which must reach every sample row), and the posterior's
+ * own values for the ones it does (t_rho). */
+static void test_band_param_file(void **st) {
+  (void)st;
+  char set[4300], run2[4300], post2[4300], path[8700];
+  snprintf(set, sizeof set, "%s/myset.json", TMP);
+  snprintf(run2, sizeof run2, "%s/run_file", TMP);
+  snprintf(post2, sizeof post2, "%s/post_t_rho.csv", TMP);
+  FILE *f = fopen(set, "w");
+  fputs("{\"extends\": \"harbin2023\", \"name\": \"myset\", \"parameters\": {"
+        "\"tau_lp\": {\"value\": 0.0777}, \"t_rho\": {\"value\": 3.0e-7}}}\n", f);
+  fclose(f);
+  f = fopen(post2, "w");
+  fputs("t_rho\n2.5e-7\n3.5e-7\n", f);
+  fclose(f);
+  const char *plan[] = {"plan", "--params", set, "--fidelity", "quick", "--until", "6", "--out", run2, NULL};
+  if (run(plan)) fail_msg("plan: %s", ERR);
+  const char *b[] = {"band", run2, "--posterior", post2, NULL};
+  if (run(b)) fail_msg("band: %s", ERR);
+  const double want[2] = {2.5e-7, 3.5e-7};
+  for (int k = 0; k < 2; k++) {
+    snprintf(path, sizeof path, "%s/band/rows/%04d/params.json", run2, k);
+    json_object *p = json_object_from_file(path), *ov = NULL, *base = NULL;
+    assert_non_null(p);
+    assert_true(json_object_object_get_ex(p, "base", &base));
+    assert_string_equal(json_object_get_string(base), "harbin2023");
+    assert_true(json_object_object_get_ex(p, "overrides", &ov));
+    double tau = NAN, tr = NAN;
+    for (size_t i = 0; i < json_object_array_length(ov); i++) {
+      json_object *o = json_object_array_get_idx(ov, i), *nm, *v;
+      assert_true(json_object_object_get_ex(o, "name", &nm) && json_object_object_get_ex(o, "value", &v));
+      if (!strcmp(json_object_get_string(nm), "tau_lp")) tau = json_object_get_double(v);
+      if (!strcmp(json_object_get_string(nm), "t_rho")) tr = json_object_get_double(v);
+    }
+    json_object_put(p);
+    assert_true(fabs(tau - 0.0777) < 1e-15);
+    assert_true(fabs(tr - want[k]) < 1e-20);
+  }
+}
+
 static void test_refusals(void **st) {
   (void)st;
   char one[4300];
@@ -126,6 +168,7 @@ static void test_refusals(void **st) {
 }
 
 int main(void) {
-  const struct CMUnitTest tests[] = {cmocka_unit_test(test_band), cmocka_unit_test(test_refusals)};
+  const struct CMUnitTest tests[] = {cmocka_unit_test(test_band), cmocka_unit_test(test_band_param_file),
+                                     cmocka_unit_test(test_refusals)};
   return cmocka_run_group_tests(tests, setup, teardown);
 }
