@@ -690,12 +690,17 @@ static void risk_summary(rp_ctx *c) {
     const char *nl = isfinite(B->nipple[0]) ? (B->nipple[0] >= R->clin_val[knb] ? "high" : B->nipple[0] >= R->clin_val[knu] ? "moderate" : "low") : "unknown";
     const char *nh = isfinite(B->nipple[1]) ? (B->nipple[1] >= R->clin_val[knb] ? "high" : B->nipple[1] >= R->clin_val[knu] ? "moderate" : "low") : "unknown";
     int straddle = strcmp(dl, dh) || strcmp(nl, nh);
-    add_reason(c, "uncertainty", straddle ? "straddles" : "stable",
+    char fails[256] = "";
+    if (B->nfailed > 0)
+      snprintf(fails, sizeof fails, "; at %d further sample%s the model broke down before the end "
+               "(not in the band: the prediction is less certain than the band shows)", B->nfailed,
+               B->nfailed > 1 ? "s" : "");
+    add_reason(c, "uncertainty", straddle || B->nfailed > 0 ? "straddles" : "stable",
                "over the uncertainty band (%d parameter samples consistent with the calibration data, "
-               "bcsplan band): dent depth %.2f-%.2f mm (%s to %s), nipple displacement %.2f-%.2f mm (%s to %s): %s",
+               "bcsplan band): dent depth %.2f-%.2f mm (%s to %s), nipple displacement %.2f-%.2f mm (%s to %s): %s%s",
                B->nsamples, B->dent[0], B->dent[1], dl, dh, B->nipple[0], B->nipple[1], nl, nh,
                straddle ? "the band STRADDLES a category threshold, the category is uncertain"
-                        : "the whole band is in one category for each criterion");
+                        : "the whole band is in one category for each criterion", fails);
   }
   if (s_use < 0) add_reason(c, "surface", "unknown", "no surface metrics (see the partial-report reasons): dent depth and "
                             "nipple displacement not assessed");
@@ -1165,6 +1170,7 @@ static json_object *build_json(rp_ctx *c) {
   if (c->have_band) {
     json_object *bo = json_object_new_object();
     jset(bo, "samples", json_object_new_int(c->band.nsamples));
+    jset(bo, "failed_samples", json_object_new_int(c->band.nfailed));
     jset(bo, "definition", json_object_new_string(c->band.definition));
     json_object *bd = json_object_new_object(), *bn = json_object_new_object();
     jset(bd, "lo", json_object_new_double(c->band.dent[0]));

@@ -48,6 +48,8 @@ int rp_band_read(const char *dir, rp_band *b) {
   if (o) {
     json_object *v = NULL;
     b->nsamples = (int)jnum(o, "samples", NULL);
+    double nf = jnum(o, "failed_samples", NULL);
+    b->nfailed = isfinite(nf) ? (int)nf : 0;
     b->dent[0] = jnum(o, "dent_depth_mm", "lo"), b->dent[1] = jnum(o, "dent_depth_mm", "hi");
     b->nipple[0] = jnum(o, "nipple_displacement_mm", "lo");
     b->nipple[1] = jnum(o, "nipple_displacement_mm", "hi");

@@ -90,7 +90,7 @@ typedef struct rp_png {
 
 /* Uncertainty band of a run (report_band.c; written by `bcsplan band`). */
 typedef struct rp_band {
-  int n, nsamples;
+  int n, nsamples, nfailed;  /* completed sample runs, failed ones (not in the band) */
   double *t, *lo, *med, *hi; /* V/V0 over the samples at time t (h) */
   double dent[2], nipple[2]; /* intervals (mm), NaN if absent */
   char definition[512];

@@ -175,7 +175,13 @@ static int summarise(const char *dir, const char *bdir, const char *post, bcs_er
   double dent[2] = {INFINITY, -INFINITY}, nip[2] = {INFINITY, -INFINITY};
   int k = 0, failed = 0;
   for (int r = 0; !rc && cv && r < t.nrows; r++) {
-    if (cs < 0 || strcmp(bcs_csv_get(&t, r + 1, cs), "complete")) {
+    const char *status = cs >= 0 ? bcs_csv_get(&t, r + 1, cs) : "";
+    if (strcmp(status, "complete")) {
+      if (strcmp(status, "failed")) {
+        rc = bcs_fail(e, BCS_ESTATE, "band: sample run %d in %s has status '%s' (not ended: re-run "
+                      "bcsplan band to finish it)", r, bdir, status);
+        break;
+      }
       failed++;
       continue;
     }
@@ -212,7 +218,9 @@ static int summarise(const char *dir, const char *bdir, const char *post, bcs_er
     bcs_sb_printf(&j, ",\n  \"definition\": \"lowest to highest of %d runs of this patient at parameter "
                   "samples consistent with the calibration data (bcsplan calibrate posterior.csv): a new "
                   "sample falls inside with probability (K-1)/(K+1) = %.0f %%; the fidelity level's "
-                  "discretisation error is not included\",\n", k, cover);
+                  "discretisation error is not included%s\",\n", k, cover,
+                  failed ? "; samples whose run failed (the model broke down there) are not in "
+                           "the band, see failed_samples" : "");
     bcs_sb_printf(&j, "  \"dent_depth_mm\": {\"lo\": %.6g, \"hi\": %.6g},\n  \"nipple_displacement_mm\": "
                   "{\"lo\": %.6g, \"hi\": %.6g}\n}\n", dent[0], dent[1], nip[0], nip[1]);
     if (b.oom || j.oom) rc = bcs_fail(e, BCS_ENOMEM, "out of memory");
@@ -255,6 +263,13 @@ int bcs_band_main(int argc, char **argv, bcs_err *e) {
   if (!rc) {
     char *av[] = {"bcsplan", "cohort", dpath, "--out", bdir, "--jobs", (char *)jobs, NULL};
     rc = bcs_cohort_main(7, av, e);
+    /* a sample at which the model breaks down (e.g. the cavity collapses) is a failed row, not
+     * a failed band: the band is over the completed samples and says how many failed
+     * (summarise refuses fewer than 2, or rows that did not end) */
+    if (rc == BCS_ESTATE && strstr(e->msg, "rows failed")) {
+      fprintf(stderr, "bcsplan: band: %s; the band is over the completed samples\n", e->msg);
+      rc = BCS_OK;
+    }
     if (rc) bcs_err_context(e, "band runs in %s", bdir);
   }
   if (!rc) rc = summarise(dir, bdir, post, e);

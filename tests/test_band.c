@@ -1,6 +1,7 @@
 /* test_band.c - `bcsplan band DIR --posterior FILE.csv` on a short quick run: the band's lowest /
  * median / highest V/V0 against the sample runs themselves, band.json's intervals against the
- * sample runs' metrics, the report showing the band (report.json, report.html), and refusals
+ * sample runs' metrics, the report showing the band (report.json, report.html), a run planned
+ * with a parameter file, a sample at which the model breaks down, and refusals
  * (missing posterior, one sample, a folder without a plan). */
 #include <json-c/json.h>
 #include <math.h>
@@ -148,6 +149,35 @@ static void test_band_param_file(void **st) {
   }
 }
 
+/* A sample at which the model breaks down (t_rho 5e-6, ~10x the published range's top: the
+ * t = 0+ equilibrium has no solution) fails its row; the band is over the completed samples,
+ * band.json counts the failure, and the report's risk summary says so. */
+static void test_band_failed_sample(void **st) {
+  (void)st;
+  char run3[4300], post3[4300], path[8700], *text = NULL;
+  size_t n;
+  bcs_err e;
+  snprintf(run3, sizeof run3, "%s/run_fail", TMP);
+  snprintf(post3, sizeof post3, "%s/post_fail.csv", TMP);
+  FILE *f = fopen(post3, "w");
+  fputs("t_rho\n2.5e-7\n5e-6\n3.5e-7\n", f);
+  fclose(f);
+  const char *plan[] = {"plan", "--fidelity", "quick", "--until", "6", "--out", run3, NULL};
+  if (run(plan)) fail_msg("plan: %s", ERR);
+  const char *b[] = {"band", run3, "--posterior", post3, NULL};
+  if (run(b)) fail_msg("band: %s", ERR);
+  json_object *bj = json_object_from_file(bcs_path(path, sizeof path, run3, "band.json")), *v;
+  assert_non_null(bj);
+  assert_true(json_object_object_get_ex(bj, "samples", &v));
+  assert_int_equal(json_object_get_int(v), 2);
+  assert_true(json_object_object_get_ex(bj, "failed_samples", &v));
+  assert_int_equal(json_object_get_int(v), 1);
+  json_object_put(bj);
+  assert_int_equal(bcs_read_text(bcs_path(path, sizeof path, run3, "report.html"), &text, &n, &e), 0);
+  assert_non_null(strstr(text, "at 1 further sample the model broke down"));
+  free(text);
+}
+
 static void test_refusals(void **st) {
   (void)st;
   char one[4300];
@@ -169,6 +199,7 @@ static void test_refusals(void **st) {
 
 int main(void) {
   const struct CMUnitTest tests[] = {cmocka_unit_test(test_band), cmocka_unit_test(test_band_param_file),
+                                     cmocka_unit_test(test_band_failed_sample),
                                      cmocka_unit_test(test_refusals)};
   return cmocka_run_group_tests(tests, setup, teardown);
 }
