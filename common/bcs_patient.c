@@ -27,6 +27,7 @@ static const double PI = 3.14159265358979323846;
 int bcs_fidelity_valid(const char *s) {
   static const char *lv[] = {"quick", "coarse", "standard", "fine"};
   if (!s) return 0;
+  if (strcmp(s, "radial") == 0) return 1; /* the radial reduced model (solver/bcs_radial.h) */
   for (int i = 0; i < 4; i++) {
     size_t n = strlen(lv[i]);
     if (strncmp(s, lv[i], n) == 0 && (s[n] == '\0' || strcmp(s + n, "-p2") == 0)) return 1;

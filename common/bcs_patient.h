@@ -26,7 +26,8 @@ typedef struct bcs_patient {
   double breast_volume_mm3;   /* including the cavity */
   int cavity_shape;           /* bcs_cavity_shape */
   double axes_ratio[3];       /* A:B:C as given (ellipsoid), scaled to the volume */
-  char fidelity[24];          /* coarse | standard | fine, optional "-p2" suffix */
+  char fidelity[24];          /* quick | coarse | standard | fine, optional "-p2" suffix;
+                               * or radial (the reduced model, no mesh, no mechanics) */
   /* resolved geometry */
   double breast_radius_mm;    /* hemisphere radius */
   double cavity_volume_mm3;

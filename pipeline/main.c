@@ -33,6 +33,7 @@
 #include "bcs_pipeline.h"
 #include "bcs_report.h"
 #include "bcs_runlock.h"
+#include "bcs_radial.h"
 #include "bcs_solver.h"
 #include "bcs_surface.h"
 
@@ -391,6 +392,27 @@ static int run_report(const bcs_cli *cli, bcs_err *e) {
   return BCS_OK;
 }
 
+/* --fidelity radial: the radial reduced model writes curves.csv, solve.json, metrics.csv and
+ * report.json itself (solver/bcs_radial.h); nothing of the mechanics is computed. */
+static int run_radial(const bcs_cli *cli, double until_h, bcs_err *e) {
+  double t0 = bcs_wtime();
+  int rc = bcs_radial_run_folder(cli->dir, until_h, 1, e);
+  if (rc) return bcs_err_context(e, "radial stage");
+  printf("bcsplan: radial: done in %.1f s -> %s/curves.csv, metrics.csv, report.json (centre "
+         "biology only: no mechanics, contraction or surface deformation)\n", bcs_wtime() - t0,
+         cli->dir);
+  return BCS_OK;
+}
+
+/* 1 if DIR/patient.json asks for the radial fidelity level. */
+static int radial_folder(const char *dir) {
+  char path[4200];
+  bcs_patient p;
+  bcs_err ignore;
+  if (bcs_patient_read_json(&p, bcs_path(path, sizeof path, dir, "patient.json"), &ignore)) return 0;
+  return strcmp(p.fidelity, "radial") == 0;
+}
+
 /* 1 if DIR/solve.json says the solver stopped with status partial (its last good state). */
 static int solve_partial(const char *dir) {
   char path[4200], *text = NULL;
@@ -479,6 +501,12 @@ int main(int argc, char **argv) {
           (rc = write_patient(&p, cli.dir, &e)) == BCS_OK) {
         print_patient(&p, cli.dir);
         fflush(stdout);
+        if (!strcmp(p.fidelity, "radial")) { /* the reduced model: no mesh, no mechanics */
+          bcs_mesh_free(&imported);
+          if (cli.command == BCS_CMD_MESH) return 0;
+          rc = run_radial(&cli, 0.0, &e);
+          return rc ? fail(&e, rc) : 0;
+        }
         rc = run_mesh(&p, &cli, cli.mesh_file[0] || cli.surface_file[0] ? &imported : NULL, &e);
       }
       bcs_mesh_free(&imported);
@@ -509,6 +537,10 @@ int main(int argc, char **argv) {
     case BCS_CMD_SOLVE:
       if ((rc = check_run_folder(cli.dir, &e))) return fail(&e, rc);
       if ((rc = bcs_runlock_acquire(&lock, cli.dir, cmdline, &e))) return fail(&e, rc);
+      if (radial_folder(cli.dir)) {
+        rc = run_radial(&cli, cli.has_until ? cli.until_h : 0.0, &e);
+        return rc ? fail(&e, rc) : 0;
+      }
       if ((rc = run_solve(&cli, &e))) return fail(&e, rc);
       return 0;
     case BCS_CMD_STIFFNESS:
@@ -519,6 +551,10 @@ int main(int argc, char **argv) {
     case BCS_CMD_REPORT:
       if ((rc = check_run_folder(cli.dir, &e))) return fail(&e, rc);
       if ((rc = bcs_runlock_acquire(&lock, cli.dir, cmdline, &e))) return fail(&e, rc);
+      if (radial_folder(cli.dir)) { /* its report comes with the run (cheap): run it again */
+        rc = run_radial(&cli, 0.0, &e);
+        return rc ? fail(&e, rc) : 0;
+      }
       if ((rc = run_report(&cli, &e))) return fail(&e, rc);
       return 0;
     default:

@@ -87,6 +87,15 @@ void bcs_sources(const bcs_params *p, double rho, double c, double H, double s[2
 /* Collagen production rate phi_dot_plus at (rho, c, H, phi). */
 double bcs_phi_dot_plus(const bcs_params *p, double rho, double c, double H, double phi);
 
+/* Backward-Euler collagen update at one point over dt at fixed rho, c, H (values at t_{n+1}):
+ * the positive root of phi = phi_n + dt (P/(K_phi_rho + phi) - (d_phi + c rho d_phi_c) phi),
+ * P = (p_phi + p_phi_c c/(K_phi_c + c) + p_phi_e H) rho.  The same closed form as the phi
+ * equation inside bcs_local_update (which adds H = H(Je) with Je from the plastic state);
+ * rho < 0 and c < 0 are clipped to 0 as there.  Used by the radial reduced model (no
+ * mechanics: H = H(1)). */
+double bcs_phi_step(const bcs_params *p, double dt, double rho, double c, double H,
+                    double phi_n);
+
 /* Implicit (backward-Euler) local update of the microstructure over a step dt at fixed
  * total C, rho, c (values at t_{n+1}): from qold to qnew.  Solved to tolerance by a local
  * Newton iteration; deterministic where the largest eigenvalues of Ce coincide.

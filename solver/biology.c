@@ -121,6 +121,25 @@ double bcs_phi_dot_plus(const bcs_params *p, double rho, double c, double H, dou
   return prod_P(p, rho, c, H) / (p->K_phi_rho + phi);
 }
 
+/* Positive root x of (a2) x^2 + (a2 Kp - phin) x - (phin Kp + dtP) = 0, i.e. of
+ * x = phin + dtP/(Kp + x) - (a2 - 1) x: the backward-Euler collagen update (MODEL.md section 4)
+ * with a2 = 1 + dt (d_phi + c rho d_phi_c) and dtP = dt P(rho, c, H).  Written in the form
+ * that does not cancel for either sign of b. */
+static double phi_be_root(double a2, double Kp, double phin, double dtP) {
+  double b = a2 * Kp - phin, cc = phin * Kp + dtP;
+  if (cc < 0.0) cc = 0.0;
+  double disc = sqrt(b * b + 4.0 * a2 * cc);
+  return b >= 0.0 ? 2.0 * cc / (b + disc) : (disc - b) / (2.0 * a2);
+}
+
+double bcs_phi_step(const bcs_params *p, double dt, double rho, double c, double H,
+                    double phi_n) {
+  if (rho < 0.0) rho = 0.0;
+  if (c < 0.0) c = 0.0;
+  double a2 = 1.0 + dt * (p->d_phi + c * rho * p->d_phi_c);
+  return phi_be_root(a2, p->K_phi_rho, phi_n, dt * prod_P(p, rho, c, H));
+}
+
 void bcs_ipstate_healthy(bcs_ipstate *q) {
   memset(q, 0, sizeof *q);
   q->phi = 1.0;
@@ -516,15 +535,12 @@ typedef struct inner {
   double J, dtot, P0, Pe; /* P = P0 + Pe H */
 } inner;
 
-/* phi_{n+1} and r for production P (positive root of the backward-Euler quadratic) */
+/* phi_{n+1} and r for production P (positive root of the backward-Euler quadratic, shared
+ * with bcs_phi_step) */
 static double phi_of_P(const ctx *X, const inner *I, double P, double *r) {
   const bcs_params *p = X->p;
-  double a2 = 1.0 + X->dt * I->dtot, Kp = p->K_phi_rho, phin = X->qn->phi;
-  double b = a2 * Kp - phin, cc = phin * Kp + X->dt * P;
-  if (cc < 0.0) cc = 0.0;
-  double disc = sqrt(b * b + 4.0 * a2 * cc);
-  double phi = b >= 0.0 ? 2.0 * cc / (b + disc) : (disc - b) / (2.0 * a2);
-  *r = P / (Kp + phi);
+  double phi = phi_be_root(1.0 + X->dt * I->dtot, p->K_phi_rho, X->qn->phi, X->dt * P);
+  *r = P / (p->K_phi_rho + phi);
   return phi;
 }
 
