@@ -5,8 +5,8 @@
 # Usage: BCSPLAN=build/pipeline/bcsplan bench/radial_vs_3d.sh [--md] [3-D RUN FOLDER ...]
 # Default folders: every complete row of /work/runs/cal_s1*/round0/rows/* (stage-1 design points,
 # quick fidelity) and /work/runs/radial_3d/* (fresh 3-D runs).  A folder with input.json (a cohort
-# row) is re-run from it with --fidelity radial; otherwise from its params.json on the reference
-# patient.  Also prints the harbin2023 row against the converged 3-D estimate
+# row) is re-run from it with --fidelity radial; otherwise with its patient.json params_name on
+# the reference patient.  Also prints the harbin2023 row against the converged 3-D estimate
 # (tests/data/radial_3d_reference.csv, README "Convergence": 4 and 16 weeks only).
 # Differences are radial / 3-D - 1 in percent.  Runs at nice 19, one at a time.
 set -u
@@ -17,7 +17,9 @@ if [ "${1:-}" = "--md" ]; then MD=1; shift; fi
 if [ $# -eq 0 ]; then
   set --
   for s in /work/runs/cal_s1*/round0/rows/* /work/runs/radial_3d/*; do
-    [ -f "$s/report.json" ] && [ -f "$s/metrics.csv" ] && set -- "$@" "$s"
+    # complete 3-D runs only (a failed row's report is partial)
+    [ -f "$s/metrics.csv" ] && grep -q '"status": *"complete"' "$s/solve.json" 2>/dev/null &&
+      set -- "$@" "$s"
   done
 fi
 TMP=$(mktemp -d)
@@ -33,7 +35,8 @@ for d in "$@"; do
   if [ -f "$d/input.json" ]; then
     nice -n 19 "$BCSPLAN" plan "$d/input.json" --fidelity radial --out "$out" > "$TMP/log" 2>&1
   else
-    nice -n 19 "$BCSPLAN" plan --params "$d/params.json" --fidelity radial --until 2688 --out "$out" > "$TMP/log" 2>&1
+    set_name=$(sed -n 's/.*"params_name": *"\([^"]*\)".*/\1/p' "$d/patient.json" | head -1)
+    nice -n 19 "$BCSPLAN" plan --params "${set_name:-harbin2023}" --fidelity radial --until 2688 --out "$out" > "$TMP/log" 2>&1
   fi
   if [ $? -ne 0 ]; then echo "| $d | radial FAILED: $(tail -1 "$TMP/log") |"; continue; fi
   fid=$(sed -n 's/.*"fidelity": *"\([^"]*\)".*/\1/p' "$d/patient.json" | head -1)

@@ -73,7 +73,8 @@ double bcs_curves_value_at(const char *text, const char *column, double t) {
     }
     const char *eol = strchr(line, '\n');
     if (!c || (eol && c > eol)) break;
-    double v = strtod(c, NULL);
+    /* an empty field is a quantity the run did not compute (e.g. V/V0 of the radial level) */
+    double v = (*c == ',' || *c == '\n' || *c == '\r' || !*c) ? NAN : strtod(c, NULL);
     if (tt == t) return v;
     if (tt > t) return isfinite(t0) ? v0 + (v - v0) * (t - t0) / (tt - t0) : NAN;
     t0 = tt, v0 = v;

@@ -114,8 +114,12 @@ int bcs_cal_write_report(const bcs_cal_opts *o, const bcs_cal_stage *st, const b
   /* provenance for the parameter file: the essentials */
   bcs_sb_printf(&p, "{\"method\": \"bcsplan calibrate --stage %d: GP surrogates (Matern-5/2, one "
                 "per target) on a maximin Latin hypercube of %d runs plus expected-improvement "
-                "rounds, optimum confirmed by an FE run\", \"fidelity\": \"%s\", \"base\": ",
-                o->stage, o->samples, o->fidelity);
+                "rounds, optimum confirmed by %s\", \"fidelity\": \"%s\", \"base\": ",
+                o->stage, o->samples,
+                strcmp(o->fidelity, "radial") ? "an FE run"
+                : "a run of the same model (fidelity radial: the radial reduced model without "
+                  "mechanics, solver/bcs_radial.h; 'fe_misfit' is that run's misfit)",
+                o->fidelity);
   bcs_sb_json_str(&p, o->base);
   bcs_sb_printf(&p, ", \"folder\": ");
   bcs_sb_json_str(&p, o->out);
@@ -138,7 +142,8 @@ int bcs_cal_write_report(const bcs_cal_opts *o, const bcs_cal_stage *st, const b
     double raw[BCS_CAL_MAXP];
     bcs_cal_to_raw(st, gopt, raw);
     for (int j = 0; j < st->np; j++) printf(" %s=%.5g", st->p[j].name, raw[j]);
-    printf("\n  GP misfit %.4g, confirmation FE misfit %.4g\n", gp_misfit, conf->misfit[0]);
+    printf("\n  GP misfit %.4g, confirmation %s misfit %.4g\n", gp_misfit,
+           strcmp(o->fidelity, "radial") ? "FE" : "(radial model run)", conf->misfit[0]);
     for (int k = 0; k < st->nt; k++) {
       const bcs_cal_tgt *t = &st->t[k];
       if (st->id == 1)

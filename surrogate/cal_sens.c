@@ -37,6 +37,9 @@ int bcs_cal_sensitivity(const bcs_cal_opts *o, int nrounds, const char *set_path
     }
     have = 1;
   }
+  if (!rc && !have)
+    printf("sensitivity: no round has V/V0 curves (fidelity %s computes none): the surrogate, "
+           "Sobol indices and maps are skipped\n", o->fidelity);
   if (rc || !have) return rc;
   if (s.n < s.d + 2) {
     printf("sensitivity: %d complete runs for %d parameters: too few for a surrogate; skipped\n", s.n, s.d);

@@ -260,6 +260,13 @@ static void test_curves_value_at(void **st) {
   assert_true(isnan(bcs_curves_value_at(c, "cavity_volume_fraction", 201)));
   assert_true(isnan(bcs_curves_value_at(c, "nope", 10)));
   assert_true(isnan(bcs_curves_value_at(NULL, "cavity_volume_fraction", 10)));
+  /* empty fields (a quantity not computed, e.g. V/V0 of --fidelity radial) are NaN, not 0 */
+  const char *r = "time_h,dt_h,cavity_volume_fraction,rho_centre\n12,0.5,,100\n24,0.5,,200\n";
+  assert_true(isnan(bcs_curves_value_at(r, "cavity_volume_fraction", 12)));
+  assert_true(isnan(bcs_curves_value_at(r, "cavity_volume_fraction", 18)));
+  assert_float_equal(bcs_curves_value_at(r, "rho_centre", 18), 150.0, 1e-12);
+  const char *l = "time_h,v\n0,1\n10,\n";
+  assert_true(isnan(bcs_curves_value_at(l, "v", 10)));
 }
 
 static void put(const char *dir, const char *name, const char *text) {
