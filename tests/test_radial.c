@@ -22,7 +22,8 @@
  *     R_cav + 60 mm (relative 1e-6), at the largest migration coefficient of the box.
  * (f) the run folder: `bcsplan plan --fidelity radial` writes curves.csv with the mechanical
  *     columns empty, metrics.csv with the centre values of the library run, and report.json
- *     saying that mechanics is not modelled (mechanics_modelled false, V/V0 null). */
+ *     saying that mechanics is not modelled (mechanics_modelled false, V/V0 null).
+ * (g) `bcsplan calibrate --stage 1 --fidelity radial` end to end on a small design. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -379,12 +380,55 @@ static void test_run_folder(void **st) {
   assert_int_equal(run(b), 2);
 }
 
+/* (g) the cohort path end to end: `bcsplan calibrate --stage 1 --fidelity radial` on a small
+ * design runs every row through `plan --fidelity radial`, reads their centre metrics and writes
+ * a parameter set whose confirmation values equal a direct radial run at the optimum. */
+static void test_calibrate_radial(void **st) {
+  (void)st;
+  BIN = getenv("BCSPLAN");
+  if (!BIN) skip();
+  snprintf(TMP, sizeof TMP, "test_radial_cal");
+  char cmd[8400];
+  snprintf(cmd, sizeof cmd, "rm -rf %s && mkdir -p %s", TMP, TMP);
+  assert_int_equal(system(cmd), 0);
+  char dir[4200], set[4300];
+  snprintf(dir, sizeof dir, "%s/cal", TMP);
+  const char *a[] = {"calibrate", "--stage", "1", "--fidelity", "radial", "--samples", "8",
+                     "--rounds", "0", "--out", dir, "--name", "s1t", NULL};
+  int rc = run(a);
+  if (rc) fail_msg("calibrate --fidelity radial: exit %d\n%s\n%s", rc, OUT, ERR);
+  assert_non_null(strstr(OUT, "8 rows: 8 complete, 0 failed"));
+  assert_non_null(strstr(OUT, "confirmation (radial model run) misfit"));
+  snprintf(set, sizeof set, "%s/s1t.json", dir);
+  char *js = slurp(dir, "s1t.json");
+  assert_non_null(js);
+  assert_non_null(strstr(js, "\"fidelity\": \"radial\""));
+  /* the set's confirmation rho at 4 weeks equals a fresh radial plan with the set */
+  const char *q = strstr(js, "\"rho_centre_4wk\"");
+  assert_non_null(q);
+  q = strstr(q, "\"value\":");
+  assert_non_null(q);
+  double conf = strtod(q + 8, NULL);
+  free(js);
+  snprintf(dir, sizeof dir, "%s/check", TMP);
+  const char *b[] = {"plan", "--params", set, "--fidelity", "radial", "--out", dir, NULL};
+  assert_int_equal(run(b), 0);
+  char *m = slurp(dir, "metrics.csv");
+  assert_non_null(m);
+  double r4 = metric(m, "rho_centre_week4");
+  free(m);
+  print_message("calibrate --fidelity radial (8 runs): confirmation rho 4 wk %.6g, direct run %.6g\n",
+                conf, r4);
+  assert_true(fabs(r4 / conf - 1) < 1e-5); /* written with 6 significant digits */
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_diffusion_order_h),   cmocka_unit_test(test_diffusion_order_dt),
       cmocka_unit_test(test_healthy_steady),      cmocka_unit_test(test_healthy_logistic),
       cmocka_unit_test(test_nonnegative),         cmocka_unit_test(test_against_3d),
       cmocka_unit_test(test_outer_radius_insensitive), cmocka_unit_test(test_run_folder),
+      cmocka_unit_test(test_calibrate_radial),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
