@@ -5,8 +5,8 @@
 # Usage: BCSPLAN=build/pipeline/bcsplan bench/radial_vs_3d.sh [--md] [3-D RUN FOLDER ...]
 # Default folders: every complete row of /work/runs/cal_s1*/round0/rows/* (stage-1 design points,
 # quick fidelity) and /work/runs/radial_3d/* (fresh 3-D runs).  A folder with input.json (a cohort
-# row) is re-run from it with --fidelity radial; otherwise with its patient.json params_name on
-# the reference patient.  Also prints the harbin2023 row against the converged 3-D estimate
+# row) is re-run from it with --fidelity radial; otherwise with its patient.json "params" (a set
+# name) on the reference patient; a row whose resolved set's hash differs is skipped.  Also prints the harbin2023 row against the converged 3-D estimate
 # (tests/data/radial_3d_reference.csv, README "Convergence": 4 and 16 weeks only).
 # Differences are radial / 3-D - 1 in percent.  Runs at nice 19, one at a time.
 set -u
@@ -18,8 +18,9 @@ if [ $# -eq 0 ]; then
   set --
   for s in /work/runs/cal_s1*/round0/rows/* /work/runs/radial_3d/*; do
     # complete 3-D runs only (a failed row's report is partial)
+    # (and 3-D ones only: a radial row, e.g. of cal_s1_radial, is skipped)
     [ -f "$s/metrics.csv" ] && grep -q '"status": *"complete"' "$s/solve.json" 2>/dev/null &&
-      set -- "$@" "$s"
+      ! grep -q '"fidelity": *"radial"' "$s/patient.json" 2>/dev/null && set -- "$@" "$s"
   done
 fi
 TMP=$(mktemp -d)
@@ -35,11 +36,16 @@ for d in "$@"; do
   if [ -f "$d/input.json" ]; then
     nice -n 19 "$BCSPLAN" plan "$d/input.json" --fidelity radial --out "$out" > "$TMP/log" 2>&1
   else
-    set_name=$(sed -n 's/.*"params_name": *"\([^"]*\)".*/\1/p' "$d/patient.json" | head -1)
-    nice -n 19 "$BCSPLAN" plan --params "${set_name:-harbin2023}" --fidelity radial --until 2688 --out "$out" > "$TMP/log" 2>&1
+    # the folder's set by name (a file's base name without .json must be a shipped set; the
+    # hash check below catches a mismatch)
+    set_name=$(sed -n 's/.*"params": *"\([^"]*\)".*/\1/p' "$d/patient.json" | head -1)
+    nice -n 19 "$BCSPLAN" plan --params "${set_name%.json}" --fidelity radial --until 2688 --out "$out" > "$TMP/log" 2>&1
   fi
   if [ $? -ne 0 ]; then echo "| $d | radial FAILED: $(tail -1 "$TMP/log") |"; continue; fi
   fid=$(sed -n 's/.*"fidelity": *"\([^"]*\)".*/\1/p' "$d/patient.json" | head -1)
+  h3=$(sed -n 's/.*"params_hash": *"\([^"]*\)".*/\1/p' "$d/patient.json" | head -1)
+  hr=$(sed -n 's/.*"params_hash": *"\([^"]*\)".*/\1/p' "$out/patient.json" | head -1)
+  if [ "$h3" != "$hr" ]; then echo "| $d | parameter sets differ (hash $h3 vs $hr): skipped |"; continue; fi
   row="| ${d#/work/runs/} | $fid |"
   for q in rho phi; do
     for w in 1 4 16; do
