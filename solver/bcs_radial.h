@@ -39,7 +39,7 @@ typedef struct bcs_radial_opts {
   double dt;           /* time step, h; 0: BCS_RADIAL_DT_H */
   double until_h;      /* end time, h (> 0) */
   double save_every_h; /* centre values saved every this many hours (and at until_h); 0: 12 */
-  double tol;          /* iteration tolerance (scaled units); 0: 1e-10 */
+  double tol;          /* iteration tolerance (scaled units), [1e-14, 1e-3]; 0: 1e-10 */
   int max_newton;      /* 0: 40 */
   /* verification hooks: sources off (s_rho = s_c = 0, phi frozen) and a custom initial c */
   int no_sources;
@@ -57,7 +57,7 @@ typedef struct bcs_radial_out {
   double *t, *rho0, *c0, *phi0; /* centre: rho, c at r = 0; phi at the innermost Gauss point */
   double min_rho, min_c, min_phi; /* over all nodes / points and all accepted steps */
   double max_rho;
-  int steps, cuts, newton_its;
+  int steps, cuts, newton_its; /* accepted (sub)steps, halvings, Newton iterations */
   int nn;                    /* final profiles: node radii, rho, c; phi averaged to nodes */
   double *r, *rho, *c, *phi;
   double R_cav, R_out, h_cav, h_tis, dt, r_phi0; /* as used */

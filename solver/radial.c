@@ -55,8 +55,9 @@ int bcs_radial_opts_check(bcs_radial_opts *o, bcs_err *e) {
   if (!(o->save_every_h > 0.0))
     return bcs_fail(e, BCS_EINPUT, "radial: save interval %g h must be positive", o->save_every_h);
   if (o->tol == 0.0) o->tol = 1e-10;
-  if (!(o->tol > 0.0) || o->tol > 1e-3)
-    return bcs_fail(e, BCS_EINPUT, "radial: tolerance %g must be in (0, 1e-3]", o->tol);
+  if (!(o->tol >= 1e-14) || o->tol > 1e-3)
+    return bcs_fail(e, BCS_EINPUT, "radial: tolerance %g must be in [1e-14, 1e-3] (below 1e-14 "
+                    "the scaled corrections are round-off)", o->tol);
   if (o->max_newton == 0) o->max_newton = 40;
   if (o->max_newton < 2 || o->max_newton > 1000)
     return bcs_fail(e, BCS_EINPUT, "radial: max_newton %d must be in [2, 1000]", o->max_newton);
@@ -246,7 +247,10 @@ static int step_split(rmodel *m, double dt, int depth, bcs_radial_out *out, bcs_
   save_old(m);
   bcs_err le;
   bcs_err_clear(&le);
-  if (be_step(m, dt, &out->newton_its, &le) == BCS_OK) return BCS_OK;
+  if (be_step(m, dt, &out->newton_its, &le) == BCS_OK) {
+    out->steps++; /* accepted (sub)steps */
+    return BCS_OK;
+  }
   restore_old(m);
   if (depth >= 12)
     return bcs_fail(e, BCS_ENUM, "%s; still after 12 halvings of the step (dt %g h)", le.msg, dt);
@@ -338,7 +342,6 @@ int bcs_radial_run(const bcs_params *p, const bcs_radial_opts *oin, bcs_radial_o
       break;
     }
     t = (tgt - (t + dt) < 1e-9 * o.dt) ? tgt : t + dt;
-    out->steps++;
     track_extrema(out, &m);
     if (!isfinite(out->min_rho) || !isfinite(out->min_c) || !isfinite(out->min_phi)) {
       rc = bcs_fail(e, BCS_ENUM, "radial model: non-finite state at t = %.6g h", t);

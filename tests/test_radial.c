@@ -23,7 +23,8 @@
  * (f) the run folder: `bcsplan plan --fidelity radial` writes curves.csv with the mechanical
  *     columns empty, metrics.csv with the centre values of the library run, and report.json
  *     saying that mechanics is not modelled (mechanics_modelled false, V/V0 null).
- * (g) `bcsplan calibrate --stage 1 --fidelity radial` end to end on a small design. */
+ * (g) `bcsplan calibrate --stage 1 --fidelity radial` end to end on a small design.
+ * (h) option checks; a non-converged step is halved, never accepted. */
 #include <math.h>
 #include <setjmp.h>
 #include <stdarg.h>
@@ -268,8 +269,9 @@ static void test_against_3d(void **st) {
     print_message("%-24s radial - 3-D: rho 4 wk %+6.1f %%, phi 4 wk %+6.1f %%, rho 16 wk %+6.1f %%, "
                   "phi 16 wk %+6.1f %%\n", name, 100 * er[0], 100 * er[1], 100 * er[2], 100 * er[3]);
     assert_true(tol_rho > 0 && tol_rho < 0.5 && tol_phi > 0 && tol_phi < 0.5);
-    assert_true(fabs(er[0]) <= tol_rho && fabs(er[2]) <= tol_rho);
-    assert_true(fabs(er[1]) <= tol_phi && fabs(er[3]) <= tol_phi);
+    /* a nan reference (a 3-D run that was not taken to 16 weeks) is not compared */
+    assert_true(fabs(er[0]) <= tol_rho && (isnan(r16) || fabs(er[2]) <= tol_rho));
+    assert_true(fabs(er[1]) <= tol_phi && (isnan(p16) || fabs(er[3]) <= tol_phi));
     bcs_radial_out_free(&out);
     nrow++;
   }
@@ -380,6 +382,51 @@ static void test_run_folder(void **st) {
   assert_int_equal(run(b), 2);
 }
 
+/* (h) options and step control: out-of-range options are refused naming the field; a step whose
+ * iteration does not converge is discarded and halved (never accepted): with 2 iterations
+ * allowed the first 8 h steps are cut; a tolerance or iteration limit outside the accepted range
+ * is refused. */
+static void test_options_and_cuts(void **st) {
+  (void)st;
+  bcs_params p;
+  named("harbin2023", &p);
+  bcs_err e;
+  bcs_radial_out out;
+  bcs_radial_opts o = {0};
+  o.R_cav = -1, o.until_h = 10;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_radial_run(&p, &o, &out, &e), BCS_EINPUT);
+  assert_non_null(strstr(e.msg, "cavity radius"));
+  bcs_radial_out_free(&out);
+  o.R_cav = 10, o.R_out = 5;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_radial_run(&p, &o, &out, &e), BCS_EINPUT);
+  assert_non_null(strstr(e.msg, "outer radius"));
+  bcs_radial_out_free(&out);
+  o.R_out = 0, o.dt = 20;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_radial_run(&p, &o, &out, &e), BCS_EINPUT);
+  assert_non_null(strstr(e.msg, "time step"));
+  bcs_radial_out_free(&out);
+  /* two iterations: the first (large) steps are cut */
+  o.dt = 8, o.until_h = 16, o.max_newton = 2, o.h = 1;
+  bcs_err_clear(&e);
+  int rc = bcs_radial_run(&p, &o, &out, &e);
+  print_message("max_newton 2, dt 8 h: rc %d, %d steps accepted, %d halvings%s%s\n", rc, out.steps,
+                out.cuts, rc ? ": " : "", rc ? e.msg : "");
+  assert_true(out.cuts > 0);
+  assert_true(out.steps > 16 / 8); /* the halves were accepted as steps of their own */
+  bcs_radial_out_free(&out);
+  o.max_newton = 40, o.tol = 1e-300;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_radial_run(&p, &o, &out, &e), BCS_EINPUT); /* tol must be > 0 and sane */
+  bcs_radial_out_free(&out);
+  o.tol = 0, o.max_newton = 1;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_radial_run(&p, &o, &out, &e), BCS_EINPUT); /* max_newton >= 2 */
+  bcs_radial_out_free(&out);
+}
+
 /* (g) the cohort path end to end: `bcsplan calibrate --stage 1 --fidelity radial` on a small
  * design runs every row through `plan --fidelity radial`, reads their centre metrics and writes
  * a parameter set whose confirmation values equal a direct radial run at the optimum. */
@@ -428,7 +475,7 @@ int main(void) {
       cmocka_unit_test(test_healthy_steady),      cmocka_unit_test(test_healthy_logistic),
       cmocka_unit_test(test_nonnegative),         cmocka_unit_test(test_against_3d),
       cmocka_unit_test(test_outer_radius_insensitive), cmocka_unit_test(test_run_folder),
-      cmocka_unit_test(test_calibrate_radial),
+      cmocka_unit_test(test_calibrate_radial), cmocka_unit_test(test_options_and_cuts),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
