@@ -81,7 +81,8 @@ double bcs_radial_sphere_radius(double volume_mm3);
 /* The radial fidelity level on a run folder made by `bcsplan plan --fidelity radial`: reads
  * DIR/patient.json and the run's parameter set (as the 3-D solver does), runs the model to
  * until_h (> 0 overrides patient.json) and writes DIR/curves.csv (the 3-D columns; the
- * mechanical ones empty), DIR/solve.json, DIR/metrics.csv and DIR/report.json, each through a
+ * mechanical ones empty), DIR/solve.json, DIR/metrics.csv, DIR/profile.csv (r, rho, c, phi at
+ * the last time) and DIR/report.json, each through a
  * temporary name and rename.  The report says the level models no mechanics, contraction or
  * surface deformation; those quantities are written as not computed (empty / null). */
 int bcs_radial_run_folder(const char *dir, double until_h, int verbose, bcs_err *e);

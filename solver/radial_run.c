@@ -7,7 +7,8 @@
  * millimetres of the wall; tests/test_radial.c test_outer_radius_insensitive measures it).
  * Writes curves.csv with the 3-D solver's columns (the mechanical ones empty: not computed),
  * solve.json, metrics.csv (the report's keys for the centre biology; mechanical and surface
- * keys empty) and report.json saying what the level does not model. */
+ * keys empty), profile.csv (r, rho, c, phi at the last time) and report.json saying what the
+ * level does not model. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -151,13 +152,20 @@ static int write_outputs(const char *dir, const bcs_patient *pat, const bcs_para
   bcs_sb_printf(&r, ", \"time_h\": ");
   num(&r, pkt);
   bcs_sb_printf(&r, "}\n}\n");
-  if (c.oom || s.oom || m.oom || r.oom) rc = bcs_fail(e, BCS_ENOMEM, "radial: out of memory");
+  /* profile.csv: the radial profiles at the last time (phi averaged from the Gauss points) */
+  bcs_sbuf pr = {0};
+  bcs_sb_printf(&pr, "# radial profiles at t = %.10g h (r from the cavity centre; cavity r <= %.10g mm)\n"
+                "r_mm,rho,c,phi\n", t_last, o->R_cav);
+  for (int i = 0; i < o->nn; i++)
+    bcs_sb_printf(&pr, "%.10g,%.10g,%.10g,%.10g\n", o->r[i], o->rho[i], o->c[i], o->phi[i]);
+  if (c.oom || s.oom || m.oom || r.oom || pr.oom) rc = bcs_fail(e, BCS_ENOMEM, "radial: out of memory");
   /* curves, solve.json and metrics first; report.json (what marks a cohort row complete) last */
   if (!rc) rc = bcs_write_text(bcs_path(path, sizeof path, dir, "curves.csv"), c.s, e);
   if (!rc) rc = bcs_write_text(bcs_path(path, sizeof path, dir, "solve.json"), s.s, e);
   if (!rc) rc = bcs_write_text(bcs_path(path, sizeof path, dir, "metrics.csv"), m.s, e);
+  if (!rc && o->nn > 0) rc = bcs_write_text(bcs_path(path, sizeof path, dir, "profile.csv"), pr.s, e);
   if (!rc) rc = bcs_write_text(bcs_path(path, sizeof path, dir, "report.json"), r.s, e);
-  free(c.s), free(s.s), free(m.s), free(r.s);
+  free(c.s), free(s.s), free(m.s), free(r.s), free(pr.s);
   return rc;
 }
 

@@ -359,6 +359,10 @@ static void test_run_folder(void **st) {
   assert_non_null(strstr(report, "\"cavity_volume_fraction\": null"));
   assert_non_null(strstr(report, "not computed"));
   assert_true(isnan(metric(metrics, "cavity_volume_fraction_week4")));
+  char *prof = slurp(dir, "profile.csv");
+  assert_non_null(prof);
+  assert_non_null(strstr(prof, "\nr_mm,rho,c,phi\n0,")); /* starts at the centre */
+  free(prof);
   /* the same numbers as the library run on the reference cavity (the CBVP rule gives R) */
   bcs_params p;
   named("harbin2023", &p);
