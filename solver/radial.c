@@ -319,11 +319,11 @@ int bcs_radial_run(const bcs_params *p, const bcs_radial_opts *oin, bcs_radial_o
   clock_t c0 = clock();
   rmodel m;
   int rc = model_init(&m, p, &o, e);
-  int cap = 0;
+  int init_ok = rc == BCS_OK, cap = 0;
   out->R_cav = o.R_cav, out->R_out = o.R_out, out->dt = o.dt;
   out->h_cav = o.R_cav / m.ne_cav;
   out->h_tis = (o.R_out - o.R_cav) / (m.ne - m.ne_cav > 0 ? m.ne - m.ne_cav : 1);
-  out->r_phi0 = m.r ? GX[0] * m.r[1] : 0.0;
+  out->r_phi0 = init_ok ? GX[0] * m.r[1] : 0.0;
   out->min_rho = out->min_c = out->min_phi = INFINITY;
   out->max_rho = -INFINITY;
   if (!rc) {
@@ -354,7 +354,7 @@ int bcs_radial_run(const bcs_params *p, const bcs_radial_opts *oin, bcs_radial_o
       if (out_push(out, &cap, t, &m)) rc = bcs_fail(e, BCS_ENOMEM, "radial: out of memory");
     }
   }
-  if (m.r && final_profiles(out, &m) && !rc) rc = bcs_fail(e, BCS_ENOMEM, "radial: out of memory");
+  if (init_ok && final_profiles(out, &m) && !rc) rc = bcs_fail(e, BCS_ENOMEM, "radial: out of memory");
   model_free(&m);
   out->cpu_s = (double)(clock() - c0) / CLOCKS_PER_SEC;
   return rc;
