@@ -1038,6 +1038,7 @@ const char *bcs_usage(void) {
          "  bcsplan calibrate --stage 1|2 --out DIR [--base SET|FILE] [--fidelity L] [--samples N]\n"
          "                    [--rounds R] [--per-round K] [--name NAME]\n"
          "                                                 two-stage calibration on GP surrogates\n"
+         "                                                 (stage 1 on --fidelity radial: ~1 s a run)\n"
          "  bcsplan band DIR --posterior FILE.csv [--jobs J]  uncertainty band of a run\n"
          "  bcsplan --help | --version\n"
          "\n"
