@@ -26,19 +26,23 @@ rows = [r for r in csv.reader(l for l in open(sys.argv[1]) if not l.startswith('
 print(json.dumps({"kind": "table", "name": "band coverage check", "fixed": json.loads(sys.argv[2]),
                   "rows": [{k: float(v) for k, v in zip(rows[0], r)} for r in rows[1:]]}))
 PY
-"$B" cohort "$tmp/check.json" --out "$tmp/check" --jobs 1 > "$tmp/check.log"
+# exit 8: some check runs failed (the model broke down at that sample); they are counted below
+"$B" cohort "$tmp/check.json" --out "$tmp/check" --jobs 1 > "$tmp/check.log" || [ $? -eq 8 ]
 python3 - "$tmp" <<'PY'
 import csv, json, sys, os
 d = sys.argv[1]
 band = [list(map(float, r)) for r in csv.reader(l for l in open(f"{d}/run/band.csv") if not l.startswith('#')) if r[0] != 'time_h']
 bj = json.load(open(f"{d}/run/band.json"))
-rows = [r for r in csv.DictReader(open(f"{d}/check/cohort.csv")) if r['status'] == 'complete']
+allrows = list(csv.DictReader(open(f"{d}/check/cohort.csv")))
+rows = [r for r in allrows if r['status'] == 'complete']
+nfail = sum(r['status'] == 'failed' for r in allrows)
 def curve(folder):
     c = list(csv.DictReader(open(f"{d}/check/{folder}/curves.csv")))
     return {float(x['time_h']): float(x['cavity_volume_fraction']) for x in c}
 curves = [curve(r['folder']) for r in rows]
 K = bj['samples']
-print(f"band: {K} samples (nominal level (K-1)/(K+1) = {100*(K-1)/(K+1):.0f} %), {len(rows)} check runs")
+print(f"band: {K} samples (nominal level (K-1)/(K+1) = {100*(K-1)/(K+1):.0f} %; {bj.get('failed_samples', 0)} band samples failed), "
+      f"{len(rows)} check runs completed, {nfail} failed (the model broke down there: not counted below)")
 print(f"{'time_h':>8} {'band lo':>8} {'band hi':>8} {'inside':>7}")
 tot = ins = 0
 for t, lo, md, hi in band:
