@@ -72,6 +72,8 @@ typedef struct bcs_design {
   bcs_cohort_var var[BCS_COHORT_MAX_VARS];
   int nrows;
   char **row_json;       /* [nrows] the row's patient file (JSON text, fixed + varied) */
+  char **row_geom;       /* [nrows] content hashes of the geometry files the row names
+                          * ("mesh FILE HASH" lines; "" if none): a changed file re-runs it */
   char **row_val;        /* [nrows * nvars] each varied value as text ("" = not given) */
   int *row_line;         /* [nrows] CSV line of the row (0 if not from a CSV) */
   char csv[256];         /* the CSV file's name as the design gives it ("" if none) */
@@ -120,8 +122,11 @@ typedef struct bcs_row_state {
 const char *bcs_row_status_name(int status);
 /* Folder of row i in a study of n rows: DIR/rows/0003 (at least 4 digits). */
 void bcs_row_dir(const char *out_dir, int i, int nrows, char *buf, size_t n);
-/* State of a row folder; row_json (may be NULL) is the row's patient file to compare. */
-void bcs_row_state_read(const char *row_dir, const char *row_json, bcs_row_state *s);
+/* State of a row folder; row_json (may be NULL) is the row's patient file to compare, and
+ * row_geom (may be NULL: not compared) the content hashes of its geometry files
+ * (bcs_design.row_geom) to compare with ROW/geometry.txt (absent = ""). */
+void bcs_row_state_read(const char *row_dir, const char *row_json, const char *row_geom,
+                        bcs_row_state *s);
 
 /* ---- running (cohorts/runner.c) ---- */
 typedef struct bcs_cohort_opts {

@@ -6,8 +6,13 @@
  * between saved rows; empty when the run ended earlier), minimum V/V0 and its time, centre
  * rho and phi at 4 and 16 weeks, dent depth (largest inward skin displacement), skin area
  * dented more than 1 mm, dent volume, nipple displacement and the skin's Hausdorff distance
- * at the last time, the risk category and the report's partial flag.  Nothing but the row
+ * at the last time, the risk category and the report's partial flag; and from the row's
+ * patient.json (every row that got that far) the resolved geometry and material: CBVP
+ * (computed for an imported mesh or surface), breast and cavity volumes, fibroglandular
+ * percentage, Young's modulus and the imported mesh's hash (empty for the parametric
+ * breast; rows with equal hashes ran on the same mesh).  Nothing but the row
  * folders is read, so --collect works on a study whose rows ran anywhere (Slurm). */
+#include <json-c/json.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -105,6 +110,33 @@ static void num(bcs_sbuf *b, double v) {
   else bcs_sb_printf(b, ",");
 }
 
+/* The resolved-patient columns from ROW/patient.json (empty when absent or stale). */
+static void patient_cols(bcs_sbuf *c, const char *row, int stale) {
+  char path[4300];
+  json_object *o = stale ? NULL : json_object_from_file(bcs_path(path, sizeof path, row, "patient.json"));
+  static const struct {
+    const char *key;
+    double scale;
+  } K[] = {{"cbvp_pct", 1}, {"breast_volume_mm3", 1e-3}, {"cavity_volume_mm3", 1e-3},
+           {"fibro_frac", 100}, {"E_MPa", 1000}};
+  for (size_t k = 0; k < sizeof K / sizeof *K; k++) {
+    json_object *v;
+    if (o && json_object_object_get_ex(o, K[k].key, &v) &&
+        (json_object_is_type(v, json_type_double) || json_object_is_type(v, json_type_int)))
+      num(c, json_object_get_double(v) * K[k].scale);
+    else
+      bcs_sb_printf(c, ",");
+  }
+  json_object *h;
+  if (o && json_object_object_get_ex(o, "mesh_hash", &h) && json_object_is_type(h, json_type_string)) {
+    bcs_sb_printf(c, ",");
+    bcs_csv_field(c, json_object_get_string(h));
+  } else {
+    bcs_sb_printf(c, ",");
+  }
+  if (o) json_object_put(o);
+}
+
 int bcs_cohort_collect(const bcs_design *d, const char *out_dir, int counts[4], bcs_err *e) {
   bcs_sbuf c = {0}, j = {0};
   int cnt[4] = {0, 0, 0, 0};
@@ -118,7 +150,7 @@ int bcs_cohort_collect(const bcs_design *d, const char *out_dir, int counts[4], 
   bcs_sb_printf(&c, ",status,error,wall_s,attempts,t_end_h");
   for (int k = 0; k < 4; k++) bcs_sb_printf(&c, ",vv0_%gh", VV0_TIMES[k]);
   for (int m = 0; m < NMETRIC; m++) bcs_sb_printf(&c, ",%s", METRIC_COLS[m][0]);
-  bcs_sb_printf(&c, "\n");
+  bcs_sb_printf(&c, ",cbvp_pct,breast_volume_cm3,cavity_volume_cm3,fibro_pct,E_kPa,mesh_hash\n");
   bcs_sb_printf(&j, "{\n  \"name\": ");
   bcs_sb_json_str(&j, d->name);
   bcs_sb_printf(&j, ",\n  \"design_file\": ");
@@ -141,7 +173,7 @@ int bcs_cohort_collect(const bcs_design *d, const char *out_dir, int counts[4], 
     char row[4200];
     bcs_row_dir(out_dir, i, d->nrows, row, sizeof row);
     bcs_row_state s;
-    bcs_row_state_read(row, d->row_json[i], &s);
+    bcs_row_state_read(row, d->row_json[i], d->row_geom ? d->row_geom[i] : NULL, &s);
     cnt[s.status]++;
     wall_total += s.wall_s;
     const char *rel = row + strlen(out_dir) + 1;
@@ -175,6 +207,7 @@ int bcs_cohort_collect(const bcs_design *d, const char *out_dir, int counts[4], 
       bcs_sb_printf(&c, ",");
       bcs_csv_field(&c, val);
     }
+    patient_cols(&c, row, s.stale);
     bcs_sb_printf(&c, "\n");
     char risk[32];
     metric(metrics, "risk_category", risk, sizeof risk);

@@ -3,6 +3,7 @@
  * stated in bcs_cohort.h; validation of the values is the patient inputs' own
  * (bcs_patient_input_from_json, bcs_inputs_resolve_full), never a copy of their rules. */
 #define _XOPEN_SOURCE 700 /* realpath */
+#include <errno.h>
 #include <json-c/json.h>
 #include <limits.h>
 #include <math.h>
@@ -12,6 +13,7 @@
 
 #include "bcs_cohort.h"
 #include "bcs_fs.h"
+#include "bcs_strbuf.h"
 #include "bcs_paramset.h"
 #include "bcs_patient.h"
 #include "bcs_pipeline.h"
@@ -68,6 +70,28 @@ static json_object *params_value(json_object *v, const char *folder) {
   return json_object_new_string(buf);
 }
 
+/* 1 if key is a patient-file key naming a geometry file (relative to the design's folder). */
+static int is_file_key(const char *key) {
+  return !strcmp(key, "mesh") || !strcmp(key, "surface") || !strcmp(key, "cavity_surface");
+}
+
+/* A geometry file named relative to the design: made absolute, as for "params". */
+static json_object *file_value(json_object *v, const char *folder) {
+  if (!json_object_is_type(v, json_type_string)) return json_object_get(v);
+  const char *s = json_object_get_string(v);
+  if (!*s || s[0] == '/') return json_object_get(v);
+  char buf[8300];
+  snprintf(buf, sizeof buf, "%s/%s", folder, s);
+  return json_object_new_string(buf);
+}
+
+/* The value of a patient key as a row holds it (file names absolute). */
+static json_object *key_value(const char *key, json_object *v, const char *folder) {
+  if (!strcmp(key, "params")) return params_value(v, folder);
+  if (is_file_key(key)) return file_value(v, folder);
+  return json_object_get(v);
+}
+
 typedef struct build {
   bcs_design *d;
   json_object *base;  /* fixed values of every row (a patient-file object) */
@@ -80,8 +104,7 @@ typedef struct build {
 static void set_var(json_object *row, const char *name, int is_param, json_object *v,
                     const char *folder) {
   if (!is_param) {
-    json_object_object_add(row, name, !strcmp(name, "params") ? params_value(v, folder)
-                                                               : json_object_get(v));
+    json_object_object_add(row, name, key_value(name, v, folder));
     return;
   }
   json_object *set = NULL;
@@ -113,8 +136,10 @@ static int add_var(bcs_design *d, const char *name, const char *where, bcs_err *
     if (rc)
       return bcs_err_context(e, "%s: \"%s\" is neither a patient key (cbvp, location, clock, side, "
                              "distance, depth, density, fibroglandular, breast_volume, cavity, axes, "
-                             "cavity_rotation, fidelity, until, max_dt, intact, params) nor a model "
-                             "parameter", where, name);
+                             "cavity_rotation, fidelity, until, max_dt, intact, params, mesh, region, "
+                             "units, clamp_plane, fixed_region, remesh, surface, cavity_surface, "
+                             "chest_point, chest_normal, cavity_centre, cavity_semi_axes) nor a "
+                             "model parameter", where, name);
   }
   d->nvars++;
   return BCS_OK;
@@ -376,6 +401,54 @@ static int fixed_part(build *b, json_object *o, const bcs_design_opts *opt, bcs_
   return BCS_OK;
 }
 
+/* The content hashes of the geometry files a row names ("mesh", "surface", "cavity_surface"),
+ * one line each ("mesh /abs/file.msh 0123456789abcdef"; "unreadable" for a file that cannot
+ * be read, which the row's own run then reports), or "" for a parametric row.  Rows mostly
+ * share their files: each file is read once per design (cache). */
+typedef struct geom_cache {
+  char path[8][4096];
+  char hash[8][24];
+  int n, next;
+} geom_cache;
+
+static char *geometry_key(json_object *row, geom_cache *gc) {
+  bcs_sbuf b = {0};
+  static const char *keys[3] = {"mesh", "surface", "cavity_surface"};
+  for (int k = 0; k < 3; k++) {
+    json_object *v;
+    if (!json_object_object_get_ex(row, keys[k], &v) || !json_object_is_type(v, json_type_string))
+      continue;
+    const char *f = json_object_get_string(v);
+    const char *h = NULL;
+    for (int q = 0; q < gc->n && !h; q++)
+      if (!strcmp(gc->path[q], f)) h = gc->hash[q];
+    if (!h) {
+      char *text = NULL;
+      size_t n = 0;
+      bcs_err ig;
+      bcs_err_clear(&ig);
+      int slot = gc->next;
+      snprintf(gc->path[slot], sizeof gc->path[slot], "%s", f);
+      if (bcs_read_text(f, &text, &n, &ig) == BCS_OK)
+        snprintf(gc->hash[slot], sizeof gc->hash[slot], "%016llx",
+                 (unsigned long long)bcs_hash64(text, n, BCS_HASH_SEED));
+      else
+        snprintf(gc->hash[slot], sizeof gc->hash[slot], "unreadable");
+      free(text);
+      h = gc->hash[slot];
+      gc->next = (gc->next + 1) % 8;
+      if (gc->n < 8) gc->n++;
+    }
+    bcs_sb_printf(&b, "%s %s %s\n", keys[k], f, h);
+  }
+  if (!b.s) return strdup("");
+  if (b.oom) {
+    free(b.s);
+    return NULL;
+  }
+  return b.s;
+}
+
 static int from_object(json_object *o, const char *path, const bcs_design_opts *opt,
                        bcs_design *d, bcs_err *e) {
   build b;
@@ -452,10 +525,14 @@ static int from_object(json_object *o, const char *path, const bcs_design_opts *
                     "(it would replace every row's value)", P, d->var[j].name, d->var[j].name);
   if (!rc) {
     d->row_json = calloc((size_t)d->nrows, sizeof *d->row_json);
+    d->row_geom = calloc((size_t)d->nrows, sizeof *d->row_geom);
     d->row_val = calloc((size_t)d->nrows * (d->nvars ? d->nvars : 1), sizeof *d->row_val);
     if (!d->row_line) d->row_line = calloc((size_t)d->nrows, sizeof *d->row_line);
-    if (!d->row_json || !d->row_val || !d->row_line) rc = bcs_fail(e, BCS_ENOMEM, "design: out of memory");
+    if (!d->row_json || !d->row_geom || !d->row_val || !d->row_line)
+      rc = bcs_fail(e, BCS_ENOMEM, "design: out of memory");
   }
+  geom_cache *gc = rc ? NULL : calloc(1, sizeof *gc);
+  if (!rc && !gc) rc = bcs_fail(e, BCS_ENOMEM, "design: out of memory");
   for (int i = 0; !rc && i < d->nrows; i++) {
     json_object *row = NULL;
     if (json_object_deep_copy(b.base, &row, NULL)) {
@@ -474,30 +551,36 @@ static int from_object(json_object *o, const char *path, const bcs_design_opts *
     d->row_json[i] = strdup(json_object_to_json_string_ext(row, JSON_C_TO_STRING_PRETTY |
                                                                 JSON_C_TO_STRING_SPACED |
                                                                 JSON_C_TO_STRING_NOSLASHESCAPE));
+    d->row_geom[i] = geometry_key(row, gc);
     json_object_put(row);
-    if (!d->row_json[i]) rc = bcs_fail(e, BCS_ENOMEM, "design: out of memory");
+    if (!d->row_json[i] || !d->row_geom[i]) rc = bcs_fail(e, BCS_ENOMEM, "design: out of memory");
   }
-  /* the self-contained design: overrides applied, "params" files absolute */
+  free(gc);
+  /* the self-contained design: overrides applied, "params" and geometry files absolute */
   if (!rc) {
     if (opt && opt->has_until) json_object_object_add(copy, "until", json_num(opt->until_h));
     if (opt && opt->has_fidelity) json_object_object_add(copy, "fidelity", json_object_new_string(opt->fidelity));
     json_object *f, *p;
-    if (json_object_object_get_ex(copy, "fixed", &f) && json_object_object_get_ex(f, "params", &p))
-      json_object_object_add(f, "params", params_value(p, b.folder));
-    static const char *lists[2] = {"vary", "ranges"};
-    for (int q = 0; q < 2; q++)
-      if (json_object_object_get_ex(copy, lists[q], &f) && json_object_object_get_ex(f, "params", &p) &&
-          json_object_is_type(p, json_type_array)) {
-        json_object *a = json_object_new_array();
-        for (size_t r = 0; r < json_object_array_length(p); r++)
-          json_object_array_add(a, params_value(json_object_array_get_idx(p, r), b.folder));
-        json_object_object_add(f, "params", a);
-      }
-    if (json_object_object_get_ex(copy, "rows", &f) && json_object_is_type(f, json_type_array))
-      for (size_t r = 0; r < json_object_array_length(f); r++) {
-        json_object *x = json_object_array_get_idx(f, r);
-        if (json_object_object_get_ex(x, "params", &p)) json_object_object_add(x, "params", params_value(p, b.folder));
-      }
+    static const char *pkeys[4] = {"params", "mesh", "surface", "cavity_surface"};
+    for (int w = 0; w < 4; w++) {
+      const char *pk = pkeys[w];
+      if (json_object_object_get_ex(copy, "fixed", &f) && json_object_object_get_ex(f, pk, &p))
+        json_object_object_add(f, pk, key_value(pk, p, b.folder));
+      static const char *lists[2] = {"vary", "ranges"};
+      for (int q = 0; q < 2; q++)
+        if (json_object_object_get_ex(copy, lists[q], &f) && json_object_object_get_ex(f, pk, &p) &&
+            json_object_is_type(p, json_type_array)) {
+          json_object *a = json_object_new_array();
+          for (size_t r = 0; r < json_object_array_length(p); r++)
+            json_object_array_add(a, key_value(pk, json_object_array_get_idx(p, r), b.folder));
+          json_object_object_add(f, pk, a);
+        }
+      if (json_object_object_get_ex(copy, "rows", &f) && json_object_is_type(f, json_type_array))
+        for (size_t r = 0; r < json_object_array_length(f); r++) {
+          json_object *x = json_object_array_get_idx(f, r);
+          if (json_object_object_get_ex(x, pk, &p) && p) json_object_object_add(x, pk, key_value(pk, p, b.folder));
+        }
+    }
     d->design_json = strdup(json_object_to_json_string_ext(copy, JSON_C_TO_STRING_PRETTY |
                                                                  JSON_C_TO_STRING_SPACED |
                                                                  JSON_C_TO_STRING_NOSLASHESCAPE));
@@ -581,6 +664,18 @@ int bcs_design_validate(const bcs_design *d, int i, bcs_err *e) {
     }
     rc = bcs_patient_input_from_json(o, where, NULL, in, e);
     json_object_put(o);
+    /* the import options' combination rules, and their files readable, before any row runs */
+    double rot_axis[3] = {0, 0, 0}, rot_deg = 0;
+    if (!rc) rc = bcs_import_inputs_check(in, rot_axis, &rot_deg, e);
+    const char *fk[3] = {"mesh", "surface", "cavity_surface"};
+    const char *fv[3] = {in->imp.mesh_file, in->imp.surface_file, in->imp.cavity_surface};
+    for (int q = 0; q < 3 && !rc; q++) {
+      if (!fv[q][0]) continue;
+      FILE *fp = fopen(fv[q], "rb");
+      if (!fp) rc = bcs_fail(e, BCS_EINPUT, "%s: \"%s\" %s cannot be read (%s)", where, fk[q],
+                             fv[q], strerror(errno));
+      else fclose(fp);
+    }
     bcs_patient p;
     if (!rc) {
       set_key(in, k, 8192);
@@ -607,6 +702,9 @@ int bcs_design_validate(const bcs_design *d, int i, bcs_err *e) {
 
 void bcs_design_free(bcs_design *d) {
   for (int i = 0; d->row_json && i < d->nrows; i++) free(d->row_json[i]);
+  for (int i = 0; d->row_geom && i < d->nrows; i++) free(d->row_geom[i]);
+  free(d->row_geom);
+  d->row_geom = NULL;
   for (size_t q = 0; d->row_val && q < (size_t)d->nrows * d->nvars; q++) free(d->row_val[q]);
   free(d->row_json);
   free(d->row_val);

@@ -1,5 +1,7 @@
 /* row.c - the state of one cohort row folder DIR/rows/NNNN, read from its files:
  *   input.json   the row's patient file (written by the runner before the first stage)
+ *   geometry.txt the content hashes of the geometry files input.json names (bcs_design
+ *                row_geom; absent for a parametric row): a changed mesh makes the row stale
  *   status.json  {"status": "running"|"complete"|"failed", "attempts", "wall_s", "error",
  *                 "exit_code", "signal", "pid", "host"} (written atomically by the runner)
  *   run.log      stdout and stderr of the row's stage processes, every attempt appended
@@ -54,12 +56,19 @@ static char *slurp(const char *dir, const char *name) {
   return s;
 }
 
-void bcs_row_state_read(const char *row_dir, const char *row_json, bcs_row_state *s) {
+void bcs_row_state_read(const char *row_dir, const char *row_json, const char *row_geom,
+                        bcs_row_state *s) {
   memset(s, 0, sizeof *s);
   s->status = BCS_ROW_PENDING;
   if (row_json) {
     char *in = slurp(row_dir, "input.json");
     s->stale = in && strcmp(in, row_json) != 0;
+    /* the same row text naming a geometry file whose content changed is a changed row too */
+    if (in && !s->stale && row_geom) {
+      char *g = slurp(row_dir, "geometry.txt");
+      s->stale = strcmp(g ? g : "", row_geom) != 0;
+      free(g);
+    }
     free(in);
     if (s->stale) return; /* the design changed this row: everything is re-run */
   }

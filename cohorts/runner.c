@@ -131,7 +131,7 @@ int bcs_cohort_run_row(const bcs_design *d, int i, const bcs_cohort_opts *o, bcs
   char row[4200], path[4300], log[4300], exe[4096];
   bcs_row_dir(o->out, i, d->nrows, row, sizeof row);
   BCS_TRY(bcs_mkdirs(row, e));
-  bcs_row_state_read(row, d->row_json[i], st);
+  bcs_row_state_read(row, d->row_json[i], d->row_geom ? d->row_geom[i] : NULL, st);
   if (st->status == BCS_ROW_COMPLETE) return BCS_OK;
   if (st->status == BCS_ROW_FAILED && !o->retry_failed) return BCS_OK;
   /* a row still marked running is taken over: the caller owns it (the scheduler skips rows
@@ -142,9 +142,15 @@ int bcs_cohort_run_row(const bcs_design *d, int i, const bcs_cohort_opts *o, bcs
     for (size_t k = 0; k < sizeof old / sizeof *old; k++) remove(bcs_path(path, sizeof path, row, old[k]));
     st->attempts = 0;
     st->wall_s = 0;
-    log_line(log, "== bcsplan cohort: the design's row changed%s%s: re-running from scratch\n", "", "");
+    log_line(log, "== bcsplan cohort: the design's row (or a geometry file it names) changed%s%s: "
+             "re-running from scratch\n", "", "");
   }
   BCS_TRY(bcs_write_text(bcs_path(path, sizeof path, row, "input.json"), d->row_json[i], e));
+  bcs_path(path, sizeof path, row, "geometry.txt");
+  if (d->row_geom && d->row_geom[i] && d->row_geom[i][0])
+    BCS_TRY(bcs_write_text(path, d->row_geom[i], e));
+  else
+    remove(path);
   st->attempts++;
   st->error[0] = '\0';
   BCS_TRY(write_status(row, "running", st, 0, 0, e));
@@ -220,7 +226,7 @@ int bcs_cohort_run_all(const bcs_design *d, const bcs_cohort_opts *o, int *nfail
     char row[4200];
     bcs_row_state s;
     bcs_row_dir(o->out, i, n, row, sizeof row);
-    bcs_row_state_read(row, d->row_json[i], &s);
+    bcs_row_state_read(row, d->row_json[i], d->row_geom ? d->row_geom[i] : NULL, &s);
     if (s.status == BCS_ROW_COMPLETE) ncomplete++;
     else if (s.status == BCS_ROW_RUNNING) nrun++;
     else if (s.status == BCS_ROW_FAILED && !o->retry_failed) nfail++;
@@ -285,7 +291,7 @@ int bcs_cohort_run_all(const bcs_design *d, const bcs_cohort_opts *o, int *nfail
     char row[4200];
     bcs_row_dir(o->out, i, n, row, sizeof row);
     bcs_row_state s;
-    bcs_row_state_read(row, NULL, &s);
+    bcs_row_state_read(row, NULL, NULL, &s);
     if (!WIFEXITED(ws) || WEXITSTATUS(ws) > 1) { /* the supervisor itself died */
       bcs_err we;
       bcs_err_clear(&we);

@@ -8,7 +8,9 @@
  *   fibroglandular (number, %), breast_volume (cm^3), cavity ("sphere"|"ellipsoid"),
  *   axes ("A:B:C" or [A, B, C]), fidelity (string), until (h), max_dt (h), intact (bool),
  *   params (string: a parameter-set name or file, like --params), set (object: parameter
- *   name -> number, like --set NAME=VALUE).
+ *   name -> number, like --set NAME=VALUE), and the geometry-import keys (mesh, region,
+ *   units, clamp_plane, fixed_region, remesh, surface, cavity_surface, chest_point,
+ *   chest_normal, cavity_centre, cavity_semi_axes: bcs_import_input below).
  * Unknown keys are an error.  Command-line values override the file; the exclusive pairs
  * (location/clock, density/fibroglandular) override as a pair: a command-line --clock
  * replaces a file "location" and vice versa, and a command-line --cavity sphere drops a file
@@ -115,6 +117,76 @@ enum bcs_input_field {
   BCS_IN_ROTATION = 1u << 15
 };
 
+/* ---- geometry-import inputs (issue 13): options and patient-file keys ----
+ *   --mesh FILE            "mesh": "FILE"
+ *   --region NAME=T[,T]    "region": {"breast": 5, "chest": [7, 8], "clamp": [3, 4]}
+ *   --units m|cm|mm        "units": "m"
+ *   --clamp-plane P:N:TOL  "clamp_plane": "PX:PY:PZ:NX:NY:NZ:TOL", [7 numbers] or a list of them
+ *   --fixed-region N|TAG   "fixed_region": "name" or tag
+ *   --remesh               "remesh": true
+ *   --surface FILE         "surface": "FILE"
+ *   --cavity-surface FILE  "cavity_surface": "FILE"
+ *   --chest-point X:Y:Z    "chest_point": [x, y, z] or "X:Y:Z" (also chest_normal,
+ *                          cavity_centre)
+ *   --cavity-semi-axes A[:B:C]  "cavity_semi_axes": [a, b, c], a number or "A:B:C"
+ * A relative FILE in a patient file is relative to that file's folder (in a cohort design,
+ * to the design's folder); patient.json records the file's absolute path ("mesh_file").
+ * The command line overrides the file per option; --mesh / --surface replace both file keys
+ * "mesh" and "surface", an ellipsoidal cavity (--cavity-centre / --cavity-semi-axes) or
+ * --cavity-surface replaces the file's cavity keys, --region NAME the file's region NAME, and
+ * --clamp-plane (any number) the file's planes.  --export-mphtxt is an output, command line
+ * only. */
+enum bcs_import_field {
+  BCS_IMP_MESH = 1u << 0,
+  BCS_IMP_REGION_BREAST = 1u << 1, /* BCS_IMP_REGION_BREAST << (r - 1), r = 1 breast .. 4 clamp */
+  BCS_IMP_REGION_CAVITY = 1u << 2,
+  BCS_IMP_REGION_CHEST = 1u << 3,
+  BCS_IMP_REGION_CLAMP = 1u << 4,
+  BCS_IMP_UNITS = 1u << 5,
+  BCS_IMP_CLAMP_PLANE = 1u << 6,
+  BCS_IMP_FIXED_REGION = 1u << 7,
+  BCS_IMP_REMESH = 1u << 8,
+  BCS_IMP_SURFACE = 1u << 9,
+  BCS_IMP_CAVITY_SURFACE = 1u << 10,
+  BCS_IMP_CHEST_POINT = 1u << 11,
+  BCS_IMP_CHEST_NORMAL = 1u << 12,
+  BCS_IMP_CAVITY_CENTRE = 1u << 13,
+  BCS_IMP_CAVITY_SEMI_AXES = 1u << 14
+};
+#define BCS_IMP_REGIONS (BCS_IMP_REGION_BREAST | BCS_IMP_REGION_CAVITY | BCS_IMP_REGION_CHEST | \
+                         BCS_IMP_REGION_CLAMP)
+
+typedef struct bcs_import_input {
+  unsigned set;            /* bcs_import_field bits given */
+  unsigned from_file;      /* bits that came from the patient file (named in messages) */
+  char where[512];         /* the patient file (or "design row 3") the file bits came from */
+  char mesh_file[1024];
+  int region_tag[4];       /* --region breast|cavity|chest=TAG ([BCS_REGION_*]) */
+  int clamp_tag;           /* --region clamp=TAG (physical surface group) */
+  int region_nextra[5];    /* --region NAME=T1,T2,...: the tags after the first ([4] clamp) */
+  int region_extra[5][15];
+  double units_scale;      /* --units m|cm|mm: 1000 | 10 | 1; 0 = not given (mm, checked) */
+  char units[8];
+  int nplanes;             /* --clamp-plane PX:PY:PZ:NX:NY:NZ:TOL (repeatable, at most 6) */
+  double plane[6][7];
+  int fixed_tag;           /* --fixed-region TAG (gmsh volume group / COMSOL domain) */
+  char fixed_name[64];     /* --fixed-region NAME (gmsh physical volume name) */
+  int remesh;              /* --remesh: re-mesh the imported volume with gmsh */
+  /* --surface FILE (parsed in inputs_surface.c, meshed by mesher/bcs_surface.h) */
+  char surface_file[1024];
+  char cavity_surface[1024];
+  int have_chest_point, have_chest_normal, have_cavity_centre, have_cavity_axes;
+  double chest_point[3], chest_normal[3];  /* --chest-point X:Y:Z, --chest-normal NX:NY:NZ */
+  double cavity_centre[3], cavity_axes[3]; /* --cavity-centre X:Y:Z, --cavity-semi-axes A:B:C */
+} bcs_import_input;
+
+/* How an import option is named in messages: "--mesh", or "\"mesh\" (where)" when it came
+ * from the patient file. */
+const char *bcs_import_name(const bcs_import_input *imp, unsigned bit, char *buf, size_t n);
+/* path made absolute (the working folder prepended to a relative one; "." components and
+ * repeated slashes dropped, nothing resolved through the file system). */
+int bcs_path_absolute(const char *path, char *out, size_t n, bcs_err *e);
+
 typedef struct bcs_patient_input {
   unsigned set;       /* bcs_input_field bits of the values given */
   unsigned from_file; /* bits of values that came from the patient file (for messages) */
@@ -137,6 +209,7 @@ typedef struct bcs_patient_input {
   int params_from_file;          /* 1 if params came from the patient file */
   int noverrides;                /* --set / "set" overrides, applied in order (later wins) */
   bcs_param_override overrides[BCS_PS_MAX];
+  bcs_import_input imp; /* geometry-import options (not bcs_input_field bits) */
 } bcs_patient_input;
 
 /* Empty input (nothing set). */
@@ -215,36 +288,29 @@ typedef struct bcs_cli {
   char fidelity[24];
   /* plan/mesh: the resolved parameter set (written to DIR/params.json by the driver) */
   bcs_paramset params;
-  /* plan/mesh --mesh FILE (issue 13): import a volume mesh instead of generating one; the
-   * driver reads and validates it (mesher/bcs_mesher.h bcs_mesh_import) before writing */
-  char mesh_file[1024];
-  int region_tag[4];      /* --region breast|cavity|chest=TAG ([BCS_REGION_*]) */
-  int clamp_tag;          /* --region clamp=TAG (physical surface group) */
-  double units_scale;     /* --units m|cm|mm: 1000 | 10 | 1; 0 = not given (mm, checked) */
-  char units[8];
-  int nplanes;            /* --clamp-plane PX:PY:PZ:NX:NY:NZ:TOL (repeatable, at most 6) */
-  double plane[6][7];
-  int region_nextra[5];   /* --region NAME=T1,T2,...: the tags after the first ([4] clamp) */
-  int region_extra[5][15];
-  int fixed_tag;          /* --fixed-region TAG (gmsh volume group / COMSOL domain) */
-  char fixed_name[64];    /* --fixed-region NAME (gmsh physical volume name) */
-  int remesh;             /* --remesh: re-mesh the imported volume with gmsh */
+  /* plan/mesh: the geometry-import options (issue 13), command line merged over the patient
+   * file's keys (bcs_import_input above); the driver reads and validates the files
+   * (mesher/bcs_mesher.h bcs_mesh_import, mesher/bcs_surface.h) before writing */
+  bcs_import_input imp;
   char export_mphtxt[1024]; /* plan/mesh --export-mphtxt FILE: the run's mesh as COMSOL text */
-  /* plan/mesh --surface FILE (issue 13; parsed in inputs_surface.c, meshed by
-   * mesher/bcs_surface.h): a breast surface closed by the chest-wall plane and meshed */
-  char surface_file[1024];
-  char cavity_surface[1024];  /* --cavity-surface FILE */
-  int have_chest_point, have_chest_normal, have_cavity_centre, have_cavity_axes;
-  double chest_point[3], chest_normal[3]; /* --chest-point X:Y:Z, --chest-normal NX:NY:NZ */
-  double cavity_centre[3], cavity_axes[3]; /* --cavity-centre X:Y:Z, --cavity-semi-axes A:B:C */
   double cavity_rot_axis[3], cavity_rot_deg; /* --cavity-rotation with --surface */
 } bcs_cli;
 
-/* --surface options (inputs_surface.c): 1 if name is one of them; parse one into cli;
- * check their combination once all options are read (merged: the patient values). */
+/* --surface options (inputs_surface.c): 1 if name is one of them; parse one (val as text;
+ * shown: how the option is named in messages, e.g. "--chest-point" or "\"chest_point\"
+ * (p.json)") into imp; check their combination once all options are read (merged: the
+ * patient values, merged->imp the import options; the cavity rotation of a --surface cavity
+ * moves into rot_axis / rot_deg). */
 int bcs_surface_option_known(const char *name);
-int bcs_surface_option(bcs_cli *cli, const char *name, const char *val, bcs_err *e);
-int bcs_surface_inputs_check(bcs_cli *cli, bcs_patient_input *merged, bcs_err *e);
+int bcs_surface_option(bcs_import_input *imp, const char *name, const char *val,
+                       const char *shown, bcs_err *e);
+int bcs_surface_inputs_check(bcs_patient_input *merged, double rot_axis[3], double *rot_deg,
+                             bcs_err *e);
+/* Every combination rule of the import options with each other and with the patient values
+ * (bcs_surface_inputs_check and the --mesh rules), as `bcsplan plan` applies them before
+ * reading any file; used by the command line and by cohort validation. */
+int bcs_import_inputs_check(bcs_patient_input *merged, double rot_axis[3], double *rot_deg,
+                            bcs_err *e);
 
 /* Parse argv (argv[0] is the program).  For plan and mesh, p receives the resolved patient
  * (file values overridden by options) and cli->params the resolved parameter set; for

@@ -2,6 +2,7 @@
  * -> resolved bcs_patient (defaults, cavity centre and size, fit, material).
  * The rules are stated in bcs_pipeline.h.  Nothing here writes files.
  */
+#define _POSIX_C_SOURCE 200809L /* getcwd */
 #include <ctype.h>
 #include <json-c/json.h>
 #include <math.h>
@@ -9,6 +10,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <unistd.h>
 
 #include "bcs_pipeline.h"
 
@@ -291,6 +293,10 @@ static double largest_cbvp(const geo *g) {
 
 static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char *fn, bcs_err *e);
 static int check_pairs(const bcs_patient_input *in, const char *file, bcs_err *e);
+static int import_key(bcs_patient_input *in, const char *key, json_object *val, const char *where,
+                      const char *path, bcs_err *e);
+static const char *import_key_opt(const char *key);
+static void merge_import(bcs_import_input *f, const bcs_import_input *c);
 
 /* Re-check every set value with the same rules as the parsers (for callers that fill a
  * bcs_patient_input directly, e.g. cohorts): each value is formatted and re-applied. */
@@ -807,6 +813,7 @@ int bcs_patient_input_read_file(const char *path, bcs_patient_input *in, bcs_err
 
 int bcs_patient_key_known(const char *key) {
   if (!strcmp(key, "params") || !strcmp(key, "set")) return 1;
+  if (import_key_opt(key)) return 1;
   for (int i = 0; i < NFIELDS; i++)
     if (!strcmp(key, FIELDS[i].key)) return 1;
   return 0;
@@ -875,6 +882,11 @@ int bcs_patient_input_from_json(const void *obj, const char *where, const char *
       if (rc) break;
       continue;
     }
+    if (import_key_opt(key)) {
+      rc = import_key(in, key, val, where, path, e);
+      if (rc) break;
+      continue;
+    }
     const fdef *f = NULL;
     for (int i = 0; i < NFIELDS; i++)
       if (strcmp(key, FIELDS[i].key) == 0) f = &FIELDS[i];
@@ -886,7 +898,9 @@ int bcs_patient_input_from_json(const void *obj, const char *where, const char *
       rc = bcs_fail(e, BCS_EINPUT, "patient file %s: unknown key \"%s\"; accepted keys: cbvp, "
                     "location, clock, side, distance, depth, density, fibroglandular, "
                     "breast_volume, cavity, axes, cavity_rotation, fidelity, until, max_dt, "
-                    "intact, params, set%s", where, key,
+                    "intact, params, set, and for imported geometry mesh, region, units, clamp_plane, "
+                    "fixed_region, remesh, surface, cavity_surface, chest_point, chest_normal, "
+                    "cavity_centre, cavity_semi_axes%s", where, key,
                     resolved ? " (this looks like a run folder's resolved patient.json: re-run "
                     "its stages with `bcsplan solve DIR` / `bcsplan report DIR`, or write a "
                     "patient file with the keys above)" : "");
@@ -968,6 +982,8 @@ int bcs_patient_input_from_json(const void *obj, const char *where, const char *
   }
   if (rc) return rc;
   in->from_file = in->set;
+  in->imp.from_file = in->imp.set;
+  snprintf(in->imp.where, sizeof in->imp.where, "%s", where);
   return check_pairs(in, where, e);
 }
 
@@ -1006,6 +1022,7 @@ static void merge(bcs_patient_input *file, const bcs_patient_input *cli) {
   /* the file's overrides first, then the command line's (later wins) */
   for (int k = 0; k < cli->noverrides && file->noverrides < BCS_PS_MAX; k++)
     file->overrides[file->noverrides++] = cli->overrides[k];
+  merge_import(&file->imp, &cli->imp);
 }
 
 /* ---- command line ---- */
@@ -1122,6 +1139,15 @@ const char *bcs_usage(void) {
          "                          Both also embed a cavity in an intact --mesh breast: its\n"
          "                          skin is closed by the chest-wall plane and remeshed as a\n"
          "                          --surface (the imported chest wall becomes the slab)\n"
+         "  Every import option is also a patient-file key (cohort designs too): \"mesh\",\n"
+         "                          \"surface\", \"cavity_surface\" (paths relative to the file's\n"
+         "                          folder; patient.json records them absolute), \"region\":\n"
+         "                          {\"breast\": 5, \"clamp\": [3, 4]}, \"units\": \"m\",\n"
+         "                          \"clamp_plane\": \"P:N:TOL\" or a list, \"fixed_region\": 4 or\n"
+         "                          \"name\", \"remesh\": true, \"chest_point\" / \"chest_normal\" /\n"
+         "                          \"cavity_centre\": [x, y, z], \"cavity_semi_axes\": [a, b, c]\n"
+         "                          or r; the command line overrides them (--export-mphtxt is\n"
+         "                          command line only)\n"
          "  -v, --verbose           let the stages print details\n"
          "With no patient values the reference patient of MODEL.md is used (CBVP 8.7 %, right\n"
          "breast, 1324 cm^3, UOQ cavity centred at (-17.5, 22.5, 35.5) mm, 30 %\n"
@@ -1146,11 +1172,33 @@ static int copy_path(char *dst, size_t n, const char *src, const char *what, bcs
   return BCS_OK;
 }
 
-/* --mesh FILE, --region NAME=TAG, --units U, --clamp-plane P:N:TOL into cli. */
-static int import_option(bcs_cli *cli, const char *name, const char *val, bcs_err *e) {
+/* Region index of a --region NAME (BCS_REGION_* of common/bcs_mesh.h; 4 clamp; 0 unknown). */
+static int region_index(const char *nm) {
+  if (lower_eq(nm, "breast")) return 1;
+  if (lower_eq(nm, "cavity")) return 2;
+  if (lower_eq(nm, "chest") || lower_eq(nm, "chest_wall") || lower_eq(nm, "slab")) return 3;
+  if (lower_eq(nm, "clamp")) return 4;
+  return 0;
+}
+
+static void region_store(bcs_import_input *imp, int r, const int *tags, int ntag) {
+  if (r == 4) imp->clamp_tag = tags[0];
+  else imp->region_tag[r] = tags[0];
+  imp->region_nextra[r] = ntag - 1;
+  for (int i = 1; i < ntag; i++) imp->region_extra[r][i - 1] = tags[i];
+  imp->set |= BCS_IMP_REGION_BREAST << (r - 1);
+}
+
+/* --mesh FILE, --region NAME=TAG, --units U, --clamp-plane P:N:TOL, --fixed-region, --remesh
+ * into imp; shown (NULL: the option name) names it in messages. */
+static int import_option(bcs_import_input *imp, const char *name, const char *val,
+                         const char *shown, bcs_err *e) {
+  const char *sn = shown ? shown : name;
   if (!strcmp(name, "--mesh")) {
-    if (cli->mesh_file[0]) return bcs_fail(e, BCS_EINPUT, "--mesh given more than once");
-    return copy_path(cli->mesh_file, sizeof cli->mesh_file, val, "--mesh", e);
+    if (imp->mesh_file[0]) return bcs_fail(e, BCS_EINPUT, "%s given more than once", sn);
+    BCS_TRY(copy_path(imp->mesh_file, sizeof imp->mesh_file, val, sn, e));
+    imp->set |= BCS_IMP_MESH;
+    return BCS_OK;
   }
   if (!strcmp(name, "--units")) {
     static const struct {
@@ -1159,65 +1207,64 @@ static int import_option(bcs_cli *cli, const char *name, const char *val, bcs_er
     } U[] = {{"mm", 1}, {"cm", 10}, {"m", 1000}};
     for (int i = 0; i < 3; i++)
       if (!strcmp(val, U[i].u)) {
-        cli->units_scale = U[i].s;
-        snprintf(cli->units, sizeof cli->units, "%s", U[i].u);
+        imp->units_scale = U[i].s;
+        snprintf(imp->units, sizeof imp->units, "%s", U[i].u);
+        imp->set |= BCS_IMP_UNITS;
         return BCS_OK;
       }
-    return bcs_fail(e, BCS_EINPUT, "--units '%s': accepted m, cm or mm (the length unit of the "
-                    "--mesh file's coordinates; bcsplan converts them to mm)", val);
+    return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted m, cm or mm (the length unit of the "
+                    "--mesh file's coordinates; bcsplan converts them to mm)", sn, val);
   }
   if (!strcmp(name, "--clamp-plane")) {
     double a[7];
-    if (cli->nplanes >= 6)
-      return bcs_fail(e, BCS_EINPUT, "--clamp-plane given more than 6 times");
+    if (imp->nplanes >= 6)
+      return bcs_fail(e, BCS_EINPUT, "%s: more than 6 planes", sn);
     if (!parse_colon_list(val, 7, a))
-      return bcs_fail(e, BCS_EINPUT, "--clamp-plane '%s': accepted PX:PY:PZ:NX:NY:NZ:TOL (a point "
+      return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted PX:PY:PZ:NX:NY:NZ:TOL (a point "
                       "of the plane and its normal in mm, and the distance tolerance in mm), "
-                      "e.g. 0:0:-20:0:0:1:0.01", val);
+                      "e.g. 0:0:-20:0:0:1:0.01", sn, val);
     if (!(sqrt(a[3] * a[3] + a[4] * a[4] + a[5] * a[5]) > 0) || !(a[6] >= 0))
-      return bcs_fail(e, BCS_EINPUT, "--clamp-plane '%s': the normal must be non-zero and the "
-                      "tolerance >= 0 mm", val);
-    memcpy(cli->plane[cli->nplanes++], a, sizeof a);
+      return bcs_fail(e, BCS_EINPUT, "%s '%s': the normal must be non-zero and the "
+                      "tolerance >= 0 mm", sn, val);
+    memcpy(imp->plane[imp->nplanes++], a, sizeof a);
+    imp->set |= BCS_IMP_CLAMP_PLANE;
     return BCS_OK;
   }
-  if (!strcmp(name, "--export-mphtxt")) {
-    if (cli->export_mphtxt[0]) return bcs_fail(e, BCS_EINPUT, "--export-mphtxt given more than once");
-    return copy_path(cli->export_mphtxt, sizeof cli->export_mphtxt, val, "--export-mphtxt", e);
-  }
   if (!strcmp(name, "--remesh")) {
-    cli->remesh = 1;
+    if (lower_eq(val, "true")) imp->remesh = 1;
+    else if (lower_eq(val, "false")) imp->remesh = 0;
+    else return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted true or false", sn, val);
+    imp->set |= BCS_IMP_REMESH;
     return BCS_OK;
   }
   if (!strcmp(name, "--fixed-region")) {
     double t;
-    if (cli->fixed_tag || cli->fixed_name[0])
-      return bcs_fail(e, BCS_EINPUT, "--fixed-region given more than once");
+    if (imp->fixed_tag || imp->fixed_name[0])
+      return bcs_fail(e, BCS_EINPUT, "%s given more than once", sn);
     if (parse_number(val, &t)) {
       if (!(t >= 1 && t <= 2147483647.0) || t != floor(t))
-        return bcs_fail(e, BCS_EINPUT, "--fixed-region %s: a tag (gmsh physical volume group, "
-                        "COMSOL domain number) is a positive integer", val);
-      cli->fixed_tag = (int)t;
+        return bcs_fail(e, BCS_EINPUT, "%s %s: a tag (gmsh physical volume group, "
+                        "COMSOL domain number) is a positive integer", sn, val);
+      imp->fixed_tag = (int)t;
+      imp->set |= BCS_IMP_FIXED_REGION;
       return BCS_OK;
     }
-    if (!*val || strlen(val) >= sizeof cli->fixed_name)
-      return bcs_fail(e, BCS_EINPUT, "--fixed-region '%s': give the physical volume group's name "
-                      "(at most %zu characters) or tag", val, sizeof cli->fixed_name - 1);
-    snprintf(cli->fixed_name, sizeof cli->fixed_name, "%s", val);
+    if (!*val || strlen(val) >= sizeof imp->fixed_name)
+      return bcs_fail(e, BCS_EINPUT, "%s '%s': give the physical volume group's name "
+                      "(at most %zu characters) or tag", sn, val, sizeof imp->fixed_name - 1);
+    snprintf(imp->fixed_name, sizeof imp->fixed_name, "%s", val);
+    imp->set |= BCS_IMP_FIXED_REGION;
     return BCS_OK;
   }
   /* --region NAME=TAG[,TAG...] */
   const char *eq = strchr(val, '=');
   double t = 0;
-  int r = 0;
   char nm[32] = "";
   if (eq && (size_t)(eq - val) < sizeof nm) {
     memcpy(nm, val, (size_t)(eq - val));
     nm[eq - val] = '\0';
   }
-  if (lower_eq(nm, "breast")) r = 1; /* BCS_REGION_* of common/bcs_mesh.h */
-  else if (lower_eq(nm, "cavity")) r = 2;
-  else if (lower_eq(nm, "chest") || lower_eq(nm, "chest_wall") || lower_eq(nm, "slab")) r = 3;
-  else if (lower_eq(nm, "clamp")) r = 4;
+  int r = region_index(nm);
   int ok = r != 0 && eq != NULL, ntag = 0, tags[16];
   for (const char *q = ok ? eq + 1 : ""; ok && *q;) {
     char num[32];
@@ -1233,15 +1280,288 @@ static int import_option(bcs_cli *cli, const char *name, const char *val, bcs_er
     if (c && !*q) ok = 0;
   }
   if (!ok || !ntag)
-    return bcs_fail(e, BCS_EINPUT, "--region '%s': accepted NAME=TAG[,TAG...] (at most 16 tags) "
+    return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted NAME=TAG[,TAG...] (at most 16 tags) "
                     "with NAME breast, cavity, chest (or chest_wall, slab: physical volume groups "
                     "of a .msh, domain numbers of a .mphtxt) or clamp (the physical surface "
                     "groups / COMSOL boundary numbers of the Dirichlet faces) and TAG a positive "
-                    "tag in the --mesh file", val);
-  if (r == 4) cli->clamp_tag = tags[0];
-  else cli->region_tag[r] = tags[0];
-  cli->region_nextra[r] = ntag - 1;
-  for (int i = 1; i < ntag; i++) cli->region_extra[r][i - 1] = tags[i];
+                    "tag in the --mesh file", sn, val);
+  region_store(imp, r, tags, ntag);
+  return BCS_OK;
+}
+
+/* The import keys of a patient file (bcs_import_input in bcs_pipeline.h). */
+static const struct {
+  const char *key, *opt;
+} IMPORT_KEYS[] = {{"mesh", "--mesh"},
+                   {"region", "--region"},
+                   {"units", "--units"},
+                   {"clamp_plane", "--clamp-plane"},
+                   {"fixed_region", "--fixed-region"},
+                   {"remesh", "--remesh"},
+                   {"surface", "--surface"},
+                   {"cavity_surface", "--cavity-surface"},
+                   {"chest_point", "--chest-point"},
+                   {"chest_normal", "--chest-normal"},
+                   {"cavity_centre", "--cavity-centre"},
+                   {"cavity_semi_axes", "--cavity-semi-axes"}};
+#define NIMPORT_KEYS ((int)(sizeof IMPORT_KEYS / sizeof IMPORT_KEYS[0]))
+
+static const char *import_key_opt(const char *key) {
+  for (int i = 0; i < NIMPORT_KEYS; i++)
+    if (!strcmp(key, IMPORT_KEYS[i].key)) return IMPORT_KEYS[i].opt;
+  return NULL;
+}
+
+/* A JSON array of n numbers as "a:b:c" text; 0 if it is not one. */
+static int json_numbers_text(json_object *v, size_t n, char *buf, size_t bn) {
+  if (!json_object_is_type(v, json_type_array) || json_object_array_length(v) != n) return 0;
+  size_t k = 0;
+  for (size_t i = 0; i < n; i++) {
+    json_object *x = json_object_array_get_idx(v, i);
+    if (!json_object_is_type(x, json_type_double) && !json_object_is_type(x, json_type_int)) return 0;
+    k += (size_t)snprintf(buf + k, bn - k, "%s%.17g", i ? ":" : "", json_object_get_double(x));
+    if (k >= bn) return 0;
+  }
+  return 1;
+}
+
+/* A file path of a patient file: relative to the file's folder (path: the patient file). */
+static int file_path_value(const char *v, const char *path, const char *shown, char *out,
+                           size_t n, bcs_err *e) {
+  if (!*v) return bcs_fail(e, BCS_EINPUT, "%s: empty path", shown);
+  const char *sl = path ? strrchr(path, '/') : NULL;
+  int k = v[0] != '/' && sl ? snprintf(out, n, "%.*s/%s", (int)(sl - path), path, v)
+                            : snprintf(out, n, "%s", v);
+  if (k < 0 || (size_t)k >= n)
+    return bcs_fail(e, BCS_EINPUT, "%s: the path is longer than %zu characters", shown, n - 1);
+  return BCS_OK;
+}
+
+/* One import key of a patient file into in->imp: the value checked for its JSON type, then
+ * given as text to the command-line option's own parser (same rules, messages naming the key
+ * and where). */
+static int import_key(bcs_patient_input *in, const char *key, json_object *val, const char *where,
+                      const char *path, bcs_err *e) {
+  bcs_import_input *imp = &in->imp;
+  char shown[700], text[4200];
+  snprintf(shown, sizeof shown, "\"%s\" (%s)", key, where);
+  const char *opt = import_key_opt(key);
+  enum json_type t = json_object_get_type(val);
+  int isnum = t == json_type_double || t == json_type_int;
+  if (!strcmp(key, "mesh") || !strcmp(key, "surface") || !strcmp(key, "cavity_surface")) {
+    if (t != json_type_string)
+      return bcs_fail(e, BCS_EINPUT, "%s must be a string: the file's path (relative to the "
+                      "folder of %s)", shown, where);
+    char p[4096];
+    BCS_TRY(file_path_value(json_object_get_string(val), path, shown, p, sizeof p, e));
+    if (!strcmp(key, "mesh")) return import_option(imp, opt, p, shown, e);
+    return bcs_surface_option(imp, opt, p, shown, e);
+  }
+  if (!strcmp(key, "region")) {
+    if (t != json_type_object || json_object_object_length(val) == 0)
+      return bcs_fail(e, BCS_EINPUT, "%s must be an object {NAME: TAG or [TAG, ...]} with NAME "
+                      "breast, cavity, chest (chest_wall, slab) or clamp, e.g. {\"breast\": 5, "
+                      "\"clamp\": [3, 4]}", shown);
+    json_object_object_foreach(val, rn, rv) {
+      int r = region_index(rn);
+      if (!r)
+        return bcs_fail(e, BCS_EINPUT, "%s: unknown region \"%s\": accepted breast, cavity, chest "
+                        "(or chest_wall, slab: volume groups of a .msh, domain numbers of a "
+                        ".mphtxt) or clamp (the surface groups / COMSOL boundary numbers of the "
+                        "Dirichlet faces)", shown, rn);
+      if (imp->set & (BCS_IMP_REGION_BREAST << (r - 1)))
+        return bcs_fail(e, BCS_EINPUT, "%s: region %s given twice (chest, chest_wall and slab "
+                        "are one region)", shown, rn);
+      size_t k = (size_t)snprintf(text, sizeof text, "%s=", rn);
+      int ok = 1;
+      if (json_object_is_type(rv, json_type_int)) {
+        ok = json_object_get_int64(rv) >= 1 && json_object_get_int64(rv) <= 2147483647LL;
+        snprintf(text + k, sizeof text - k, "%lld", (long long)json_object_get_int64(rv));
+      } else if (json_object_is_type(rv, json_type_array) && json_object_array_length(rv) > 0 &&
+                 json_object_array_length(rv) <= 16) {
+        for (size_t i = 0; ok && i < json_object_array_length(rv) && k < sizeof text - 40; i++) {
+          json_object *x = json_object_array_get_idx(rv, i);
+          ok = json_object_is_type(x, json_type_int) && json_object_get_int64(x) >= 1 &&
+               json_object_get_int64(x) <= 2147483647LL;
+          if (ok) k += (size_t)snprintf(text + k, sizeof text - k, "%s%lld", i ? "," : "",
+                                        (long long)json_object_get_int64(x));
+        }
+      } else {
+        ok = 0;
+      }
+      char sub[800];
+      snprintf(sub, sizeof sub, "\"region\".\"%s\" (%s)", rn, where);
+      if (!ok)
+        return bcs_fail(e, BCS_EINPUT, "%s = %s: accepted a positive integer tag or a list of "
+                        "at most 16 (e.g. [3, 4]) of the --mesh file", sub,
+                        json_object_to_json_string_ext(rv, JSON_C_TO_STRING_PLAIN));
+      BCS_TRY(import_option(imp, "--region", text, sub, e));
+    }
+    return BCS_OK;
+  }
+  if (!strcmp(key, "units") || !strcmp(key, "fixed_region")) {
+    const char *v = text;
+    if (t == json_type_string) v = json_object_get_string(val);
+    else if (!strcmp(key, "fixed_region") && isnum)
+      snprintf(text, sizeof text, "%.17g", json_object_get_double(val));
+    else
+      return bcs_fail(e, BCS_EINPUT, "%s must be %s", shown, !strcmp(key, "units")
+                      ? "a string \"m\", \"cm\" or \"mm\"" : "a volume group's name (string) or "
+                      "tag (integer)");
+    return import_option(imp, opt, v, shown, e);
+  }
+  if (!strcmp(key, "remesh")) {
+    if (t != json_type_boolean) return bcs_fail(e, BCS_EINPUT, "%s must be true or false", shown);
+    return import_option(imp, opt, json_object_get_boolean(val) ? "true" : "false", shown, e);
+  }
+  if (!strcmp(key, "clamp_plane")) {
+    /* one plane ("P:N:TOL" or 7 numbers) or a list of planes */
+    int single = t == json_type_string || json_numbers_text(val, 7, text, sizeof text);
+    size_t np = single ? 1 : t == json_type_array ? json_object_array_length(val) : 0;
+    if (np == 0)
+      return bcs_fail(e, BCS_EINPUT, "%s must be a plane \"PX:PY:PZ:NX:NY:NZ:TOL\" or [px, py, "
+                      "pz, nx, ny, nz, tol] (a point, the normal and the tolerance, mm), or a "
+                      "list of at most 6 planes", shown);
+    for (size_t i = 0; i < np; i++) {
+      json_object *x = single ? val : json_object_array_get_idx(val, i);
+      const char *v = text;
+      if (json_object_is_type(x, json_type_string)) v = json_object_get_string(x);
+      else if (!json_numbers_text(x, 7, text, sizeof text))
+        return bcs_fail(e, BCS_EINPUT, "%s: plane %zu must be \"PX:PY:PZ:NX:NY:NZ:TOL\" or 7 "
+                        "numbers", shown, i + 1);
+      BCS_TRY(import_option(imp, opt, v, shown, e));
+    }
+    return BCS_OK;
+  }
+  /* chest_point, chest_normal, cavity_centre (3 numbers), cavity_semi_axes (1 or 3) */
+  const char *v = text;
+  int axes = !strcmp(key, "cavity_semi_axes");
+  if (t == json_type_string) v = json_object_get_string(val);
+  else if (axes && isnum) snprintf(text, sizeof text, "%.17g", json_object_get_double(val));
+  else if (!json_numbers_text(val, 3, text, sizeof text))
+    return bcs_fail(e, BCS_EINPUT, "%s must be %s", shown, axes
+                    ? "a number (a sphere's radius), [a, b, c] or \"A:B:C\" (mm)"
+                    : "[x, y, z] or \"X:Y:Z\" (mm)");
+  return bcs_surface_option(imp, opt, v, shown, e);
+}
+
+/* File import options overridden by command-line ones (bcs_pipeline.h states the rules). */
+static void merge_import(bcs_import_input *f, const bcs_import_input *c) {
+  unsigned cs = c->set;
+  const unsigned SRC = BCS_IMP_MESH | BCS_IMP_SURFACE;
+  const unsigned CAV = BCS_IMP_CAVITY_CENTRE | BCS_IMP_CAVITY_SEMI_AXES | BCS_IMP_CAVITY_SURFACE;
+  unsigned drop = cs;
+  if (cs & SRC) drop |= SRC;
+  if (cs & CAV) drop |= CAV;
+  /* clear what the command line replaces */
+  if (drop & BCS_IMP_MESH) f->mesh_file[0] = '\0';
+  if (drop & BCS_IMP_SURFACE) f->surface_file[0] = '\0';
+  if (drop & BCS_IMP_CAVITY_SURFACE) f->cavity_surface[0] = '\0';
+  if (drop & BCS_IMP_CAVITY_CENTRE) f->have_cavity_centre = 0;
+  if (drop & BCS_IMP_CAVITY_SEMI_AXES) f->have_cavity_axes = 0;
+  f->set &= ~drop;
+  if (cs & BCS_IMP_MESH) memcpy(f->mesh_file, c->mesh_file, sizeof f->mesh_file);
+  if (cs & BCS_IMP_SURFACE) memcpy(f->surface_file, c->surface_file, sizeof f->surface_file);
+  if (cs & BCS_IMP_CAVITY_SURFACE) memcpy(f->cavity_surface, c->cavity_surface, sizeof f->cavity_surface);
+  for (int r = 1; r <= 4; r++) {
+    if (!(cs & (BCS_IMP_REGION_BREAST << (r - 1)))) continue;
+    if (r == 4) f->clamp_tag = c->clamp_tag;
+    else f->region_tag[r] = c->region_tag[r];
+    f->region_nextra[r] = c->region_nextra[r];
+    memcpy(f->region_extra[r], c->region_extra[r], sizeof f->region_extra[r]);
+  }
+  if (cs & BCS_IMP_UNITS) {
+    f->units_scale = c->units_scale;
+    memcpy(f->units, c->units, sizeof f->units);
+  }
+  if (cs & BCS_IMP_CLAMP_PLANE) {
+    f->nplanes = c->nplanes;
+    memcpy(f->plane, c->plane, sizeof f->plane);
+  }
+  if (cs & BCS_IMP_FIXED_REGION) {
+    f->fixed_tag = c->fixed_tag;
+    memcpy(f->fixed_name, c->fixed_name, sizeof f->fixed_name);
+  }
+  if (cs & BCS_IMP_REMESH) f->remesh = c->remesh;
+  if (cs & BCS_IMP_CHEST_POINT) memcpy(f->chest_point, c->chest_point, sizeof f->chest_point);
+  if (cs & BCS_IMP_CHEST_NORMAL) memcpy(f->chest_normal, c->chest_normal, sizeof f->chest_normal);
+  if (cs & BCS_IMP_CAVITY_CENTRE) memcpy(f->cavity_centre, c->cavity_centre, sizeof f->cavity_centre);
+  if (cs & BCS_IMP_CAVITY_SEMI_AXES) memcpy(f->cavity_axes, c->cavity_axes, sizeof f->cavity_axes);
+  f->set |= cs;
+  f->from_file = f->set & ~cs;
+  f->have_chest_point = (f->set & BCS_IMP_CHEST_POINT) != 0;
+  f->have_chest_normal = (f->set & BCS_IMP_CHEST_NORMAL) != 0;
+  f->have_cavity_centre = (f->set & BCS_IMP_CAVITY_CENTRE) != 0;
+  f->have_cavity_axes = (f->set & BCS_IMP_CAVITY_SEMI_AXES) != 0;
+}
+
+int bcs_path_absolute(const char *path, char *out, size_t n, bcs_err *e) {
+  char raw[8300], cwd[4096];
+  if (path[0] == '/') {
+    snprintf(raw, sizeof raw, "%s", path);
+  } else {
+    if (!getcwd(cwd, sizeof cwd))
+      return bcs_fail(e, BCS_EIO, "cannot read the working folder to make '%s' absolute", path);
+    snprintf(raw, sizeof raw, "%s/%s", cwd, path);
+  }
+  /* drop "." components and repeated slashes */
+  size_t k = 0;
+  for (const char *c = raw; *c;) {
+    while (*c == '/') c++;
+    size_t l = strcspn(c, "/");
+    if (l == 0) break;
+    if (!(l == 1 && c[0] == '.')) {
+      if (k + l + 2 > n)
+        return bcs_fail(e, BCS_EINPUT, "the absolute path of '%s' is longer than %zu characters",
+                        path, n - 1);
+      out[k++] = '/';
+      memcpy(out + k, c, l);
+      k += l;
+    }
+    c += l;
+  }
+  if (k == 0) {
+    if (n < 2) return bcs_fail(e, BCS_EINPUT, "path buffer too small");
+    out[k++] = '/';
+  }
+  out[k] = '\0';
+  return BCS_OK;
+}
+
+int bcs_import_inputs_check(bcs_patient_input *merged, double rot_axis[3], double *rot_deg,
+                            bcs_err *e) {
+  bcs_import_input *imp = &merged->imp;
+  BCS_TRY(bcs_surface_inputs_check(merged, rot_axis, rot_deg, e));
+  char nb[700];
+  if (!imp->mesh_file[0] && !imp->surface_file[0] && imp->units[0])
+    return bcs_fail(e, BCS_EINPUT, "%s describes an imported mesh or surface: give it "
+                    "with --mesh FILE or --surface FILE (patient file \"mesh\" / \"surface\")",
+                    bcs_import_name(imp, BCS_IMP_UNITS, nb, sizeof nb));
+  const unsigned MESH_ONLY = BCS_IMP_REGIONS | BCS_IMP_CLAMP_PLANE | BCS_IMP_FIXED_REGION |
+                             BCS_IMP_REMESH;
+  unsigned given = imp->set & MESH_ONLY;
+  if (!(imp->remesh)) given &= ~(unsigned)BCS_IMP_REMESH; /* "remesh": false is no option */
+  if (!imp->mesh_file[0] && given) {
+    unsigned first = given & (~given + 1);
+    return bcs_fail(e, BCS_EINPUT, "%s: --region, --units, --clamp-plane, --fixed-region and "
+                    "--remesh (patient-file keys region, units, clamp_plane, fixed_region, "
+                    "remesh) describe an imported mesh: give it with --mesh FILE (or \"mesh\")",
+                    bcs_import_name(imp, first, nb, sizeof nb));
+  }
+  if (imp->mesh_file[0]) {
+    /* the geometry comes from the file: the parametric-geometry inputs do not apply */
+    const unsigned geo = BCS_IN_CBVP | BCS_IN_LOCATION | BCS_IN_CLOCK | BCS_IN_DISTANCE |
+                         BCS_IN_DEPTH | BCS_IN_BREAST_VOLUME | BCS_IN_CAVITY | BCS_IN_AXES |
+                         BCS_IN_ROTATION;
+    for (int i = 0; i < NFIELDS; i++)
+      if (merged->set & geo & FIELDS[i].bit)
+        return bcs_fail(e, BCS_EINPUT, "%s does not apply with %s %s: the breast, cavity "
+                        "and chest wall come from the file (CBVP and the cavity centre are "
+                        "computed from it); drop it",
+                        name_of(FIELDS[i].bit, (merged->from_file & FIELDS[i].bit) ?
+                                (imp->where[0] ? imp->where : "patient file") : NULL).s,
+                        bcs_import_name(imp, BCS_IMP_MESH, nb, sizeof nb), imp->mesh_file);
+  }
   return BCS_OK;
 }
 
@@ -1346,12 +1666,19 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
       cli->resume = 1;
       continue;
     }
+    if (is_import && !strcmp(name, "--export-mphtxt")) {
+      if (cli->export_mphtxt[0]) return bcs_fail(e, BCS_EINPUT, "--export-mphtxt given more than once");
+      BCS_TRY(copy_path(cli->export_mphtxt, sizeof cli->export_mphtxt, val, "--export-mphtxt", e));
+      continue;
+    }
     if (is_import) {
-      BCS_TRY(import_option(cli, name, val, e));
+      if (!strcmp(name, "--clamp-plane") && in.imp.nplanes >= 6)
+        return bcs_fail(e, BCS_EINPUT, "--clamp-plane given more than 6 times");
+      BCS_TRY(import_option(&in.imp, name, val, NULL, e));
       continue;
     }
     if (is_surface) {
-      BCS_TRY(bcs_surface_option(cli, name, val, e));
+      BCS_TRY(bcs_surface_option(&in.imp, name, val, NULL, e));
       continue;
     }
     if (is_params) {
@@ -1397,28 +1724,7 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
   } else {
     merged = in;
   }
-  BCS_TRY(bcs_surface_inputs_check(cli, &merged, e));
-  if (!cli->mesh_file[0] && !cli->surface_file[0] && cli->units[0])
-    return bcs_fail(e, BCS_EINPUT, "--units describes an imported mesh or surface: give it "
-                    "with --mesh FILE or --surface FILE");
-  if (!cli->mesh_file[0] && (cli->region_tag[1] || cli->region_tag[2] || cli->region_tag[3] ||
-                             cli->clamp_tag || (cli->units[0] && !cli->surface_file[0]) ||
-                             cli->nplanes || cli->fixed_tag ||
-                             cli->fixed_name[0] || cli->remesh))
-    return bcs_fail(e, BCS_EINPUT, "--region, --units, --clamp-plane, --fixed-region and --remesh "
-                    "describe an imported mesh: give it with --mesh FILE");
-  if (cli->mesh_file[0]) {
-    /* the geometry comes from the file: the parametric-geometry inputs do not apply */
-    const unsigned geo = BCS_IN_CBVP | BCS_IN_LOCATION | BCS_IN_CLOCK | BCS_IN_DISTANCE |
-                         BCS_IN_DEPTH | BCS_IN_BREAST_VOLUME | BCS_IN_CAVITY | BCS_IN_AXES |
-                         BCS_IN_ROTATION;
-    for (int i = 0; i < NFIELDS; i++)
-      if (merged.set & geo & FIELDS[i].bit)
-        return bcs_fail(e, BCS_EINPUT, "%s does not apply with --mesh %s: the breast, cavity "
-                        "and chest wall come from the file (CBVP and the cavity centre are "
-                        "computed from it); drop it",
-                        name_of(FIELDS[i].bit, (merged.from_file & FIELDS[i].bit) ?
-                                cli->patient_file : NULL).s, cli->mesh_file);
-  }
+  BCS_TRY(bcs_import_inputs_check(&merged, cli->cavity_rot_axis, &cli->cavity_rot_deg, e));
+  cli->imp = merged.imp;
   return bcs_inputs_resolve_full(&merged, p, &cli->params, e);
 }

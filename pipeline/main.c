@@ -169,26 +169,28 @@ static void print_patient(const bcs_patient *p, const char *dir) {
 static int import_mesh(const bcs_cli *cli, bcs_patient *p, bcs_mesh *m, bcs_err *e) {
   bcs_import_opts o;
   memset(&o, 0, sizeof o);
-  o.scale = cli->units_scale;
-  snprintf(o.units, sizeof o.units, "%s", cli->units);
-  memcpy(o.region_tag, cli->region_tag, sizeof o.region_tag);
-  o.clamp_tag = cli->clamp_tag;
-  o.nplanes = cli->nplanes;
-  memcpy(o.plane, cli->plane, sizeof o.plane);
+  o.scale = cli->imp.units_scale;
+  snprintf(o.units, sizeof o.units, "%s", cli->imp.units);
+  memcpy(o.region_tag, cli->imp.region_tag, sizeof o.region_tag);
+  o.clamp_tag = cli->imp.clamp_tag;
+  o.nplanes = cli->imp.nplanes;
+  memcpy(o.plane, cli->imp.plane, sizeof o.plane);
   o.intact = p->intact;
-  memcpy(o.nextra, cli->region_nextra, sizeof o.nextra);
-  memcpy(o.extra_tag, cli->region_extra, sizeof o.extra_tag);
-  o.fixed_tag = cli->fixed_tag;
-  snprintf(o.fixed_name, sizeof o.fixed_name, "%s", cli->fixed_name);
-  o.remesh = cli->remesh;
+  memcpy(o.nextra, cli->imp.region_nextra, sizeof o.nextra);
+  memcpy(o.extra_tag, cli->imp.region_extra, sizeof o.extra_tag);
+  o.fixed_tag = cli->imp.fixed_tag;
+  snprintf(o.fixed_name, sizeof o.fixed_name, "%s", cli->imp.fixed_name);
+  o.remesh = cli->imp.remesh;
   bcs_import_info ii;
-  BCS_TRY(bcs_mesh_import(cli->mesh_file, &o, m, &ii, e));
-  int rc = bcs_mesh_patient_geometry(m, cli->mesh_file, p, e);
+  BCS_TRY(bcs_mesh_import(cli->imp.mesh_file, &o, m, &ii, e));
+  int rc = bcs_mesh_patient_geometry(m, cli->imp.mesh_file, p, e);
+  /* recorded absolute: the run folder's patient.json names the file wherever it is read */
+  if (rc == BCS_OK) rc = bcs_path_absolute(cli->imp.mesh_file, p->mesh_file, sizeof p->mesh_file, e);
   size_t n = strlen(p->fidelity);
   int p2 = n > 3 && strcmp(p->fidelity + n - 3, "-p2") == 0;
   if (rc == BCS_OK && m->order == 1 && p2)
     rc = bcs_fail(e, BCS_EINPUT, "--fidelity %s asks for tet10 but %s holds tet4 elements: drop "
-                  "-p2 (an imported mesh keeps its element order)", p->fidelity, cli->mesh_file);
+                  "-p2 (an imported mesh keeps its element order)", p->fidelity, cli->imp.mesh_file);
   if (rc == BCS_OK && m->order == 2 && !p2 && n + 3 < sizeof p->fidelity)
     memcpy(p->fidelity + n, "-p2", 4);
   bcs_mesh_info info;
@@ -196,12 +198,12 @@ static int import_mesh(const bcs_cli *cli, bcs_patient *p, bcs_mesh *m, bcs_err 
   if (rc == BCS_OK) rc = bcs_mesher_check(p, m, &info, e);
   if (rc) {
     bcs_mesh_free(m);
-    return bcs_err_context(e, "--mesh %s", cli->mesh_file);
+    return bcs_err_context(e, "--mesh %s", cli->imp.mesh_file);
   }
   printf("bcsplan: imported %s: %lld nodes, %lld %s; groups %s; units: breast %.1f mm across%s; "
-         "Dirichlet faces: %s\n", cli->mesh_file, (long long)m->nnodes, (long long)m->nelem,
+         "Dirichlet faces: %s\n", cli->imp.mesh_file, (long long)m->nnodes, (long long)m->nelem,
          m->order == 2 ? "tet10" : "tet4", ii.groups, ii.extent_mm,
-         cli->units[0] ? " (converted with --units)" : "", ii.clamp_rule);
+         cli->imp.units[0] ? " (converted with --units)" : "", ii.clamp_rule);
   return BCS_OK;
 }
 
@@ -212,27 +214,28 @@ static int import_surface(const bcs_cli *cli, const bcs_trisurf *input, bcs_pati
                           bcs_mesh *m, bcs_err *e) {
   static bcs_surface_opts o;
   memset(&o, 0, sizeof o);
-  const char *file = input ? cli->mesh_file : cli->surface_file;
+  const char *file = input ? cli->imp.mesh_file : cli->imp.surface_file;
   snprintf(o.file, sizeof o.file, "%s", file);
   o.input = input;
   if (input) snprintf(o.input_what, sizeof o.input_what, "--mesh %s (its skin)", file);
-  snprintf(o.cavity_file, sizeof o.cavity_file, "%s", cli->cavity_surface);
-  o.have_chest = cli->have_chest_point && cli->have_chest_normal;
-  memcpy(o.chest_point, cli->chest_point, sizeof o.chest_point);
-  memcpy(o.chest_normal, cli->chest_normal, sizeof o.chest_normal);
-  o.have_cavity = cli->have_cavity_centre && cli->have_cavity_axes;
-  memcpy(o.cavity_centre, cli->cavity_centre, sizeof o.cavity_centre);
-  memcpy(o.cavity_semi_axes, cli->cavity_axes, sizeof o.cavity_semi_axes);
+  snprintf(o.cavity_file, sizeof o.cavity_file, "%s", cli->imp.cavity_surface);
+  o.have_chest = cli->imp.have_chest_point && cli->imp.have_chest_normal;
+  memcpy(o.chest_point, cli->imp.chest_point, sizeof o.chest_point);
+  memcpy(o.chest_normal, cli->imp.chest_normal, sizeof o.chest_normal);
+  o.have_cavity = cli->imp.have_cavity_centre && cli->imp.have_cavity_axes;
+  memcpy(o.cavity_centre, cli->imp.cavity_centre, sizeof o.cavity_centre);
+  memcpy(o.cavity_semi_axes, cli->imp.cavity_axes, sizeof o.cavity_semi_axes);
   memcpy(o.rot_axis, cli->cavity_rot_axis, sizeof o.rot_axis);
   o.rot_deg = cli->cavity_rot_deg;
-  o.scale = cli->units_scale;
-  snprintf(o.units, sizeof o.units, "%s", cli->units);
+  o.scale = cli->imp.units_scale;
+  snprintf(o.units, sizeof o.units, "%s", cli->imp.units);
   snprintf(o.fidelity, sizeof o.fidelity, "%s", p->fidelity);
   o.verbose = cli->verbose;
   p->intact = !o.have_cavity && !o.cavity_file[0];
   bcs_surface_info si;
   BCS_TRY(bcs_surface_mesh(&o, m, &si, e));
   int rc = bcs_mesh_patient_geometry(m, file, p, e);
+  if (rc == BCS_OK) rc = bcs_path_absolute(file, p->mesh_file, sizeof p->mesh_file, e);
   if (rc == BCS_OK && o.have_cavity) {
     double sc = o.scale > 0 ? o.scale : 1.0, *s = p->semi_axes_mm;
     for (int k = 0; k < 3; k++) s[k] = o.cavity_semi_axes[k] * sc, p->centre_mm[k] = o.cavity_centre[k] * sc;
@@ -282,16 +285,16 @@ static int import_surface(const bcs_cli *cli, const bcs_trisurf *input, bcs_pati
 static int import_mesh_cavity(const bcs_cli *cli, bcs_patient *p, bcs_mesh *m, bcs_err *e) {
   bcs_import_opts o;
   memset(&o, 0, sizeof o);
-  o.scale = cli->units_scale;
-  snprintf(o.units, sizeof o.units, "%s", cli->units);
-  memcpy(o.region_tag, cli->region_tag, sizeof o.region_tag);
+  o.scale = cli->imp.units_scale;
+  snprintf(o.units, sizeof o.units, "%s", cli->imp.units);
+  memcpy(o.region_tag, cli->imp.region_tag, sizeof o.region_tag);
   o.intact = 1;
   bcs_mesh in;
-  int rc = bcs_mesh_import(cli->mesh_file, &o, &in, NULL, e);
+  int rc = bcs_mesh_import(cli->imp.mesh_file, &o, &in, NULL, e);
   if (rc && strstr(e->msg, "has a cavity region"))
     rc = bcs_fail(e, BCS_EINPUT, "--mesh %s already has a cavity region: a cavity given by "
                   "--cavity-centre / --cavity-surface is embedded into an intact breast mesh "
-                  "(drop those options to use the mesh's own cavity)", cli->mesh_file);
+                  "(drop those options to use the mesh's own cavity)", cli->imp.mesh_file);
   if (rc) return rc;
   bcs_trisurf skin;
   memset(&skin, 0, sizeof skin);
@@ -462,14 +465,19 @@ int main(int argc, char **argv) {
       return 0;
     case BCS_CMD_PLAN:
     case BCS_CMD_MESH:
-      if (cli.mesh_file[0] && !cli.have_cavity_centre && !cli.cavity_surface[0] &&
-          (rc = import_mesh(&cli, &p, &imported, &e)))
+      if (cli.imp.mesh_file[0] && !cli.imp.have_cavity_centre && !cli.imp.cavity_surface[0])
+        rc = import_mesh(&cli, &p, &imported, &e);
+      else if (cli.imp.mesh_file[0])
+        rc = import_mesh_cavity(&cli, &p, &imported, &e);
+      else if (cli.imp.surface_file[0])
+        rc = import_surface(&cli, NULL, &p, &imported, &e);
+      if (rc) { /* a geometry named by the patient file: say where it was named */
+        unsigned fb = cli.imp.from_file & (BCS_IMP_MESH | BCS_IMP_SURFACE | BCS_IMP_CAVITY_SURFACE);
+        if (fb)
+          bcs_err_context(&e, "%s (%s)", (fb & BCS_IMP_MESH) ? "\"mesh\"" : (fb & BCS_IMP_SURFACE) ?
+                          "\"surface\"" : "\"cavity_surface\"", cli.imp.where);
         return fail(&e, rc);
-      if (cli.mesh_file[0] && (cli.have_cavity_centre || cli.cavity_surface[0]) &&
-          (rc = import_mesh_cavity(&cli, &p, &imported, &e)))
-        return fail(&e, rc);
-      if (cli.surface_file[0] && (rc = import_surface(&cli, NULL, &p, &imported, &e)))
-        return fail(&e, rc);
+      }
       /* every input is valid here: only now is anything written */
       run_undo undo;
       undo_begin(&undo, cli.dir);
@@ -479,7 +487,7 @@ int main(int argc, char **argv) {
           (rc = write_patient(&p, cli.dir, &e)) == BCS_OK) {
         print_patient(&p, cli.dir);
         fflush(stdout);
-        rc = run_mesh(&p, &cli, cli.mesh_file[0] || cli.surface_file[0] ? &imported : NULL, &e);
+        rc = run_mesh(&p, &cli, cli.imp.mesh_file[0] || cli.imp.surface_file[0] ? &imported : NULL, &e);
       }
       bcs_mesh_free(&imported);
       if (rc) {

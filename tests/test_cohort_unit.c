@@ -306,14 +306,14 @@ static void test_collect_states(void **st) {
   put(row, "status.json", s);
   put(row, "checkpoint.h5", "x");
   bcs_row_state rs;
-  bcs_row_state_read(row, d.row_json[3], &rs);
+  bcs_row_state_read(row, d.row_json[3], d.row_geom[3], &rs);
   assert_int_equal(rs.status, BCS_ROW_PENDING);
   assert_true(rs.interrupted);
   /* 4: input.json of another patient (the design changed): stale, pending */
   bcs_row_dir(out, 4, d.nrows, row, sizeof row);
   put(row, "status.json", "{\"status\": \"complete\"}");
   put(row, "report.json", "{}");
-  bcs_row_state_read(row, d.row_json[4], &rs);
+  bcs_row_state_read(row, d.row_json[4], d.row_geom[4], &rs);
   assert_true(rs.stale);
   assert_int_equal(rs.status, BCS_ROW_PENDING);
   int counts[4];
