@@ -2,7 +2,8 @@
  * report's plotting (report/report_plot.c rp_plot_xy, PNG as data: URIs, no scripts), from
  * DIR/cohort.csv and each complete row's curves.csv only:
  *   contraction curves V/V0(t) of every complete row, coloured by the first numeric variable;
- *   V/V0 at 1 and 4 weeks against CBVP (when the design varies cbvp);
+ *   V/V0 at 1 and 4 weeks against CBVP (when the design varies cbvp, or else against the
+ *   resolved CBVP of cohort.csv when it differs between complete rows: imported geometry);
  *   V/V0 at 4 weeks and dent depth against the fibroglandular percentage, BI-RADS band edges
  *   (25, 50, 75 %) dashed (when it varies fibroglandular);
  *   for a design of two variables: over two numeric ones on a full grid, a contour map of V/V0
@@ -388,12 +389,29 @@ int bcs_cohort_report(const bcs_design *d, const char *out_dir, bcs_err *e) {
     if (!strcmp(d->var[v].name, "fibroglandular")) vf = v;
     if (!strcmp(d->var[v].name, "location") || !strcmp(d->var[v].name, "clock")) vloc = v;
   }
-  if (!rc && vc >= 0) {
+  /* the CBVP axis: the varied input, or else the resolved CBVP of cohort.csv when it differs
+   * between complete rows (imported geometry: computed from each row's mesh, e.g. when the
+   * design varies cavity_semi_axes or the geometry file) */
+  int ccbvp = vc >= 0 ? r.c_var[vc] : -1, cbvp_computed = 0;
+  if (ccbvp < 0) {
+    int cc = col(&r.t, "cbvp_pct");
+    double lo = INFINITY, hi = -INFINITY;
+    for (int i = 0; cc >= 0 && i < n; i++)
+      if (complete(&r, i) && isfinite(cell_num(&r, i, cc))) {
+        lo = fmin(lo, cell_num(&r, i, cc));
+        hi = fmax(hi, cell_num(&r, i, cc));
+      }
+    if (hi > lo) ccbvp = cc, cbvp_computed = 1;
+  }
+  if (!rc && ccbvp >= 0) {
     int cy[2] = {r.c_vv168, r.c_vv672};
     const char *yl[2] = {"V/V0 at 1 week (168 h)", "V/V0 at 4 weeks (672 h)"};
-    rc = scatter(&b, &r, n, r.c_var[vc], cy, yl, 2, "Cavity volume against CBVP", "CBVP (%)",
-                 "V/V0", NULL, 0, "V/V0 at 1 and 4 weeks against the cavity-to-breast volume "
-                 "percentage (the paper's range is 0.43-8.7 %).", e);
+    rc = scatter(&b, &r, n, ccbvp, cy, yl, 2, "Cavity volume against CBVP",
+                 cbvp_computed ? "CBVP computed from the mesh (%)" : "CBVP (%)", "V/V0", NULL, 0,
+                 cbvp_computed ? "V/V0 at 1 and 4 weeks against the cavity-to-breast volume "
+                 "percentage computed from each row's imported geometry (column cbvp_pct; the "
+                 "paper's range is 0.43-8.7 %)." : "V/V0 at 1 and 4 weeks against the "
+                 "cavity-to-breast volume percentage (the paper's range is 0.43-8.7 %).", e);
   }
   if (!rc && vf >= 0) {
     static const double bands[3] = {25, 50, 75};
@@ -484,10 +502,10 @@ int bcs_cohort_report(const bcs_design *d, const char *out_dir, bcs_err *e) {
     rp_buf_printf(&b, "<h2>Published trends in this study</h2>\n<ul>\n");
     double *x = malloc((size_t)(n ? n : 1) * 3 * sizeof *x);
     char t1[48], t2[48];
-    if (x && vc >= 0) {
+    if (x && ccbvp >= 0) {
       double *y1 = x + n, *y4 = y1 + n;
       for (int i = 0; i < n; i++) {
-        x[i] = complete(&r, i) ? cell_num(&r, i, r.c_var[vc]) : NAN;
+        x[i] = complete(&r, i) ? cell_num(&r, i, ccbvp) : NAN;
         y1[i] = cell_num(&r, i, r.c_vv168);
         y4[i] = cell_num(&r, i, r.c_vv672);
       }
@@ -511,7 +529,7 @@ int bcs_cohort_report(const bcs_design *d, const char *out_dir, bcs_err *e) {
       rp_buf_printf(&b, "<li>Softer breasts deform more (dent depth falls with the fibroglandular "
                         "fraction): <b>%s</b>%s.</li>\n", trend_word(rd, -1), rho_text(rd, t2, sizeof t2));
     }
-    if (vc < 0 && vf < 0)
+    if (ccbvp < 0 && vf < 0)
       rp_buf_printf(&b, "<li>This design varies neither cbvp nor fibroglandular: the published "
                         "trends are not tested.</li>\n");
     (void)vloc;
