@@ -18,3 +18,11 @@ add_test(NAME test_cohort_html
                  "contour map of V/V0 at")
 set_tests_properties(test_cohort_html PROPERTIES FIXTURES_REQUIRED cohort_report
                      SKIP_RETURN_CODE 77 TIMEOUT 180)
+# test_cohort_import (issue 13): the geometry-import options as patient-file keys (same inputs
+# as the command line, overrides, relative paths, every bad value: exit 2 naming the key and
+# file, no run folder) and cohorts on imported geometry (a .msh grid over the density, a
+# --surface table with an embedded cavity: shared meshes, computed CBVP, a changed geometry
+# file invalidates resume); coarse rows to 4 h / 24 h.
+bcs_add_test(test_cohort_import SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_cohort_import.c
+             LIBS bcs_cohort TIMEOUT 1200)
+add_dependencies(test_cohort_import bcsplan)
