@@ -4,6 +4,7 @@
  * (bcs_patient_input_from_json, bcs_inputs_resolve_full), never a copy of their rules. */
 #define _XOPEN_SOURCE 700 /* realpath */
 #include <errno.h>
+#include <sys/stat.h>
 #include <json-c/json.h>
 #include <limits.h>
 #include <math.h>
@@ -429,7 +430,8 @@ static char *geometry_key(json_object *row, geom_cache *gc) {
       bcs_err_clear(&ig);
       int slot = gc->next;
       snprintf(gc->path[slot], sizeof gc->path[slot], "%s", f);
-      if (bcs_read_text(f, &text, &n, &ig) == BCS_OK)
+      struct stat sb;
+      if (stat(f, &sb) == 0 && S_ISREG(sb.st_mode) && bcs_read_text(f, &text, &n, &ig) == BCS_OK)
         snprintf(gc->hash[slot], sizeof gc->hash[slot], "%016llx",
                  (unsigned long long)bcs_hash64(text, n, BCS_HASH_SEED));
       else
@@ -671,9 +673,11 @@ int bcs_design_validate(const bcs_design *d, int i, bcs_err *e) {
     const char *fv[3] = {in->imp.mesh_file, in->imp.surface_file, in->imp.cavity_surface};
     for (int q = 0; q < 3 && !rc; q++) {
       if (!fv[q][0]) continue;
-      FILE *fp = fopen(fv[q], "rb");
+      struct stat sb;
+      errno = 0;
+      FILE *fp = stat(fv[q], &sb) == 0 && S_ISREG(sb.st_mode) ? fopen(fv[q], "rb") : NULL;
       if (!fp) rc = bcs_fail(e, BCS_EINPUT, "%s: \"%s\" %s cannot be read (%s)", where, fk[q],
-                             fv[q], strerror(errno));
+                             fv[q], errno ? strerror(errno) : "not a regular file");
       else fclose(fp);
     }
     bcs_patient p;

@@ -126,6 +126,16 @@ int bcs_surface_metrics_compute(const bcs_mesh *m, const bcs_skin *skin, const d
                                 const double *u, double R, int side, double raster_mm,
                                 bcs_surface_metrics *out, bcs_err *e);
 
+/* The chest-wall frame of an imported breast (issue 13): the skin's open rim (its edges used
+ * by one skin triangle) lies on the chest-wall plane.  origin = the rim's length-weighted
+ * centroid, normal = the rim loop's vector area (Newell), turned towards the skin; Q (row-
+ * major, x_global = origin + Q x_local) is the smallest rotation taking +z to that normal, so
+ * x_local = Q^T (x - origin) is the parametric breast's frame (chest wall z = 0, nipple axis
+ * +z) for a breast given in a rigidly moved frame whose chest wall was tilted (the in-plane
+ * directions, 12 o'clock = +y, follow the file's own axes through that rotation).  Returns 0
+ * and leaves origin 0, Q = I when the skin has no rim. */
+int bcs_chest_frame(const bcs_mesh *m, const bcs_skin *skin, double origin[3], double Q[9]);
+
 /* Area (mm^2) of the union of the x-y projections of the triangles tri[3*nt] over points
  * p[3*n], rasterised at `px_mm` per pixel (pixel-centre sampling, no antialiasing). */
 int bcs_projected_area(const double *p, int64_t n, const int64_t *tri, int64_t nt, double px_mm,

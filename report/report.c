@@ -238,6 +238,10 @@ typedef struct rp_ctx {
   int have_fields;
   bcs_skin skin;
   int have_skin;
+  /* imported breast (issue 13): mesh, displacements and the cavity centre are expressed in
+   * its chest-wall frame (bcs_chest_frame) before any metric or picture */
+  int have_frame;
+  double frame_o[3], frame_Q[9];
   double *ui; /* intact displacement [3N] (zeros if absent) */
   int have_intact;
   /* surface metrics: [0] at 4 weeks, [1] at the last saved time */
@@ -473,6 +477,49 @@ static void reference_comparison(rp_ctx *c) {
   c->have_peak = rp_curve_peak(&c->cv, RC_RHO, &c->peak_rho, &c->peak_t, &c->peak_at_last);
 }
 
+/* ---------------------------------------------------------------- chest-wall frame */
+/* An imported mesh or surface keeps the file's coordinates, while the nipple, the frontal
+ * view, clock positions and quadrants are defined in the parametric frame (chest wall z = 0,
+ * nipple axis +z through the origin).  For an imported breast the mesh (and later every
+ * displacement field and the cavity centre) is moved into its chest-wall frame, found from
+ * the skin's rim (bcs_chest_frame); the parametric breast is left as it is. */
+static void chest_frame(rp_ctx *c) {
+  if (!c->have_mesh || !c->pat.p.mesh_file[0]) return;
+  bcs_skin sk;
+  bcs_err e2;
+  bcs_err_clear(&e2);
+  if (bcs_skin_extract(&c->m, BCS_FACE_SKIN, &sk, &e2) != BCS_OK) return;
+  double o[3], Q[9];
+  int found = bcs_chest_frame(&c->m, &sk, o, Q);
+  bcs_skin_free(&sk);
+  if (!found) {
+    rp_msg(&c->warn, "the imported skin has no open rim on a chest wall: surface metrics use the "
+           "file's frame (chest wall z = 0, nipple axis +z assumed)");
+    return;
+  }
+  c->have_frame = 1;
+  memcpy(c->frame_o, o, sizeof o);
+  memcpy(c->frame_Q, Q, sizeof Q);
+  for (int64_t i = 0; i < c->m.nnodes; i++) {
+    double *x = c->m.x + 3 * i, d[3] = {x[0] - o[0], x[1] - o[1], x[2] - o[2]};
+    for (int r = 0; r < 3; r++) x[r] = Q[r] * d[0] + Q[3 + r] * d[1] + Q[6 + r] * d[2];
+  }
+  if (c->pat.have_centre) {
+    double *x = c->pat.p.centre_mm, d[3] = {x[0] - o[0], x[1] - o[1], x[2] - o[2]};
+    for (int r = 0; r < 3; r++) x[r] = Q[r] * d[0] + Q[3 + r] * d[1] + Q[6 + r] * d[2];
+  }
+}
+
+/* A displacement field [3N] into the chest-wall frame (a rotation only). */
+static void frame_vectors(const rp_ctx *c, double *u, int64_t n) {
+  if (!c->have_frame) return;
+  const double *Q = c->frame_Q;
+  for (int64_t i = 0; i < n; i++) {
+    double *x = u + 3 * i, d[3] = {x[0], x[1], x[2]};
+    for (int r = 0; r < 3; r++) x[r] = Q[r] * d[0] + Q[3 + r] * d[1] + Q[6 + r] * d[2];
+  }
+}
+
 /* ---------------------------------------------------------------- surface metrics */
 static int surface_metrics(rp_ctx *c, bcs_err *e) {
   if (!(c->have_mesh && c->have_fields)) return BCS_OK;
@@ -491,8 +538,10 @@ static int surface_metrics(rp_ctx *c, bcs_err *e) {
     free(u);
     return bcs_fail(e, BCS_ENOMEM, "report: out of memory for %lld nodes", (long long)m->nnodes);
   }
-  if (c->F.have_intact && rp_fields_read(&c->F, -1, "u", c->ui, (int64_t)n3, &e2) == BCS_OK) c->have_intact = 1;
-  else {
+  if (c->F.have_intact && rp_fields_read(&c->F, -1, "u", c->ui, (int64_t)n3, &e2) == BCS_OK) {
+    c->have_intact = 1;
+    frame_vectors(c, c->ui, m->nnodes);
+  } else {
     memset(c->ui, 0, sizeof(double) * n3);
     rp_msg(&c->partial, "fields.h5 has no usable /intact/u%s%s: surface metrics are measured against the "
            "reference configuration and include the t = 0+ pre-stress contraction",
@@ -522,6 +571,7 @@ static int surface_metrics(rp_ctx *c, bcs_err *e) {
       k = s == 1 && ++tries < 3 ? k - 1 : -1; /* the last step may be a cut write */
     }
     if (k < 0) continue;
+    frame_vectors(c, u, m->nnodes);
     int st = bcs_surface_metrics_compute(m, &c->skin, c->ui, u, R, c->pat.p.side, 0.1, &c->sm[s], &e2);
     if (st == BCS_ENOMEM) {
       free(u);
@@ -1057,6 +1107,13 @@ static json_object *build_json(rp_ctx *c) {
     jset(ro, "mesh_nodes", json_object_new_int64(c->m.nnodes));
     jset(ro, "mesh_elements", json_object_new_int64(c->m.nelem));
     jset(ro, "mesh_order", json_object_new_int(c->m.order));
+  }
+  if (c->have_frame) { /* the frame the surface metrics and pictures are expressed in */
+    json_object *fo = json_object_new_object();
+    double nrm[3] = {c->frame_Q[2], c->frame_Q[5], c->frame_Q[8]};
+    jset(fo, "origin_mm", jvec(c->frame_o));
+    jset(fo, "normal", jvec(nrm));
+    jset(ro, "chest_frame", fo);
   }
   jset(ro, "saved_steps", json_object_new_int(c->have_fields ? c->F.nsteps : 0));
   jset(ro, "curve_rows", json_object_new_int(c->have_curves ? c->cv.n : 0));
@@ -1598,6 +1655,13 @@ static void build_html(rp_ctx *c, rp_buf *b) {
     snprintf(s, sizeof s, "%lld nodes, %lld %s elements", (long long)c->m.nnodes, (long long)c->m.nelem,
              c->m.order == 2 ? "tet10" : "tet4");
     html_row(b, "mesh", s);
+    if (c->have_frame) {
+      snprintf(s, sizeof s, "chest-wall frame of the imported breast: origin (%.2f, %.2f, %.2f) mm, "
+               "normal (%.4f, %.4f, %.4f) in the file's coordinates (nipple, clock positions, "
+               "quadrants, frontal view and the cavity centre are given in it)", c->frame_o[0],
+               c->frame_o[1], c->frame_o[2], c->frame_Q[2], c->frame_Q[5], c->frame_Q[8]);
+      html_row(b, "coordinates", s);
+    }
   } else html_row(b, "mesh", "not available");
   if (c->meshinfo) {
     html_num(b, "element quality (min SICN)", jget_num(c->meshinfo, "quality_min"), "%.3f", "");
@@ -1654,6 +1718,7 @@ int bcs_report_run_summary(const char *dir, bcs_report_summary *sum, bcs_err *e)
   scrub_setup(c);
   int st = read_inputs(c, e);
   if (!st) {
+    chest_frame(c);
     load_refs(&c->ref, &c->warn);
     cavity_metrics(c);
     reference_comparison(c);

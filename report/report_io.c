@@ -296,6 +296,8 @@ int rp_patient_read(const char *path, rp_patient *rp, rp_msgs *warn, bcs_err *e)
   if (!jvec3(o, "axes_ratio", p->axes_ratio)) p->axes_ratio[0] = p->axes_ratio[1] = p->axes_ratio[2] = NAN;
   s = jstr(o, "fidelity");
   snprintf(p->fidelity, sizeof p->fidelity, "%s", s ? s : "");
+  s = jstr(o, "mesh_file"); /* imported geometry (its frame: report.c chest_frame) */
+  snprintf(p->mesh_file, sizeof p->mesh_file, "%s", s ? s : "");
   int f = 0;
   p->breast_radius_mm = jnum(o, "breast_radius_mm", NAN, &f);
   rp->have_radius = f;

@@ -275,6 +275,76 @@ int bcs_projected_area(const double *p, int64_t n, const int64_t *tri, int64_t n
   return BCS_OK;
 }
 
+/* ---- chest-wall frame of an imported breast ---- */
+typedef struct redge {
+  int64_t a, b; /* a < b (local skin nodes) */
+  int64_t from, to; /* the direction in its triangle */
+} redge;
+
+static int redge_cmp(const void *x, const void *y) {
+  const redge *p = x, *q = y;
+  if (p->a != q->a) return p->a < q->a ? -1 : 1;
+  if (p->b != q->b) return p->b < q->b ? -1 : 1;
+  return 0;
+}
+
+int bcs_chest_frame(const bcs_mesh *m, const bcs_skin *skin, double o[3], double Q[9]) {
+  o[0] = o[1] = o[2] = 0;
+  for (int i = 0; i < 9; i++) Q[i] = (i % 4 == 0) ? 1.0 : 0.0;
+  int64_t ne = 3 * skin->nt;
+  if (ne == 0) return 0;
+  redge *E = malloc(sizeof *E * (size_t)ne);
+  if (!E) return 0;
+  for (int64_t k = 0; k < skin->nt; k++)
+    for (int j = 0; j < 3; j++) {
+      int64_t f = skin->tri[3 * k + j], t = skin->tri[3 * k + (j + 1) % 3];
+      redge *r = E + 3 * k + j;
+      r->a = f < t ? f : t, r->b = f < t ? t : f, r->from = f, r->to = t;
+    }
+  qsort(E, (size_t)ne, sizeof *E, redge_cmp);
+  double n[3] = {0, 0, 0}, c[3] = {0, 0, 0}, L = 0;
+  for (int64_t i = 0; i < ne;) {
+    int64_t j = i + 1;
+    while (j < ne && E[j].a == E[i].a && E[j].b == E[i].b) j++;
+    if (j - i == 1) { /* a rim edge */
+      const double *pa = m->x + 3 * skin->node[E[i].from], *pb = m->x + 3 * skin->node[E[i].to];
+      double cr[3], d[3];
+      cross3(pa, pb, cr);
+      sub3(pb, pa, d);
+      double l = norm3(d);
+      for (int q = 0; q < 3; q++) n[q] += cr[q], c[q] += 0.5 * l * (pa[q] + pb[q]);
+      L += l;
+    }
+    i = j;
+  }
+  free(E);
+  double nn = norm3(n);
+  if (!(L > 0) || !(nn > 0)) return 0;
+  for (int q = 0; q < 3; q++) o[q] = c[q] / L, n[q] /= nn;
+  /* towards the skin: the skin's mean node lies in front of the chest wall */
+  double mean[3] = {0, 0, 0};
+  for (int64_t i = 0; i < skin->nn; i++)
+    for (int q = 0; q < 3; q++) mean[q] += m->x[3 * skin->node[i] + q] / (double)skin->nn;
+  double d[3];
+  sub3(mean, o, d);
+  if (dot3(d, n) < 0)
+    for (int q = 0; q < 3; q++) n[q] = -n[q];
+  /* the smallest rotation e_z -> n: R = I + [v]x + [v]x^2 / (1 + cos), v = e_z x n */
+  double v[3] = {-n[1], n[0], 0}, cs = n[2];
+  if (cs <= -1 + 1e-12) { /* half a turn about x */
+    Q[4] = -1, Q[8] = -1;
+    return 1;
+  }
+  double K[9] = {0, -v[2], v[1], v[2], 0, -v[0], -v[1], v[0], 0}, K2[9];
+  for (int r = 0; r < 3; r++)
+    for (int q = 0; q < 3; q++) {
+      K2[3 * r + q] = 0;
+      for (int k = 0; k < 3; k++) K2[3 * r + q] += K[3 * r + k] * K[3 * k + q];
+    }
+  for (int i = 0; i < 9; i++) Q[i] += K[i] + K2[i] / (1 + cs);
+  return 1;
+}
+
 /* ---- surface metrics ---- */
 int rp_skin_state(const bcs_mesh *m, const bcs_skin *skin, const double *u_intact, const double *u,
                   double **xi_out, double **xd_out, double **w_out, bcs_err *e) {

@@ -33,3 +33,9 @@ bcs_add_test(test_surface_import SOURCES ${CMAKE_CURRENT_LIST_DIR}/test_surface_
              LIBS bcs_mesher bcs_common ${GMSH_LIB} ${LAPACKE_LIB} ${OPENBLAS_LIB} TIMEOUT 1800)
 target_include_directories(test_surface_import PRIVATE ${GMSH_INC} ${LAPACKE_INC})
 add_dependencies(test_surface_import bcsplan)
+# test_report_frame: the report's surface metrics on an imported breast are the same when the
+#   mesh is moved rigidly (chest wall tilted 30 degrees and translated): the chest-wall frame
+#   from the skin's rim (bcs_chest_frame); two coarse plan runs to 24 h.
+bcs_add_test(test_report_frame SOURCES ${CMAKE_CURRENT_LIST_DIR}/test_report_frame.c
+             LIBS bcs_common TIMEOUT 900)
+add_dependencies(test_report_frame bcsplan)
