@@ -15,7 +15,9 @@
  *                                                    rounded to 6 significant digits;
  *   and in every kind: "fixed": {patient keys, "params", "set"} (values of every row),
  *   "until": H, "fidelity": "coarse" (shorthands for fixed keys), "name": "...".
- * A variable (column, grid or range key) is a patient-file key (pipeline/bcs_pipeline.h), or
+ * A variable (column, grid or range key) is a patient-file key (pipeline/bcs_pipeline.h;
+ * the geometry-import keys included: a relative "mesh", "surface" or "cavity_surface" path is
+ * relative to the design's folder and made absolute in the rows and design.json), or
  * "params" (the parameter-set name or file), or else the name of a model parameter of the set
  * (it goes into the row's "set").  Rows are numbered from 0 in design order.  The command
  * line's --until / --fidelity override the design.  Every row is validated by the patient
