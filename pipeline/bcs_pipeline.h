@@ -132,8 +132,8 @@ enum bcs_input_field {
  * A relative FILE in a patient file is relative to that file's folder (in a cohort design,
  * to the design's folder); patient.json records the file's absolute path ("mesh_file").
  * The command line overrides the file per option; --mesh / --surface replace both file keys
- * "mesh" and "surface", an ellipsoidal cavity (--cavity-centre / --cavity-semi-axes) or
- * --cavity-surface replaces the file's cavity keys, --region NAME the file's region NAME, and
+ * "mesh" and "surface", --cavity-centre or --cavity-semi-axes the file's "cavity_surface"
+ * (and its own key), --cavity-surface both ellipsoid keys, --region NAME the file's region NAME, and
  * --clamp-plane (any number) the file's planes.  --export-mphtxt is an output, command line
  * only. */
 enum bcs_import_field {

@@ -1449,10 +1449,12 @@ static int import_key(bcs_patient_input *in, const char *key, json_object *val, 
 static void merge_import(bcs_import_input *f, const bcs_import_input *c) {
   unsigned cs = c->set;
   const unsigned SRC = BCS_IMP_MESH | BCS_IMP_SURFACE;
-  const unsigned CAV = BCS_IMP_CAVITY_CENTRE | BCS_IMP_CAVITY_SEMI_AXES | BCS_IMP_CAVITY_SURFACE;
   unsigned drop = cs;
   if (cs & SRC) drop |= SRC;
-  if (cs & CAV) drop |= CAV;
+  /* the cavity's kind switches as a pair; within the ellipsoid, centre and semi-axes each
+   * override their own file key */
+  if (cs & (BCS_IMP_CAVITY_CENTRE | BCS_IMP_CAVITY_SEMI_AXES)) drop |= BCS_IMP_CAVITY_SURFACE;
+  if (cs & BCS_IMP_CAVITY_SURFACE) drop |= BCS_IMP_CAVITY_CENTRE | BCS_IMP_CAVITY_SEMI_AXES;
   /* clear what the command line replaces */
   if (drop & BCS_IMP_MESH) f->mesh_file[0] = '\0';
   if (drop & BCS_IMP_SURFACE) f->surface_file[0] = '\0';

@@ -236,6 +236,13 @@ static void test_command_line_overrides_file(void **st) {
   assert_string_equal(c.imp.mesh_file, "");
   assert_false(c.imp.have_cavity_centre || c.imp.have_cavity_axes);
   assert_int_equal(c.imp.set, BCS_IMP_SURFACE | BCS_IMP_CAVITY_SURFACE);
+  /* within the ellipsoid each key overrides its own: the file's centre stays */
+  put(pf, "{\"surface\": \"s.stl\", \"cavity_centre\": [0, 0, 20], \"cavity_semi_axes\": 8}");
+  snprintf(line, sizeof line, "mesh %s --cavity-semi-axes 9:8:7 --out %s/o", pf, TMP);
+  if (parse(line, &c, &p, &e)) fail_msg("%s", e.msg);
+  assert_true(c.imp.have_cavity_centre && c.imp.cavity_centre[2] == 20);
+  assert_true(c.imp.cavity_axes[0] == 9 && c.imp.cavity_axes[2] == 7);
+  assert_int_equal(c.imp.from_file, BCS_IMP_SURFACE | BCS_IMP_CAVITY_CENTRE);
   /* and --mesh the file's "surface" */
   put(pf, "{\"surface\": \"s.stl\", \"intact\": true}");
   snprintf(line, sizeof line, "mesh %s --mesh %s/m.msh --out %s/o", pf, dir, TMP);
