@@ -376,6 +376,7 @@ int bcs_gmsh_probe(const char *path, int (*reader)(const char *, void *, bcs_err
     int devnull = open("/dev/null", O_WRONLY);
     if (devnull >= 0) dup2(devnull, 2); /* gmsh's or a sanitizer's last words stay quiet */
     bcs_err ce;
+    memset(&ce, 0, sizeof ce); /* the whole struct goes through the pipe: no uninitialised bytes */
     bcs_err_clear(&ce);
     ce.code = reader(path, ctx, &ce);
     ssize_t w = write(fds[1], &ce, sizeof ce);
