@@ -74,6 +74,8 @@ typedef struct bcs_surface_opts {
   char units[8];
   char fidelity[24];      /* mesh level (quick, coarse, standard, fine) */
   int verbose;            /* 1: gmsh prints its progress */
+  int remesh;             /* 1: re-mesh the volume gmsh made when an element is below the
+                           * quality floor (bcs_import_opts.remesh: --remesh) */
   const bcs_trisurf *input; /* not NULL: the breast surface itself (already in mm, e.g. the
                              skin of an imported --mesh), used instead of reading file; file
                              and input_what then only name it in messages */

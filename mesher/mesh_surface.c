@@ -1345,6 +1345,7 @@ int bcs_surface_mesh(const bcs_surface_opts *o, bcs_mesh *m, bcs_surface_info *s
     io.scale = 1.0;
     snprintf(io.units, sizeof io.units, "mm");
     io.intact = !have_cav;
+    io.remesh = o->remesh;
     rc = bcs_mesh_import(tmp, &io, m, NULL, e);
     if (rc) bcs_err_context(e, "%s: reading back the volume mesh", what);
     /* tet10: curving onto the surfaces can fold an element (as on the parametric mesh's

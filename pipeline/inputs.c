@@ -1119,7 +1119,8 @@ const char *bcs_usage(void) {
          "                          are held fixed without it)\n"
          "  --remesh                re-mesh the imported volume with gmsh inside its boundary\n"
          "                          triangles (for a mesh below the quality floor, gamma =\n"
-         "                          3 r_in / r_circ < 0.05, which is refused otherwise)\n"
+         "                          3 r_in / r_circ < 0.05, which is refused otherwise); with\n"
+         "                          --surface: the volume gmsh meshed from the surface\n"
          "  --export-mphtxt FILE    also write the run's mesh as a COMSOL text mesh (domains\n"
          "                          breast 1, cavity 2, chest wall 3; boundaries skin 1,\n"
          "                          cavity surface 2, clamp 3, slab top 4)\n"
@@ -1542,7 +1543,8 @@ int bcs_import_inputs_check(bcs_patient_input *merged, double rot_axis[3], doubl
   const unsigned MESH_ONLY = BCS_IMP_REGIONS | BCS_IMP_CLAMP_PLANE | BCS_IMP_FIXED_REGION |
                              BCS_IMP_REMESH;
   unsigned given = imp->set & MESH_ONLY;
-  if (!(imp->remesh)) given &= ~(unsigned)BCS_IMP_REMESH; /* "remesh": false is no option */
+  /* "remesh": false is no option; --remesh also re-meshes the volume of a --surface breast */
+  if (!imp->remesh || imp->surface_file[0]) given &= ~(unsigned)BCS_IMP_REMESH;
   if (!imp->mesh_file[0] && given) {
     unsigned first = given & (~given + 1);
     return bcs_fail(e, BCS_EINPUT, "%s: --region, --units, --clamp-plane, --fixed-region and "

@@ -231,6 +231,7 @@ static int import_surface(const bcs_cli *cli, const bcs_trisurf *input, bcs_pati
   snprintf(o.units, sizeof o.units, "%s", cli->imp.units);
   snprintf(o.fidelity, sizeof o.fidelity, "%s", p->fidelity);
   o.verbose = cli->verbose;
+  o.remesh = cli->imp.remesh;
   p->intact = !o.have_cavity && !o.cavity_file[0];
   bcs_surface_info si;
   BCS_TRY(bcs_surface_mesh(&o, m, &si, e));

@@ -556,6 +556,40 @@ static void test_surface_cohort(void **st) {
   bcs_csv_free(&t);
 }
 
+/* --remesh / "remesh" with --surface: gmsh 4.8 (Debian 12) leaves one sliver (gamma 0.0195)
+ * in the coarse volume of a 62 mm hemisphere with this cavity; without remesh that is refused
+ * (exit 2, offering --remesh), with "remesh": true in the patient file it is re-meshed inside
+ * the same boundary triangles: every element above the floor, breast volume unchanged. */
+static void test_surface_remesh(void **st) {
+  (void)st;
+  char geo[4200], stl[4300], pf[4300], a[4300], b[4300], path[9000];
+  snprintf(geo, sizeof geo, "%s/sliver", TMP);
+  bcs_err e;
+  assert_int_equal(bcs_mkdirs(geo, &e), BCS_OK);
+  snprintf(stl, sizeof stl, "%s/h62.stl", geo);
+  write_hemisphere(stl, 62, 16, 48);
+  snprintf(a, sizeof a, "%s/sliver_plain", TMP);
+  snprintf(b, sizeof b, "%s/sliver_remeshed", TMP);
+  const char *ra[] = {"mesh", "--surface", stl, "--cavity-centre", "10:10:25", "--cavity-semi-axes",
+                      "12:9:7", "--fidelity", "coarse", "--out", a, NULL};
+  int rc = run(ra);
+  if (rc != 2 || !strstr(ERR, "below the solver's floor") || !strstr(ERR, "--remesh") || bcs_exists(a))
+    fail_msg("without remesh: exit %d: %s", rc, ERR);
+  snprintf(pf, sizeof pf, "%s/p.json", geo);
+  put(pf, "{\"surface\": \"h62.stl\", \"cavity_centre\": [10, 10, 25], \"cavity_semi_axes\": "
+          "[12, 9, 7], \"remesh\": true, \"fidelity\": \"coarse\"}");
+  const char *rb[] = {"mesh", pf, "--out", b, NULL};
+  if ((rc = run(rb))) fail_msg("\"remesh\": true: exit %d: %s", rc, ERR);
+  char *mj = slurp(bcs_path(path, sizeof path, b, "mesh.json"));
+  assert_non_null(mj);
+  const char *q = strstr(mj, "\"quality_min\"");
+  assert_non_null(q);
+  double qmin = strtod(strchr(q, ':') + 1, NULL);
+  printf("re-meshed: quality min %.4f\n", qmin);
+  assert_true(qmin >= 0.05);
+  free(mj);
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_keys_equal_command_line),
@@ -564,6 +598,7 @@ int main(void) {
       cmocka_unit_test(test_bad_keys_write_nothing),
       cmocka_unit_test(test_mesh_key_and_cohort),
       cmocka_unit_test(test_surface_cohort),
+      cmocka_unit_test(test_surface_remesh),
   };
   return cmocka_run_group_tests(tests, setup, teardown);
 }
