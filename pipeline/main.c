@@ -165,6 +165,29 @@ static void print_patient(const bcs_patient *p, const char *dir) {
          dir);
 }
 
+/* An imported breast's cavity location (clock, distance from the nipple axis, height above
+ * the chest wall, depth) in its chest-wall frame (report/bcs_report.h bcs_chest_frame, the
+ * frame the report uses), not in the file's coordinates; centre_mm stays in the file's. */
+static void location_in_chest_frame(const bcs_mesh *m, bcs_patient *p) {
+  if (p->intact || !(p->cavity_volume_mm3 > 0)) return;
+  bcs_skin sk;
+  bcs_err e2;
+  bcs_err_clear(&e2);
+  if (bcs_skin_extract(m, BCS_FACE_SKIN, &sk, &e2) != BCS_OK) return;
+  double o[3], Q[9];
+  int found = bcs_chest_frame(m, &sk, o, Q);
+  bcs_skin_free(&sk);
+  if (!found) return;
+  double d[3], c[3];
+  for (int r = 0; r < 3; r++) d[r] = p->centre_mm[r] - o[r];
+  for (int r = 0; r < 3; r++) c[r] = Q[r] * d[0] + Q[3 + r] * d[1] + Q[6 + r] * d[2];
+  double h = atan2(c[0], c[1]) * 6.0 / M_PI;
+  p->clock_h = h < 0 ? h + 12.0 : h >= 12.0 ? h - 12.0 : h;
+  p->distance_mm = hypot(c[0], c[1]);
+  p->height_mm = c[2];
+  p->depth_mm = p->breast_radius_mm - sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]);
+}
+
 /* --mesh FILE: read and validate the mesh and put its geometry into p (nothing written). */
 static int import_mesh(const bcs_cli *cli, bcs_patient *p, bcs_mesh *m, bcs_err *e) {
   bcs_import_opts o;
@@ -200,6 +223,7 @@ static int import_mesh(const bcs_cli *cli, bcs_patient *p, bcs_mesh *m, bcs_err 
     bcs_mesh_free(m);
     return bcs_err_context(e, "--mesh %s", cli->imp.mesh_file);
   }
+  location_in_chest_frame(m, p);
   printf("bcsplan: imported %s: %lld nodes, %lld %s; groups %s; units: breast %.1f mm across%s; "
          "Dirichlet faces: %s\n", cli->imp.mesh_file, (long long)m->nnodes, (long long)m->nelem,
          m->order == 2 ? "tet10" : "tet4", ii.groups, ii.extent_mm,
@@ -261,6 +285,7 @@ static int import_surface(const bcs_cli *cli, const bcs_trisurf *input, bcs_pati
     bcs_mesh_free(m);
     return bcs_err_context(e, "%s %s", input ? "--mesh" : "--surface", file);
   }
+  location_in_chest_frame(m, p);
   char fit[64] = "";
   if (si.plane_fitted) snprintf(fit, sizeof fit, ", boundary within %.2f mm of it", si.fit_max_mm);
   printf("bcsplan: surface %s: %lld vertices, %lld triangles%s; chest-wall plane %s (%.2f, "

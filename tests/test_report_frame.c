@@ -14,7 +14,8 @@
  * frame's origin (a centroid, not a lattice point) shifts: their difference may move by about
  * one pixel row along the ~500 mm outline, 0.5 cm^2.  The report.json "chest_frame" of the
  * moved run is checked against the motion (origin = the translation to 1e-6 mm, normal = n
- * to 1e-9). */
+ * to 1e-9), and patient.json's cavity clock, distance, height and depth (also in that frame)
+ * agree to 1e-6. */
 #include <setjmp.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -28,6 +29,7 @@
 #include <unistd.h>
 
 #include "bcs_fs.h"
+#include "bcs_patient.h"
 #include "test_run_util.h"
 
 #ifndef M_PI
@@ -185,6 +187,19 @@ static void test_rigid_motion(void **st) {
   free(rj);
   free(ma);
   free(mb);
+  /* patient.json: the cavity's clock, distance from the nipple axis, height and depth are
+   * given in the chest-wall frame too (centre_mm in the file's coordinates: moved) */
+  bcs_patient pa, pb;
+  bcs_err e;
+  assert_int_equal(bcs_patient_read_json(&pa, bcs_path(path, sizeof path, ra, "patient.json"), &e), BCS_OK);
+  assert_int_equal(bcs_patient_read_json(&pb, bcs_path(path, sizeof path, rb, "patient.json"), &e), BCS_OK);
+  printf("patient.json: clock %.6f / %.6f h, distance %.6f / %.6f mm, height %.6f / %.6f mm\n",
+         pa.clock_h, pb.clock_h, pa.distance_mm, pb.distance_mm, pa.height_mm, pb.height_mm);
+  assert_true(fabs(pa.clock_h - pb.clock_h) < 1e-6);
+  assert_true(fabs(pa.distance_mm - pb.distance_mm) < 1e-6);
+  assert_true(fabs(pa.height_mm - pb.height_mm) < 1e-6);
+  assert_true(fabs(pa.depth_mm - pb.depth_mm) < 1e-6);
+  assert_true(fabs(pb.centre_mm[2] - pa.centre_mm[2]) > 100); /* really moved */
 }
 
 int main(void) {
