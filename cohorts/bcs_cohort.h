@@ -15,7 +15,9 @@
  *                                                    rounded to 6 significant digits;
  *   and in every kind: "fixed": {patient keys, "params", "set"} (values of every row),
  *   "until": H, "fidelity": "coarse" (shorthands for fixed keys), "name": "...".
- * A variable (column, grid or range key) is a patient-file key (pipeline/bcs_pipeline.h), or
+ * A variable (column, grid or range key) is a patient-file key (pipeline/bcs_pipeline.h;
+ * the geometry-import keys included: a relative "mesh", "surface" or "cavity_surface" path is
+ * relative to the design's folder and made absolute in the rows and design.json), or
  * "params" (the parameter-set name or file), or else the name of a model parameter of the set
  * (it goes into the row's "set").  Rows are numbered from 0 in design order.  The command
  * line's --until / --fidelity override the design.  Every row is validated by the patient
@@ -72,6 +74,8 @@ typedef struct bcs_design {
   bcs_cohort_var var[BCS_COHORT_MAX_VARS];
   int nrows;
   char **row_json;       /* [nrows] the row's patient file (JSON text, fixed + varied) */
+  char **row_geom;       /* [nrows] content hashes of the geometry files the row names
+                          * ("mesh FILE HASH" lines; "" if none): a changed file re-runs it */
   char **row_val;        /* [nrows * nvars] each varied value as text ("" = not given) */
   int *row_line;         /* [nrows] CSV line of the row (0 if not from a CSV) */
   char csv[256];         /* the CSV file's name as the design gives it ("" if none) */
@@ -120,8 +124,11 @@ typedef struct bcs_row_state {
 const char *bcs_row_status_name(int status);
 /* Folder of row i in a study of n rows: DIR/rows/0003 (at least 4 digits). */
 void bcs_row_dir(const char *out_dir, int i, int nrows, char *buf, size_t n);
-/* State of a row folder; row_json (may be NULL) is the row's patient file to compare. */
-void bcs_row_state_read(const char *row_dir, const char *row_json, bcs_row_state *s);
+/* State of a row folder; row_json (may be NULL) is the row's patient file to compare, and
+ * row_geom (may be NULL: not compared) the content hashes of its geometry files
+ * (bcs_design.row_geom) to compare with ROW/geometry.txt (absent = ""). */
+void bcs_row_state_read(const char *row_dir, const char *row_json, const char *row_geom,
+                        bcs_row_state *s);
 
 /* ---- running (cohorts/runner.c) ---- */
 typedef struct bcs_cohort_opts {

@@ -32,6 +32,7 @@
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <sys/stat.h>
 #include <string.h>
 #include <unistd.h>
 #include <cmocka.h>
@@ -384,6 +385,12 @@ static void test_run_folder(void **st) {
   snprintf(dir, sizeof dir, "%s/bad", TMP);
   const char *b[] = {"plan", "--fidelity", "radial-p2", "--out", dir, NULL};
   assert_int_equal(run(b), 2);
+  /* an imported geometry is refused (the radial model builds its own sphere), nothing written */
+  const char *c[] = {"plan", "--fidelity", "radial", "--surface", "/nonexistent.stl", "--intact", "--out", dir, NULL};
+  assert_int_equal(run(c), 2);
+  assert_non_null(strstr(ERR, "takes no imported geometry"));
+  struct stat sb;
+  assert_true(stat(dir, &sb) != 0);
 }
 
 /* (h) options and step control: out-of-range options are refused naming the field; a step whose
