@@ -22,42 +22,14 @@
 
 #include "test_run_util.h"
 
-static char *slurp(const char *path) {
-  FILE *f = fopen(path, "rb");
-  if (!f) return NULL;
-  fseek(f, 0, SEEK_END);
-  long n = ftell(f);
-  fseek(f, 0, SEEK_SET);
-  char *s = malloc((size_t)n + 1);
-  s[fread(s, 1, (size_t)n, f)] = '\0';
-  fclose(f);
-  return s;
-}
-
-static void put(const char *path, const char *text) {
-  FILE *f = fopen(path, "w");
-  assert_non_null(f);
-  fputs(text, f);
-  fclose(f);
-}
-
 static int setup(void **st) {
   (void)st;
-  BIN = getenv("BCSPLAN");
-  if (!BIN) return -1;
-  snprintf(TMP, sizeof TMP, "/tmp/bcs_cohort_cli_XXXXXX");
-  if (!mkdtemp(TMP)) return -1;
-  char cache[4200];
-  snprintf(cache, sizeof cache, "%s/cache", TMP);
-  setenv("BCS_CACHE_DIR", cache, 1); /* rows of one geometry share one mesh */
-  return 0;
+  return tmp_setup("bcs_cohort_cli");
 }
 
 static int teardown(void **st) {
   (void)st;
-  char cmd[4200];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", TMP);
-  return system(cmd) == 0 ? 0 : -1;
+  return tmp_teardown();
 }
 
 /* Count lines of cohort.csv whose status field is `status`. */

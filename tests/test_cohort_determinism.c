@@ -18,18 +18,6 @@
 
 #include "test_run_util.h"
 
-static char *slurp(const char *path) {
-  FILE *f = fopen(path, "rb");
-  if (!f) return NULL;
-  fseek(f, 0, SEEK_END);
-  long n = ftell(f);
-  fseek(f, 0, SEEK_SET);
-  char *s = malloc((size_t)n + 1);
-  s[fread(s, 1, (size_t)n, f)] = '\0';
-  fclose(f);
-  return s;
-}
-
 /* Index of the header field `name` in CSV text (header fields are plain), -1 if absent. */
 static int column_of(const char *csv, const char *name) {
   size_t len = strlen(name);

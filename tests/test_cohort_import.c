@@ -40,25 +40,6 @@
 #define M_PI 3.14159265358979323846
 #endif
 
-static char *slurp(const char *path) {
-  FILE *f = fopen(path, "rb");
-  if (!f) return NULL;
-  fseek(f, 0, SEEK_END);
-  long n = ftell(f);
-  fseek(f, 0, SEEK_SET);
-  char *s = malloc((size_t)n + 1);
-  s[fread(s, 1, (size_t)n, f)] = '\0';
-  fclose(f);
-  return s;
-}
-
-static void put(const char *path, const char *text) {
-  FILE *f = fopen(path, "w");
-  assert_non_null(f);
-  fputs(text, f);
-  fclose(f);
-}
-
 static int same_file(const char *a, const char *b) {
   FILE *fa = fopen(a, "rb"), *fb = fopen(b, "rb");
   int same = fa && fb;
@@ -74,21 +55,12 @@ static int same_file(const char *a, const char *b) {
 
 static int setup(void **st) {
   (void)st;
-  BIN = getenv("BCSPLAN");
-  if (!BIN) return -1;
-  snprintf(TMP, sizeof TMP, "/tmp/bcs_cohort_import_XXXXXX");
-  if (!mkdtemp(TMP)) return -1;
-  char cache[4200];
-  snprintf(cache, sizeof cache, "%s/cache", TMP);
-  setenv("BCS_CACHE_DIR", cache, 1);
-  return 0;
+  return tmp_setup("bcs_cohort_import");
 }
 
 static int teardown(void **st) {
   (void)st;
-  char cmd[4200];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", TMP);
-  return system(cmd) == 0 ? 0 : -1;
+  return tmp_teardown();
 }
 
 /* Split a space-separated command line (after "bcsplan") and parse it in-process. */

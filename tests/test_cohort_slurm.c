@@ -21,18 +21,6 @@
 
 static char SLURMD[4200], SCRIPT[4200];
 
-static char *slurp(const char *path) {
-  FILE *f = fopen(path, "rb");
-  if (!f) return NULL;
-  fseek(f, 0, SEEK_END);
-  long n = ftell(f);
-  fseek(f, 0, SEEK_SET);
-  char *s = malloc((size_t)n + 1);
-  s[fread(s, 1, (size_t)n, f)] = '\0';
-  fclose(f);
-  return s;
-}
-
 static int setup(void **st) {
   (void)st;
   BIN = getenv("BCSPLAN");

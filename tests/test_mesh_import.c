@@ -172,7 +172,7 @@ static void test_roundtrip_tet10(void **st) {
 
 /* ---------- CLI ---------- */
 
-static char *slurp(const char *path) {
+static char *slurp_or_fail(const char *path) {
   char *t = NULL;
   size_t n;
   bcs_err e;
@@ -197,11 +197,11 @@ static void test_cli_roundtrip(void **st) {
                                 "curves.csv", "report.html"};
   for (size_t i = 0; i < sizeof files / sizeof files[0]; i++)
     if (!bcs_exists(bcs_path(path, sizeof path, imp, files[i]))) fail_msg("no %s", files[i]);
-  char *pj = slurp(bcs_path(path, sizeof path, imp, "patient.json"));
+  char *pj = slurp_or_fail(bcs_path(path, sizeof path, imp, "patient.json"));
   assert_non_null(strstr(pj, "\"mesh_file\""));
   free(pj);
-  char *c1 = slurp(bcs_path(path, sizeof path, gen, "curves.csv"));
-  char *c2 = slurp(bcs_path(path, sizeof path, imp, "curves.csv"));
+  char *c1 = slurp_or_fail(bcs_path(path, sizeof path, gen, "curves.csv"));
+  char *c2 = slurp_or_fail(bcs_path(path, sizeof path, imp, "curves.csv"));
   char *s1 = c1, *s2 = c2, *l1, *l2;
   int rows = 0;
   double worst = 0;

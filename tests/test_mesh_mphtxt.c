@@ -419,7 +419,7 @@ static void test_roundtrip_tet10(void **st) {
 
 /* ---------- CLI ---------- */
 
-static char *slurp(const char *path) {
+static char *slurp_or_fail(const char *path) {
   char *t = NULL;
   size_t n;
   bcs_err e;
@@ -442,8 +442,8 @@ static void cli_roundtrip(const char *fid) {
   const char *a2[] = {"plan", "--mesh", mph, "--fidelity", "coarse", "--until", "24", "--out", b, NULL};
   if (run(a2)) fail_msg("plan via .mphtxt failed: %s", ERR);
   assert_non_null(strstr(OUT, "groups breast=domain 1"));
-  char *c1 = slurp(bcs_path(pa, sizeof pa, a, "curves.csv"));
-  char *c2 = slurp(bcs_path(pb, sizeof pb, b, "curves.csv"));
+  char *c1 = slurp_or_fail(bcs_path(pa, sizeof pa, a, "curves.csv"));
+  char *c2 = slurp_or_fail(bcs_path(pb, sizeof pb, b, "curves.csv"));
   int rows = 0;
   for (const char *s = c1; *s; s++) rows += *s == '\n';
   printf("%s: curves.csv via .msh and via .mphtxt: %d lines, %s\n", fid, rows,
@@ -625,7 +625,7 @@ static void test_validation(void **st) {
     if (cases[i].variant >= 0) {
       write_box(file, cases[i].order, cases[i].variant, cases[i].scale);
     } else { /* the good file cut in the middle of the coordinates */
-      char *t = slurp(good);
+      char *t = slurp_or_fail(good);
       t[strlen(t) / 4] = '\0';
       assert_int_equal(bcs_write_text(file, t, &(bcs_err){0}), BCS_OK);
       free(t);

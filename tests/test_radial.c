@@ -309,18 +309,11 @@ static void test_outer_radius_insensitive(void **st) {
 
 /* ---------------------------------------------------------------- (f) the run folder */
 
-static char *slurp(const char *dir, const char *name) {
+/* DIR/NAME as a string (slurp of test_run_util.h). */
+static char *slurp_in(const char *dir, const char *name) {
   char path[8400];
   snprintf(path, sizeof path, "%s/%s", dir, name);
-  FILE *f = fopen(path, "r");
-  if (!f) return NULL;
-  static char buf[1 << 20];
-  size_t n = fread(buf, 1, sizeof buf - 1, f);
-  buf[n] = '\0';
-  fclose(f);
-  char *s = malloc(n + 1);
-  memcpy(s, buf, n + 1);
-  return s;
+  return slurp(path);
 }
 
 static double metric(const char *m, const char *key) {
@@ -349,8 +342,8 @@ static void test_run_folder(void **st) {
                      "--out", dir, NULL};
   int rc = run(a);
   if (rc) fail_msg("plan --fidelity radial: exit %d\n%s\n%s", rc, OUT, ERR);
-  char *curves = slurp(dir, "curves.csv"), *metrics = slurp(dir, "metrics.csv"),
-       *report = slurp(dir, "report.json");
+  char *curves = slurp_in(dir, "curves.csv"), *metrics = slurp_in(dir, "metrics.csv"),
+       *report = slurp_in(dir, "report.json");
   assert_non_null(curves), assert_non_null(metrics), assert_non_null(report);
   /* the first data row: time, dt, then two empty mechanical columns */
   const char *l1 = strchr(curves, '\n');
@@ -360,7 +353,7 @@ static void test_run_folder(void **st) {
   assert_non_null(strstr(report, "\"cavity_volume_fraction\": null"));
   assert_non_null(strstr(report, "not computed"));
   assert_true(isnan(metric(metrics, "cavity_volume_fraction_week4")));
-  char *prof = slurp(dir, "profile.csv");
+  char *prof = slurp_in(dir, "profile.csv");
   assert_non_null(prof);
   assert_non_null(strstr(prof, "\nr_mm,rho,c,phi\n0,")); /* starts at the centre */
   free(prof);
@@ -458,7 +451,7 @@ static void test_calibrate_radial(void **st) {
   assert_non_null(strstr(OUT, "8 rows: 8 complete, 0 failed"));
   assert_non_null(strstr(OUT, "confirmation (radial model run) misfit"));
   snprintf(set, sizeof set, "%s/s1t.json", dir);
-  char *js = slurp(dir, "s1t.json");
+  char *js = slurp_in(dir, "s1t.json");
   assert_non_null(js);
   assert_non_null(strstr(js, "\"fidelity\": \"radial\""));
   /* the set's confirmation rho at 4 weeks equals a fresh radial plan with the set */
@@ -471,7 +464,7 @@ static void test_calibrate_radial(void **st) {
   snprintf(dir, sizeof dir, "%s/check", TMP);
   const char *b[] = {"plan", "--params", set, "--fidelity", "radial", "--out", dir, NULL};
   assert_int_equal(run(b), 0);
-  char *m = slurp(dir, "metrics.csv");
+  char *m = slurp_in(dir, "metrics.csv");
   assert_non_null(m);
   double r4 = metric(m, "rho_centre_week4");
   free(m);

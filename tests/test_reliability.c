@@ -69,7 +69,7 @@ extern char **environ;
 
 static char REF[4200]; /* uninterrupted reference run folder (solved once, in main) */
 
-static char *slurp(const char *path, size_t *len) {
+static char *slurp_len(const char *path, size_t *len) {
   char *t = NULL;
   size_t n = 0;
   bcs_err e;
@@ -82,8 +82,8 @@ static char *slurp(const char *path, size_t *len) {
 static int same_file(const char *da, const char *db, const char *name) {
   char pa[4300], pb[4300];
   size_t na = 0, nb = 0;
-  char *a = slurp(bcs_path(pa, sizeof pa, da, name), &na);
-  char *b = slurp(bcs_path(pb, sizeof pb, db, name), &nb);
+  char *a = slurp_len(bcs_path(pa, sizeof pa, da, name), &na);
+  char *b = slurp_len(bcs_path(pb, sizeof pb, db, name), &nb);
   int same = a && b && na == nb && memcmp(a, b, na) == 0;
   if (!same) fprintf(stderr, "differs: %s vs %s\n", pa, pb);
   free(a);
@@ -140,7 +140,7 @@ static pid_t spawn_bg(const char *tag, const char *const *args, const char *cons
 static int steps_seen(const char *tag) {
   char fe[4300];
   snprintf(fe, sizeof fe, "%s/%s.err", TMP, tag);
-  char *t = slurp(fe, NULL);
+  char *t = slurp_len(fe, NULL);
   int n = 0;
   for (char *s = t; s && (s = strstr(s, "bcsplan solve: t = ")); s++) n++;
   free(t);
@@ -176,7 +176,7 @@ static const char *err_of(const char *tag) {
   static char buf[8192];
   char fe[4300];
   snprintf(fe, sizeof fe, "%s/%s.err", TMP, tag);
-  char *t = slurp(fe, NULL);
+  char *t = slurp_len(fe, NULL);
   snprintf(buf, sizeof buf, "%s", t ? t : "");
   free(t);
   return buf;
@@ -203,8 +203,8 @@ static void assert_same_as_ref(const char *dir) {
   snprintf(cmd, sizeof cmd, "h5diff '%.4300s/fields.h5' '%.4300s/fields.h5'", REF, dir);
   if (system(cmd) != 0) fail_msg("fields differ: %s", cmd);
   char pa[4300], pb[4300];
-  char *a = slurp(bcs_path(pa, sizeof pa, REF, "solve.json"), NULL);
-  char *b = slurp(bcs_path(pb, sizeof pb, dir, "solve.json"), NULL);
+  char *a = slurp_len(bcs_path(pa, sizeof pa, REF, "solve.json"), NULL);
+  char *b = slurp_len(bcs_path(pb, sizeof pb, dir, "solve.json"), NULL);
   assert_non_null(a);
   assert_non_null(b);
   drop_wall_lines(a);
@@ -264,7 +264,7 @@ static void interrupt_and_resume(int signo, const char *name) {
   assert_non_null(strstr(err, signo == SIGINT ? "stopped by SIGINT" : "stopped by SIGTERM"));
   assert_non_null(strstr(err, "--resume"));
   char p[4300];
-  char *sj = slurp(bcs_path(p, sizeof p, dir, "solve.json"), NULL);
+  char *sj = slurp_len(bcs_path(p, sizeof p, dir, "solve.json"), NULL);
   assert_non_null(sj);
   assert_non_null(strstr(sj, "\"status\": \"interrupted\""));
   free(sj);
@@ -294,7 +294,7 @@ static void test_sigkill_random(void **state) {
   fprintf(stderr, "SIGKILL points: seed %u (BCS_TEST_SEED=%u replays them)\n", seed, seed);
   srand(seed);
   /* the reference run's accepted steps (curves.csv rows after the header and t = 0) */
-  char *cv = slurp(bcs_path(p, sizeof p, REF, "curves.csv"), NULL);
+  char *cv = slurp_len(bcs_path(p, sizeof p, REF, "curves.csv"), NULL);
   assert_non_null(cv);
   int rows = 0;
   for (char *s = cv; *s; s++) rows += *s == '\n';
@@ -395,8 +395,8 @@ static void test_determinism(void **state) {
   const char *walls[] = {"solve.json", "report.json", "mesh.json"};
   for (size_t i = 0; i < 3; i++) {
     char pa[4300], pb[4300];
-    char *a = slurp(bcs_path(pa, sizeof pa, d[0], walls[i]), NULL);
-    char *b = slurp(bcs_path(pb, sizeof pb, d[1], walls[i]), NULL);
+    char *a = slurp_len(bcs_path(pa, sizeof pa, d[0], walls[i]), NULL);
+    char *b = slurp_len(bcs_path(pb, sizeof pb, d[1], walls[i]), NULL);
     assert_non_null(a);
     assert_non_null(b);
     drop_wall_lines(a);
@@ -410,8 +410,8 @@ static void test_determinism(void **state) {
    * so in a fresh build folder; with a warm cache both read it) */
   char pa[4300], pb[4300];
   size_t na = 0, nb = 0;
-  char *a = slurp(bcs_path(pa, sizeof pa, d[0], "report.html"), &na);
-  char *b = slurp(bcs_path(pb, sizeof pb, d[1], "report.html"), &nb);
+  char *a = slurp_len(bcs_path(pa, sizeof pa, d[0], "report.html"), &na);
+  char *b = slurp_len(bcs_path(pb, sizeof pb, d[1], "report.html"), &nb);
   assert_non_null(a);
   assert_non_null(b);
   size_t ja = 0, jb = 0;
@@ -477,7 +477,7 @@ static void numerical_failure(const char *name, const char *const *args, const c
   assert_non_null(at);
   double t = atof(at + 7);
   assert_true(t > 0);
-  char *sj = slurp(bcs_path(p, sizeof p, dir, "solve.json"), NULL);
+  char *sj = slurp_len(bcs_path(p, sizeof p, dir, "solve.json"), NULL);
   assert_non_null(sj);
   assert_non_null(strstr(sj, "\"status\": \"partial\""));
   const char *tr = strstr(sj, "\"t_reached_h\": ");
@@ -494,7 +494,7 @@ static void numerical_failure(const char *name, const char *const *args, const c
            dir, t);
   if (system(cmd) != 0) fail_msg("fields.h5 of %s lacks the last good state t = %g h", name, t);
   /* curves.csv ends at it */
-  char *cv = slurp(bcs_path(p, sizeof p, dir, "curves.csv"), NULL);
+  char *cv = slurp_len(bcs_path(p, sizeof p, dir, "curves.csv"), NULL);
   assert_non_null(cv);
   size_t L = strlen(cv);
   while (L > 0 && cv[L - 1] == '\n') cv[--L] = '\0';
@@ -502,7 +502,7 @@ static void numerical_failure(const char *name, const char *const *args, const c
   assert_non_null(last);
   assert_true(fabs(atof(last + 1) - t) <= 1e-6 * fmax(1.0, t));
   free(cv);
-  char *rj = slurp(bcs_path(p, sizeof p, dir, "report.json"), NULL);
+  char *rj = slurp_len(bcs_path(p, sizeof p, dir, "report.json"), NULL);
   assert_non_null(rj);
   assert_non_null(strstr(rj, "\"partial\":true"));
   free(rj);

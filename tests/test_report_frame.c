@@ -36,35 +36,14 @@
 #define M_PI 3.14159265358979323846
 #endif
 
-static char *slurp(const char *path) {
-  FILE *f = fopen(path, "rb");
-  if (!f) return NULL;
-  fseek(f, 0, SEEK_END);
-  long n = ftell(f);
-  fseek(f, 0, SEEK_SET);
-  char *s = malloc((size_t)n + 1);
-  s[fread(s, 1, (size_t)n, f)] = '\0';
-  fclose(f);
-  return s;
-}
-
 static int setup(void **st) {
   (void)st;
-  BIN = getenv("BCSPLAN");
-  if (!BIN) return -1;
-  snprintf(TMP, sizeof TMP, "/tmp/bcs_report_frame_XXXXXX");
-  if (!mkdtemp(TMP)) return -1;
-  char cache[4200];
-  snprintf(cache, sizeof cache, "%s/cache", TMP);
-  setenv("BCS_CACHE_DIR", cache, 1);
-  return 0;
+  return tmp_setup("bcs_report_frame");
 }
 
 static int teardown(void **st) {
   (void)st;
-  char cmd[4200];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", TMP);
-  return system(cmd) == 0 ? 0 : -1;
+  return tmp_teardown();
 }
 
 /* Copy an .mphtxt with every vertex x moved to Q x + t (the block after "# Mesh vertex

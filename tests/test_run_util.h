@@ -7,6 +7,7 @@
 #include <fcntl.h>
 #include <spawn.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <sys/wait.h>
 
 extern char **environ;
@@ -47,6 +48,51 @@ static int run(const char *const *args) {
     fclose(f);
   }
   return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+/* Test-group fixtures for tests that run the binary: BIN from $BCSPLAN, TMP a fresh
+ * /tmp/PREFIX_XXXXXX folder, and a mesh cache inside it (rows of one geometry share one mesh,
+ * and nothing leaks into the user's cache); the teardown removes TMP. */
+static inline int tmp_setup(const char *prefix) {
+  BIN = getenv("BCSPLAN");
+  if (!BIN) return -1;
+  snprintf(TMP, sizeof TMP, "/tmp/%s_XXXXXX", prefix);
+  if (!mkdtemp(TMP)) return -1;
+  char cache[4200];
+  snprintf(cache, sizeof cache, "%s/cache", TMP);
+  setenv("BCS_CACHE_DIR", cache, 1);
+  return 0;
+}
+
+static inline int tmp_teardown(void) {
+  char cmd[4200];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", TMP);
+  return system(cmd) == 0 ? 0 : -1;
+}
+
+/* The whole of a file as a NUL-terminated string (malloc'ed), or NULL if it cannot be opened. */
+static inline char *slurp(const char *path) {
+  FILE *f = fopen(path, "rb");
+  if (!f) return NULL;
+  fseek(f, 0, SEEK_END);
+  long n = ftell(f);
+  fseek(f, 0, SEEK_SET);
+  char *s = malloc((size_t)n + 1);
+  if (!s) {
+    fclose(f);
+    return NULL;
+  }
+  s[fread(s, 1, (size_t)n, f)] = '\0';
+  fclose(f);
+  return s;
+}
+
+/* Write text to path (the test fails if it cannot). */
+static inline void put(const char *path, const char *text) {
+  FILE *f = fopen(path, "w");
+  assert_non_null(f);
+  fputs(text, f);
+  fclose(f);
 }
 
 #endif
