@@ -96,9 +96,29 @@ static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
   hctx *H = L->H;
   const double rs = 1.0 / H->par[0].rho_phys, cs = 1.0 / H->par[0].c_max;
   int64_t skipped = 0;
+  static int onepoint = -1;
+  if (onepoint < 0) onepoint = getenv("BCS_LU_ONEPOINT") && H->nqp == 4 && H->m->npe == 4;
   for (int64_t i = lo; i < hi; i++) {
     int64_t k = i / H->nqp;
     int reg = H->m->region[k];
+    if (onepoint && reg != BCS_REGION_CHEST) {
+      /* experiment: one evaluation per tet4 (C is constant per element), at the mean rho, c of
+       * its points; the element's first point computes and writes all four */
+      if (i % 4) continue;
+      double rm = 0.25 * (H->rho_qp[i] + H->rho_qp[i + 1] + H->rho_qp[i + 2] + H->rho_qp[i + 3]);
+      double cm = 0.25 * (H->c_qp[i] + H->c_qp[i + 1] + H->c_qp[i + 2] + H->c_qp[i + 3]);
+      const bcs_params *par = &H->par[reg >= 1 && reg <= 3 ? reg - 1 : 0];
+      bcs_err e;
+      bcs_err_clear(&e);
+      int s = bcs_local_update_guess(par, L->dt, rm, cm, H->C + 9 * i, &H->q[i], &H->qk[i],
+                                     &H->qt[i], NULL, &e);
+      for (int g = 1; g < 4; g++) H->qt[i + g] = H->qt[i];
+      if (s && H->lu_bad[tid] < 0) {
+        H->lu_bad[tid] = i;
+        H->lu_err[tid] = e;
+      }
+      continue;
+    }
     if (reg == BCS_REGION_CHEST) {
       H->qt[i] = H->q[i];
       continue;
