@@ -364,6 +364,10 @@ static int create_models(hctx *H, bcs_err *e) {
   H->nopt.utol = H->tol.mech_utol;
   H->nopt.verbose = o->verbose > 2;
   H->nqp = bcs_mech_nqp(H->M);
+  {
+    const char *all = getenv("BCS_LU_ALLPOINTS");
+    H->lu_onepoint = H->nqp == 4 && H->m->npe == 4 && !(all && !strcmp(all, "1"));
+  }
   if (H->nqp != bcs_transport_nqp(H->T))
     return bcs_fail(e, BCS_ESTATE, "mechanics (%d) and transport (%d) use different integration "
                     "points", H->nqp, bcs_transport_nqp(H->T));

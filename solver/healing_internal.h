@@ -102,6 +102,14 @@ typedef struct hctx {
   double wall_before, rho_peak, rho_peak_t;
   double clamped_max; /* largest negative undershoot clamped to 0 (scaled), see NEG_TOL */
   double t_local, t_transport, t_mech; /* seconds in the three sub-solves (this session) */
+  /* 1 on tet4 meshes: the local update is evaluated once per element, at the mean rho and c of
+   * its 4 points, and the result given to all 4.  C is constant in a tet4 (F-bar included), so
+   * only the rho, c variation inside an element is averaged (an O(h^2) quadrature change of the
+   * point ODEs); it cuts the local update 4x (quick 16 weeks: 29 -> 9 s of a 45 -> 27 s run) and
+   * moved V/V0 by at most 0.3 point (quick; the level's own mesh error is 5.8).  The points of
+   * an element then keep equal states.  BCS_LU_ALLPOINTS=1 evaluates every point (tet10
+   * always does: F varies inside a tet10). */
+  int lu_onepoint;
   int last_stagger, last_newton;
   double last_err;
   int ck_every; /* checkpoint boundary period (steps) */

@@ -96,15 +96,17 @@ static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
   hctx *H = L->H;
   const double rs = 1.0 / H->par[0].rho_phys, cs = 1.0 / H->par[0].c_max;
   int64_t skipped = 0;
-  static int onepoint = -1;
-  if (onepoint < 0) onepoint = getenv("BCS_LU_ONEPOINT") && H->nqp == 4 && H->m->npe == 4;
   for (int64_t i = lo; i < hi; i++) {
     int64_t k = i / H->nqp;
     int reg = H->m->region[k];
-    if (onepoint && reg != BCS_REGION_CHEST) {
-      /* experiment: one evaluation per tet4 (C is constant per element), at the mean rho, c of
-       * its points; the element's first point computes and writes all four */
+    if (H->lu_onepoint && reg != BCS_REGION_CHEST) {
+      /* tet4: one evaluation per element (see hctx.lu_onepoint); the element's first point
+       * computes and writes all four, whichever thread's range the others fall in */
       if (i % 4) continue;
+      if (H->lu_frozen[i]) { /* cycling element, see freeze_cycling */
+        for (int g = 0; g < 4; g++) H->qt[i + g] = H->qk[i + g];
+        continue;
+      }
       double rm = 0.25 * (H->rho_qp[i] + H->rho_qp[i + 1] + H->rho_qp[i + 2] + H->rho_qp[i + 3]);
       double cm = 0.25 * (H->c_qp[i] + H->c_qp[i + 1] + H->c_qp[i + 2] + H->c_qp[i + 3]);
       const bcs_params *par = &H->par[reg >= 1 && reg <= 3 ? reg - 1 : 0];
