@@ -248,6 +248,14 @@ int bcs_inputs_largest_cbvp(const bcs_patient_input *in, double *cbvp_pct, bcs_e
 
 /* Parse "H:MM" (H 1..12 or 0, MM 00..59) or "H" into decimal hours in [0, 12). */
 int bcs_parse_clock(const char *s, double *hours);
+/* A rotation given by three angles (degrees) about the axes of a sequence, in the convention
+ * of scipy's Rotation.from_euler: "xyz" lower case is extrinsic (R = Rz(c) Ry(b) Rx(a)),
+ * "XYZ" upper case intrinsic (R = Rx(a) Ry(b) Rz(c)); proper Euler sequences ("zxz") too.
+ * Writes the same rotation as a unit axis and an angle in 0..180 degrees (the identity:
+ * axis z, angle 0).  Returns 0 (writing nothing) for an invalid sequence. */
+int bcs_euler_sequence_valid(const char *seq);
+int bcs_euler_to_axis_angle(const char *seq, const double deg[3], double axis[3],
+                            double *angle_deg);
 /* Clock of a quadrant bisector for a side; -1 for "central" or an unknown name. */
 double bcs_quadrant_clock(const char *quadrant, int side);
 /* Unit direction in the chest-wall plane of a clock position: (sin th, cos th). */

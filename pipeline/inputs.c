@@ -727,10 +727,36 @@ static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char 
     }
     case BCS_IN_ROTATION: {
       double a[4];
+      size_t k = strcspn(v, ":");
+      char seq[64] = ""; /* the first field: a number (axis-angle) or an axis sequence */
+      if (k < sizeof seq) memcpy(seq, v, k), seq[k] = '\0';
+      if (k > 0 && !parse_number(seq, &a[0])) { /* three angles: SEQ:A:B:C */
+        if (!bcs_euler_sequence_valid(seq))
+          return bcs_fail(e, BCS_EINPUT, "%s '%s': the angle sequence '%.*s' is not one of the "
+                          "accepted: three of the axes x, y, z, no axis twice in a row, all lower "
+                          "case (extrinsic: about the fixed axes, e.g. xyz) or all upper case "
+                          "(intrinsic: about the turning axes, e.g. ZYX), as in scipy's "
+                          "Rotation.from_euler; e.g. xyz:0:63:0", fn, v, (int)k, v);
+        if (v[k] != ':' || !parse_colon_list(v + k + 1, 3, a))
+          return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted SEQ:A:B:C, an axis sequence and three "
+                          "angles in degrees (right-handed, the first about the sequence's first "
+                          "axis), e.g. xyz:0:63:0", fn, v);
+        for (int i = 0; i < 3; i++)
+          if (!(fabs(a[i]) <= 360.0))
+            return bcs_fail(e, BCS_EINPUT, "%s '%s': the angle %g degrees about %c is outside the "
+                            "accepted -360..360 (a whole turn or less about each axis)", fn, v,
+                            a[i], seq[i]);
+        double ax[3], deg;
+        bcs_euler_to_axis_angle(seq, a, ax, &deg);
+        memcpy(in->rot_axis, ax, sizeof in->rot_axis);
+        in->rot_deg = deg;
+        break;
+      }
       if (!parse_colon_list(v, 4, a))
         return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted X:Y:Z:DEG, the rotation axis (x, y, "
                         "z; any length but zero) and the angle in degrees (right-handed about "
-                        "the axis through the cavity centre), e.g. 0:1:0:63", fn, v);
+                        "the axis through the cavity centre), e.g. 0:1:0:63, or three angles "
+                        "SEQ:A:B:C, e.g. xyz:0:63:0", fn, v);
       double n = sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
       if (!(n > 1e-12) || !isfinite(n))
         return bcs_fail(e, BCS_EINPUT, "%s '%s': the rotation axis (%g, %g, %g) is zero: give "
@@ -945,10 +971,28 @@ int bcs_patient_input_from_json(const void *obj, const char *where, const char *
         break;
       }
     } else if (f->kind == 5) {
-      json_object *ax = NULL, *dg = NULL;
+      json_object *ax = NULL, *dg = NULL, *sq = NULL;
       int ok = t == json_type_string;
       if (ok) {
         v = json_object_get_string(val);
+      } else if (t == json_type_object && json_object_object_length(val) == 2 &&
+                 json_object_object_get_ex(val, "sequence", &sq) &&
+                 json_object_object_get_ex(val, "angles_deg", &ax) &&
+                 json_object_is_type(sq, json_type_string) &&
+                 strlen(json_object_get_string(sq)) < 8 &&
+                 json_object_is_type(ax, json_type_array) && json_object_array_length(ax) == 3) {
+        double a[3];
+        ok = 1;
+        for (size_t i = 0; i < 3; i++) {
+          json_object *x = json_object_array_get_idx(ax, i);
+          if (!json_object_is_type(x, json_type_double) && !json_object_is_type(x, json_type_int))
+            ok = 0;
+          else a[i] = json_object_get_double(x);
+        }
+        /* apply() refuses a bad sequence, naming the accepted ones */
+        const char *sqs = json_object_get_string(sq);
+        snprintf(text, sizeof text, "%s:%.17g:%.17g:%.17g", *sqs ? sqs : "(empty)", a[0], a[1],
+                 a[2]);
       } else if (t == json_type_object && json_object_object_length(val) == 2 &&
                  json_object_object_get_ex(val, "axis", &ax) &&
                  json_object_object_get_ex(val, "deg", &dg) &&
@@ -967,7 +1011,9 @@ int bcs_patient_input_from_json(const void *obj, const char *where, const char *
       }
       if (!ok) {
         rc = bcs_fail(e, BCS_EINPUT, "%s must be {\"axis\": [x, y, z], \"deg\": number} (e.g. "
-                      "{\"axis\": [0, 1, 0], \"deg\": 63}) or \"X:Y:Z:DEG\"", fn.s);
+                      "{\"axis\": [0, 1, 0], \"deg\": 63}), {\"sequence\": \"xyz\", "
+                      "\"angles_deg\": [a, b, c]} (e.g. {\"sequence\": \"xyz\", \"angles_deg\": "
+                      "[0, 63, 0]}), \"X:Y:Z:DEG\" or \"SEQ:A:B:C\"", fn.s);
         break;
       }
     } else {
@@ -1076,11 +1122,16 @@ const char *bcs_usage(void) {
          "  --cavity-rotation X:Y:Z:DEG   rotate the ellipsoid by DEG degrees (-180..180, right\n"
          "                          hand) about the axis (X, Y, Z) through its centre; file key\n"
          "                          \"cavity_rotation\": {\"axis\": [0, 1, 0], \"deg\": 63}\n"
+         "  --cavity-rotation SEQ:A:B:C   or three angles in degrees (-360..360) about the axes of\n"
+         "                          SEQ, as scipy's Rotation.from_euler: xyz lower case about the\n"
+         "                          fixed axes (R = Rz(C) Ry(B) Rx(A)), XYZ upper case about the\n"
+         "                          turning ones (R = Rx(A) Ry(B) Rz(C)), zxz-type too; file:\n"
+         "                          {\"sequence\": \"xyz\", \"angles_deg\": [0, 63, 0]}\n"
          "  --fidelity LEVEL        quick | coarse | standard (default) | fine, optional -p2\n"
          "                          (tet10).  Measured on the reference patient, 16 weeks, 2 cores\n"
          "                          (bench/speed_error.sh; CPU s / largest V/V0 error against the\n"
-         "                          converged answer): quick 58 s / 5.8 points, coarse 67 s / 6.8,\n"
-         "                          standard 450 s / 3.2, quick-p2 114 s / 2.4 (the best\n"
+         "                          converged answer): quick 37 s / 6.1 points, coarse 43 s / 7.0,\n"
+         "                          standard 284 s / 3.4, quick-p2 86 s / 2.4 (the best\n"
          "                          trade-off measured: tet10 on the coarse mesh), fine ~0.7\n"
          "                          points (hours); every report states its level's error\n"
          "                          (data/fidelity_levels.csv).  radial: the reduced model (a\n"

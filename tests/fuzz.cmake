@@ -4,14 +4,14 @@
 # and in build-asan ("fast").  The fuzzing itself is the fuzz build (tests/fuzz/CMakeLists.txt).
 set(FZ ${CMAKE_SOURCE_DIR}/tests/fuzz)
 file(GLOB BCS_FZR_REPORT_SRC CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/report/*.c)
-set(fzr_patient_SRC ${CMAKE_SOURCE_DIR}/pipeline/inputs.c ${CMAKE_SOURCE_DIR}/pipeline/inputs_surface.c ${CMAKE_SOURCE_DIR}/solver/paramset.c)
+set(fzr_patient_SRC ${CMAKE_SOURCE_DIR}/pipeline/inputs.c ${CMAKE_SOURCE_DIR}/pipeline/inputs_surface.c ${CMAKE_SOURCE_DIR}/pipeline/rotation.c ${CMAKE_SOURCE_DIR}/solver/paramset.c)
 set(fzr_paramset_SRC ${CMAKE_SOURCE_DIR}/solver/paramset.c)
 set(fzr_runfolder_SRC ${CMAKE_SOURCE_DIR}/solver/paramset.c ${BCS_FZR_REPORT_SRC})
 set(fzr_mesh_import_SRC)
 set(fzr_mesh_mphtxt_SRC)
 set(fzr_surface_SRC)
 set(fzr_cohort_design_SRC ${CMAKE_SOURCE_DIR}/cohorts/design.c ${CMAKE_SOURCE_DIR}/cohorts/csv.c
-    ${CMAKE_SOURCE_DIR}/cohorts/lhs.c ${CMAKE_SOURCE_DIR}/pipeline/inputs.c ${CMAKE_SOURCE_DIR}/pipeline/inputs_surface.c
+    ${CMAKE_SOURCE_DIR}/cohorts/lhs.c ${CMAKE_SOURCE_DIR}/pipeline/inputs.c ${CMAKE_SOURCE_DIR}/pipeline/inputs_surface.c ${CMAKE_SOURCE_DIR}/pipeline/rotation.c
     ${CMAKE_SOURCE_DIR}/solver/paramset.c)
 foreach(t patient paramset runfolder mesh_import mesh_mphtxt cohort_design surface)
   add_executable(fuzz_replay_${t} ${FZ}/fuzz_${t}.c ${FZ}/replay_main.c ${fzr_${t}_SRC})

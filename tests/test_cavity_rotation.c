@@ -14,7 +14,12 @@
  *   meshed cavity of a 2:1.4:1 ellipsoid rotated 63 degrees about (1, 2, 0.5) has a volume
  *   within 1 % of 4/3 pi a b c, its cavity-surface nodes lie on the rotated ellipsoid, and the
  *   principal axes of its second moment of volume (LAPACKE dsyev) are the rotated axes within
- *   3 degrees; the geometry hash (mesh cache key) changes with the rotation.
+ *   3 degrees; the geometry hash (mesh cache key) changes with the rotation;
+ * - three angles (SEQ:A:B:C, scipy's from_euler convention): all 24 sequences against the
+ *   product of elementary matrices; xyz (0, 63, 0) gives the same patient.json and the same
+ *   mesh as axis (0, 1, 0) at 63 degrees, on the command line and in the file
+ *   ({"sequence", "angles_deg"}); a composed XYZ rotation's cavity frame is Rx Ry Rz; bad
+ *   sequences, counts and angles refused naming the field.
  */
 #include <setjmp.h>
 #include <stdarg.h>
@@ -242,6 +247,196 @@ static void test_inputs_rotation(void **st) {
   }
 }
 
+/* ---- three-angle form (SEQ:A:B:C) ---- */
+
+/* Elementary right-handed rotation about axis k (0 x, 1 y, 2 z), row-major. */
+static void elem(int k, double deg, double R[9]) {
+  double c = cos(deg * M_PI / 180), s = sin(deg * M_PI / 180);
+  int i = (k + 1) % 3, j = (k + 2) % 3;
+  memset(R, 0, 9 * sizeof *R);
+  R[4 * k] = 1;
+  R[3 * i + i] = c, R[3 * i + j] = -s;
+  R[3 * j + i] = s, R[3 * j + j] = c;
+}
+static void matmul(const double A[9], const double B[9], double C[9]) {
+  for (int i = 0; i < 3; i++)
+    for (int j = 0; j < 3; j++)
+      C[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+}
+/* The rotation of a sequence by matrix products, independently of the quaternion code:
+ * extrinsic R = R3 R2 R1, intrinsic R = R1 R2 R3. */
+static void euler_matrix(const char *seq, const double a[3], double R[9]) {
+  double E[3][9], T[9];
+  int up = seq[0] >= 'A' && seq[0] <= 'Z';
+  for (int i = 0; i < 3; i++) elem((up ? seq[i] - 'X' : seq[i] - 'x'), a[i], E[i]);
+  if (up) matmul(E[0], E[1], T), matmul(T, E[2], R);
+  else matmul(E[2], E[1], T), matmul(T, E[0], R);
+}
+static double maxdiff9(const double A[9], const double B[9]) {
+  double d = 0;
+  for (int i = 0; i < 9; i++) d = fmax(d, fabs(A[i] - B[i]));
+  return d;
+}
+
+static void test_euler_to_axis_angle(void **st) {
+  (void)st;
+  /* all 12 sequences (6 Tait-Bryan, 6 proper Euler), extrinsic and intrinsic, against the
+   * matrix product; angles up to +-360 (the composite then has an angle in 0..180) */
+  const char *seqs[] = {"xyz", "xzy", "yxz", "yzx", "zxy", "zyx",
+                        "xyx", "xzx", "yxy", "yzy", "zxz", "zyz"};
+  const double angs[][3] = {{10, 20, 30}, {-75, 140, 200}, {359, -359, 90}, {0, 63, 0},
+                            {180, 0, 0}, {90, 90, 90}, {0, 0, 0}};
+  double worst = 0;
+  for (size_t q = 0; q < 12; q++)
+    for (int up = 0; up < 2; up++) {
+      char seq[4];
+      for (int i = 0; i < 3; i++) seq[i] = (char)(seqs[q][i] - (up ? 32 : 0));
+      seq[3] = '\0';
+      for (size_t k = 0; k < sizeof angs / sizeof angs[0]; k++) {
+        double ax[3], deg, Q[9], R[9];
+        assert_int_equal(bcs_euler_to_axis_angle(seq, angs[k], ax, &deg), 1);
+        assert_true(deg >= 0 && deg <= 180);
+        assert_true(fabs(ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2] - 1) < 1e-14);
+        bcs_rotation_matrix(ax, deg, Q);
+        euler_matrix(seq, angs[k], R);
+        double d = maxdiff9(Q, R);
+        if (d > 1e-9) fail_msg("%s (%g, %g, %g): axis-angle matrix off the product by %g", seq,
+                               angs[k][0], angs[k][1], angs[k][2], d);
+        worst = fmax(worst, d);
+      }
+    }
+  /* the 1e-9 degree rounding of the angle is the only inexact step: 1.7e-11 rad */
+  printf("three angles: 168 rotations, largest matrix difference %.2e\n", worst);
+  /* extrinsic xyz (a, b, c) is intrinsic ZYX (c, b, a) */
+  double a[3] = {12.5, -40, 77}, r[3] = {77, -40, 12.5}, ax1[3], ax2[3], d1, d2;
+  bcs_euler_to_axis_angle("xyz", a, ax1, &d1);
+  bcs_euler_to_axis_angle("ZYX", r, ax2, &d2);
+  for (int i = 0; i < 3; i++) assert_true(fabs(ax1[i] - ax2[i]) < 1e-14);
+  assert_true(fabs(d1 - d2) < 1e-12);
+  /* one angle: exactly that axis and angle */
+  double y63[3] = {0, 63, 0};
+  bcs_euler_to_axis_angle("xyz", y63, ax1, &d1);
+  assert_true(ax1[0] == 0 && ax1[1] == 1 && ax1[2] == 0 && d1 == 63);
+  /* invalid sequences */
+  const char *badseq[] = {"xxy", "xyy", "Xyz", "abc", "xy", "xyzx", "", "x1z"};
+  for (size_t i = 0; i < sizeof badseq / sizeof badseq[0]; i++) {
+    assert_int_equal(bcs_euler_sequence_valid(badseq[i]), 0);
+    assert_int_equal(bcs_euler_to_axis_angle(badseq[i], a, ax1, &d1), 0);
+  }
+}
+
+/* Write patient.json of p into DIR/name and return its text. */
+static char *patient_text(const bcs_patient *p, const char *name) {
+  char path[4200], *text = NULL;
+  size_t len;
+  bcs_err e;
+  bcs_path(path, sizeof path, TMP, name);
+  assert_int_equal(bcs_patient_write_json(p, path, &e), BCS_OK);
+  assert_int_equal(bcs_read_text(path, &text, &len, &e), BCS_OK);
+  return text;
+}
+
+static void test_inputs_angles(void **st) {
+  (void)st;
+  bcs_patient pa, pe, pf, p;
+  bcs_err e;
+  /* (0, 63, 0) about x, y, z is the follow-up's 63 degrees about y: the same patient.json and
+   * the same mesh as the axis-angle form */
+  const char *axis_args[] = {"--cavity", "ellipsoid", "--axes", "2:1.4:1", "--cbvp", "4",
+                             "--fidelity", "quick", "--cavity-rotation", "0:1:0:63", NULL};
+  const char *ang_args[] = {"--cavity", "ellipsoid", "--axes", "2:1.4:1", "--cbvp", "4",
+                            "--fidelity", "quick", "--cavity-rotation", "xyz:0:63:0", NULL};
+  assert_int_equal(parse_args(axis_args, &pa, &e), BCS_OK);
+  assert_int_equal(parse_args(ang_args, &pe, &e), BCS_OK);
+  char path[4200];
+  bcs_path(path, sizeof path, TMP, "angles.json");
+  assert_int_equal(bcs_write_text(path, "{\"cavity\": \"ellipsoid\", \"axes\": [2, 1.4, 1], "
+                                  "\"cbvp\": 4, \"fidelity\": \"quick\", \"cavity_rotation\": "
+                                  "{\"sequence\": \"xyz\", \"angles_deg\": [0, 63, 0]}}", &e),
+                   BCS_OK);
+  bcs_patient_input in;
+  assert_int_equal(bcs_patient_input_read_file(path, &in, &e), BCS_OK);
+  assert_int_equal(bcs_inputs_resolve(&in, &pf, &e), BCS_OK);
+  char *ta = patient_text(&pa, "pa.json"), *te = patient_text(&pe, "pe.json"),
+       *tf = patient_text(&pf, "pf.json");
+  assert_string_equal(ta, te);
+  assert_string_equal(ta, tf);
+  assert_non_null(strstr(ta, "cavity_rotation"));
+  free(ta), free(te), free(tf);
+  assert_true(bcs_patient_geometry_hash(&pa) == bcs_patient_geometry_hash(&pe));
+  bcs_mesh ma, me;
+  bcs_mesh_info ia, ie;
+  int rc = bcs_mesher_mesh(&pa, 0, NULL, &ma, &ia, &e);
+  if (rc) fail_msg("%s", e.msg);
+  rc = bcs_mesher_mesh(&pe, 0, NULL, &me, &ie, &e);
+  if (rc) fail_msg("%s", e.msg);
+  assert_true(ma.nnodes == me.nnodes && ma.nelem == me.nelem && ma.nelem > 0);
+  assert_memory_equal(ma.x, me.x, (size_t)ma.nnodes * 3 * sizeof *ma.x);
+  assert_memory_equal(ma.cells, me.cells, (size_t)ma.nelem * ma.npe * sizeof *ma.cells);
+  printf("three angles: xyz (0, 63, 0) and axis (0, 1, 0) 63 deg: identical patient.json and "
+         "mesh (%lld nodes)\n", (long long)ma.nnodes);
+  bcs_mesh_free(&ma);
+  bcs_mesh_free(&me);
+
+  /* a composed rotation, command line and file: the cavity frame is the matrix product */
+  const char *gen[] = {"--cavity", "ellipsoid", "--axes", "2:1.4:1", "--cbvp", "4",
+                       "--cavity-rotation", "XYZ:10:-20:30", NULL};
+  assert_int_equal(parse_args(gen, &p, &e), BCS_OK);
+  assert_int_equal(bcs_write_text(path, "{\"cavity\": \"ellipsoid\", \"axes\": [2, 1.4, 1], "
+                                  "\"cbvp\": 4, \"cavity_rotation\": \"XYZ:10:-20:30\"}", &e),
+                   BCS_OK);
+  assert_int_equal(bcs_patient_input_read_file(path, &in, &e), BCS_OK);
+  assert_int_equal(bcs_inputs_resolve(&in, &pf, &e), BCS_OK);
+  double Q[9], Qf[9], R[9], abc[3] = {10, -20, 30};
+  bcs_patient_cavity_frame(&p, Q);
+  bcs_patient_cavity_frame(&pf, Qf);
+  euler_matrix("XYZ", abc, R);
+  assert_true(maxdiff9(Q, R) < 1e-9);
+  assert_true(maxdiff9(Q, Qf) == 0);
+
+  /* refused, naming the field, the accepted forms or range */
+  struct {
+    const char *val, *want[2];
+  } bad[] = {
+      {"xxy:1:2:3", {"sequence 'xxy'", "no axis twice in a row"}},
+      {"Xyz:1:2:3", {"sequence 'Xyz'", "all lower case"}},
+      {"xyz:1:2", {"SEQ:A:B:C", NULL}},
+      {"xyz:1:2:3:4", {"SEQ:A:B:C", NULL}},
+      {"xyz:400:0:0", {"-360..360", "about x"}},
+      {"xyz:0:nan:0", {"SEQ:A:B:C", NULL}},
+  };
+  for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+    const char *args[] = {"--cavity", "ellipsoid", "--axes", "2:1:1", "--cavity-rotation",
+                          bad[i].val, NULL};
+    bcs_err_clear(&e);
+    if (parse_args(args, &p, &e) != BCS_EINPUT) fail_msg("'%s' accepted", bad[i].val);
+    if (!strstr(e.msg, "--cavity-rotation")) fail_msg("'%s': %s", bad[i].val, e.msg);
+    for (int k = 0; k < 2 && bad[i].want[k]; k++)
+      if (!strstr(e.msg, bad[i].want[k]))
+        fail_msg("'%s': '%s' not in: %s", bad[i].val, bad[i].want[k], e.msg);
+  }
+  const char *badfile[] = {
+      "{\"cavity\": \"ellipsoid\", \"axes\": [2, 1, 1], \"cavity_rotation\": {\"sequence\": 5, "
+      "\"angles_deg\": [1, 2, 3]}}",
+      "{\"cavity\": \"ellipsoid\", \"axes\": [2, 1, 1], \"cavity_rotation\": {\"sequence\": "
+      "\"xyz\", \"angles_deg\": [1, 2]}}",
+      "{\"cavity\": \"ellipsoid\", \"axes\": [2, 1, 1], \"cavity_rotation\": {\"sequence\": "
+      "\"abc\", \"angles_deg\": [1, 2, 3]}}",
+      "{\"cavity\": \"ellipsoid\", \"axes\": [2, 1, 1], \"cavity_rotation\": {\"sequence\": "
+      "\"\", \"angles_deg\": [1, 2, 3]}}",
+      "{\"cavity\": \"ellipsoid\", \"axes\": [2, 1, 1], \"cavity_rotation\": {\"sequence\": "
+      "\"xyz\", \"angles_deg\": [1, \"2\", 3]}}",
+  };
+  for (size_t i = 0; i < sizeof badfile / sizeof badfile[0]; i++) {
+    assert_int_equal(bcs_write_text(path, badfile[i], &e), BCS_OK);
+    bcs_err_clear(&e);
+    rc = bcs_patient_input_read_file(path, &in, &e);
+    if (rc == BCS_OK) rc = bcs_inputs_resolve(&in, &p, &e);
+    if (rc != BCS_EINPUT) fail_msg("file case %zu accepted", i);
+    if (!strstr(e.msg, "\"cavity_rotation\"")) fail_msg("file case %zu: %s", i, e.msg);
+  }
+}
+
 /* Volume, centroid and second moment about the centroid of the elements of one region. */
 static void region_moments(const bcs_mesh *m, int region, double *V, double c[3], double M[9]) {
   double S1[3] = {0}, S2[9] = {0}, v = 0;
@@ -331,6 +526,8 @@ int main(void) {
       cmocka_unit_test(test_rotation_matrix),
       cmocka_unit_test(test_clearance_vs_samples),
       cmocka_unit_test(test_inputs_rotation),
+      cmocka_unit_test(test_euler_to_axis_angle),
+      cmocka_unit_test(test_inputs_angles),
       cmocka_unit_test(test_rotated_mesh_standard),
   };
   int rc = cmocka_run_group_tests(tests, NULL, NULL);

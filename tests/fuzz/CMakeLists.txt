@@ -16,14 +16,14 @@
 set(BCS_FUZZ_SECONDS 45 CACHE STRING "seconds per fuzz target in ctest")
 set(S ${CMAKE_SOURCE_DIR})
 file(GLOB BCS_FZ_REPORT_SRC CONFIGURE_DEPENDS ${S}/report/*.c)
-set(fz_patient_SRC ${S}/pipeline/inputs.c ${S}/pipeline/inputs_surface.c ${S}/solver/paramset.c)
+set(fz_patient_SRC ${S}/pipeline/inputs.c ${S}/pipeline/inputs_surface.c ${S}/pipeline/rotation.c ${S}/solver/paramset.c)
 set(fz_paramset_SRC ${S}/solver/paramset.c)
 set(fz_runfolder_SRC ${S}/solver/paramset.c ${BCS_FZ_REPORT_SRC})
 set(fz_mesh_import_SRC)
 set(fz_mesh_mphtxt_SRC)
 set(fz_surface_SRC)
 set(fz_cohort_design_SRC ${S}/cohorts/design.c ${S}/cohorts/csv.c ${S}/cohorts/lhs.c
-    ${S}/pipeline/inputs.c ${S}/pipeline/inputs_surface.c ${S}/solver/paramset.c)
+    ${S}/pipeline/inputs.c ${S}/pipeline/inputs_surface.c ${S}/pipeline/rotation.c ${S}/solver/paramset.c)
 foreach(t patient paramset runfolder mesh_import mesh_mphtxt cohort_design surface)
   add_executable(fuzz_${t} ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_${t}.c ${fz_${t}_SRC})
   target_include_directories(fuzz_${t} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${S}/pipeline
