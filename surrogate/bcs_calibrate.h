@@ -51,7 +51,17 @@ typedef struct bcs_cal_data {
   int round[BCS_CAL_MAXRUN];
   int nf;                                   /* runs that failed (the model broke down) */
   double gf[BCS_CAL_MAXRUN][BCS_CAL_MAXP];
+  /* the confirmation only: 1 when the GP optimum's own run fitted worse than an earlier run,
+   * which then became the set (row 0, round[0] its round); the GP optimum's run is row 1 */
+  int gp_run;
 } bcs_cal_data;
+
+/* Which run the calibrated set is, after the confirmation run at the GP optimum (conf, n 1
+ * when it completed, 0 when it failed): -1 keeps it; otherwise the index into d of the best
+ * completed run, when the confirmation failed or fitted worse than that run (a strictly
+ * smaller misfit), copied into conf row 0 (with its round), the GP optimum's own run moved to
+ * row 1 and conf->gp_run set (not when it failed); -2 when it failed and no run completed. */
+int bcs_cal_settle(const bcs_cal_data *d, int np, bcs_cal_data *conf);
 
 /* Stage 1 or 2: parameters, ranges (data/params/calibration_ranges.json), targets. */
 int bcs_cal_stage_init(int id, bcs_cal_stage *st, bcs_err *e);

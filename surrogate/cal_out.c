@@ -110,7 +110,18 @@ int bcs_cal_write_report(const bcs_cal_opts *o, const bcs_cal_stage *st, const b
   outputs_obj(&b, st, conf->y[0]);
   bcs_sb_printf(&b, ", \"fe_misfit\": %.6g, \"checks\": ", conf->misfit[0]);
   check_obj(&b, st, conf->y[0], &ok);
-  bcs_sb_printf(&b, ", \"all_met\": %s}\n}\n", ok ? "true" : "false");
+  bcs_sb_printf(&b, ", \"all_met\": %s", ok ? "true" : "false");
+  if (conf->gp_run) {
+    int ok1 = 0;
+    bcs_sb_printf(&b, ", \"set_is_run_of_round\": %d, \"gp_optimum_run\": {\"params\": ", conf->round[0]);
+    params_obj(&b, st, conf->g[1]);
+    bcs_sb_printf(&b, ", \"fe_outputs\": ");
+    outputs_obj(&b, st, conf->y[1]);
+    bcs_sb_printf(&b, ", \"fe_misfit\": %.6g, \"checks\": ", conf->misfit[1]);
+    check_obj(&b, st, conf->y[1], &ok1);
+    bcs_sb_printf(&b, "}");
+  }
+  bcs_sb_printf(&b, "}\n}\n");
   /* provenance for the parameter file: the essentials */
   bcs_sb_printf(&p, "{\"method\": \"bcsplan calibrate --stage %d: GP surrogates (Matern-5/2, one "
                 "per target) on a maximin Latin hypercube of %d runs plus expected-improvement "
@@ -132,6 +143,10 @@ int bcs_cal_write_report(const bcs_cal_opts *o, const bcs_cal_stage *st, const b
                 "\"targets_met\": %s, \"confirmation\": ", d->n, o->seed, gp_misfit,
                 conf->misfit[0], ok ? "true" : "false");
   check_obj(&p, st, conf->y[0], &ok);
+  if (conf->gp_run)
+    bcs_sb_printf(&p, ", \"set_is\": \"the best FE run (round %d): the GP optimum's own run "
+                  "fitted worse (FE misfit %.6g); see calibration.json\"", conf->round[0],
+                  conf->misfit[1]);
   bcs_sb_printf(&p, "}");
   int rc = (b.oom || p.oom) ? bcs_fail(e, BCS_ENOMEM, "out of memory") : bcs_write_text(path, b.s, e);
   if (!rc && strlen(p.s) + 1 > nprov) rc = bcs_fail(e, BCS_ENOMEM, "calibration provenance too long");

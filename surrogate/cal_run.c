@@ -428,23 +428,23 @@ int bcs_calibrate_main(int argc, char **argv, bcs_err *e) {
     rc = write_design(&o, &st, gopt, 1, des, "calibration: confirmation run at the GP optimum", e);
     if (!rc) rc = run_cohort(des, dir, o.jobs, e);
     if (!rc) rc = read_round(&st, dir, -1, &conf, e);
-    if (!rc && conf.n != 1) {
-      /* the model broke down at the GP optimum: the calibrated set is then the best run that
-       * completed (an FE result itself), and the outputs say so */
-      int ib = -1;
-      for (int i = 0; i < d.n; i++)
-        if (ib < 0 || d.misfit[i] < d.misfit[ib]) ib = i;
-      if (ib < 0) {
+    if (!rc) {
+      int failed = conf.n != 1;
+      double gp_misfit_run = failed ? NAN : conf.misfit[0];
+      int ib = bcs_cal_settle(&d, st.np, &conf);
+      if (ib == -2) {
         rc = bcs_fail(e, BCS_ENUM, "calibration: the confirmation run did not complete (see %s) and no run did", dir);
-      } else {
-        printf("the confirmation run at the GP optimum failed (see %s): the calibrated set is the best "
-               "completed run (round %d, FE misfit %.4g)\n", dir, d.round[ib], d.misfit[ib]);
+      } else if (ib >= 0) {
+        if (failed)
+          printf("the confirmation run at the GP optimum failed (see %s): the calibrated set is the best "
+                 "completed run (round %d, FE misfit %.4g)\n", dir, d.round[ib], d.misfit[ib]);
+        else
+          printf("the confirmation run at the GP optimum has FE misfit %.4g, more than the best "
+                 "completed run's %.4g (round %d): the calibrated set is that run; the GP "
+                 "optimum's run is kept in %s\n", gp_misfit_run, d.misfit[ib], d.round[ib], dir);
         memcpy(gopt, d.g[ib], sizeof(double) * st.np);
         bcs_cal_model_misfit(&m, gopt, gp_pred, gp_sd);
         gp_f = bcs_cal_model_misfit(&m, gopt, NULL, NULL);
-        conf.n = 1;
-        memcpy(conf.y[0], d.y[ib], sizeof conf.y[0]);
-        conf.misfit[0] = d.misfit[ib];
       }
     }
   }

@@ -150,3 +150,24 @@ double bcs_cal_misfit(const bcs_cal_stage *st, const double *pred) {
   }
   return sqrt(s / st->nt);
 }
+
+int bcs_cal_settle(const bcs_cal_data *d, int np, bcs_cal_data *conf) {
+  int ib = -1;
+  for (int i = 0; i < d->n; i++)
+    if (ib < 0 || d->misfit[i] < d->misfit[ib]) ib = i;
+  int failed = conf->n != 1;
+  if (failed && ib < 0) return -2;
+  if (!failed && (ib < 0 || !(d->misfit[ib] < conf->misfit[0]))) return -1;
+  if (!failed) { /* keep the GP optimum's own run as row 1 */
+    conf->gp_run = 1;
+    memcpy(conf->g[1], conf->g[0], sizeof(double) * (size_t)np);
+    memcpy(conf->y[1], conf->y[0], sizeof conf->y[1]);
+    conf->misfit[1] = conf->misfit[0];
+  }
+  conf->n = 1;
+  memcpy(conf->g[0], d->g[ib], sizeof(double) * (size_t)np);
+  memcpy(conf->y[0], d->y[ib], sizeof conf->y[0]);
+  conf->misfit[0] = d->misfit[ib];
+  conf->round[0] = d->round[ib];
+  return ib;
+}

@@ -176,9 +176,14 @@ static int map_base(const bcs_surrogate *s, const char *set, char at[][96], int 
   }
   for (int j = 0; j < s->d; j++) {
     const bcs_sur_input *in = &s->in[j];
-    if (!in->nlev && (base[j] < in->lo || base[j] > in->hi))
-      return bcs_fail(e, BCS_EINPUT, "maps: the base value %g of %s is outside the training box "
-                      "[%g, %g]", base[j], in->name, in->lo, in->hi);
+    if (!in->nlev && (base[j] < in->lo || base[j] > in->hi)) {
+      /* a calibrated value on a bound of its range lies just outside the box the runs span:
+       * draw the maps at the nearest point of the box rather than extrapolate the GP */
+      double c = fmin(fmax(base[j], in->lo), in->hi);
+      printf("maps: the base value %g of %s is outside the training box [%g, %g]: the maps are "
+             "drawn at the nearest point of the box, %g\n", base[j], in->name, in->lo, in->hi, c);
+      base[j] = c;
+    }
   }
   return BCS_OK;
 }

@@ -263,6 +263,43 @@ static void test_sensitivity(void **st) {
   assert_int_equal(system(cmd), 0);
 }
 
+/* The calibrated set after the confirmation run: the GP optimum's run when it fits best; an
+ * earlier run when that fits strictly better or when the confirmation failed. */
+static void test_settle(void **st) {
+  (void)st;
+  static bcs_cal_data d, conf;
+  memset(&d, 0, sizeof d);
+  d.n = 3;
+  double mis[3] = {0.05, 0.0163, 0.03};
+  for (int i = 0; i < 3; i++) {
+    d.misfit[i] = mis[i], d.round[i] = i;
+    for (int j = 0; j < 4; j++) d.g[i][j] = 10 * i + j;
+    for (int k = 0; k < 3; k++) d.y[i][k] = 0.1 * i + k;
+  }
+  /* the confirmation fits better: kept */
+  memset(&conf, 0, sizeof conf);
+  conf.n = 1, conf.misfit[0] = 0.01, conf.g[0][0] = -1, conf.round[0] = -1;
+  assert_int_equal(bcs_cal_settle(&d, 4, &conf), -1);
+  assert_true(conf.g[0][0] == -1 && conf.misfit[0] == 0.01 && !conf.gp_run);
+  /* equal misfit: kept (the GP optimum is not replaced by a tie) */
+  conf.misfit[0] = 0.0163;
+  assert_int_equal(bcs_cal_settle(&d, 4, &conf), -1);
+  /* fits worse (the stage-2 case: 0.033 against a 0.0163 run): the best run, the GP run kept */
+  conf.misfit[0] = 0.033, conf.y[0][1] = 0.26;
+  assert_int_equal(bcs_cal_settle(&d, 4, &conf), 1);
+  assert_true(conf.n == 1 && conf.gp_run == 1 && conf.round[0] == 1);
+  assert_true(conf.misfit[0] == 0.0163 && conf.g[0][2] == 12 && conf.y[0][1] == 1.1);
+  assert_true(conf.misfit[1] == 0.033 && conf.g[1][0] == -1 && conf.y[1][1] == 0.26);
+  /* the confirmation failed: the best run, no GP run to keep */
+  memset(&conf, 0, sizeof conf);
+  assert_int_equal(bcs_cal_settle(&d, 4, &conf), 1);
+  assert_true(conf.n == 1 && !conf.gp_run && conf.misfit[0] == 0.0163);
+  /* failed and nothing completed */
+  memset(&conf, 0, sizeof conf);
+  d.n = 0;
+  assert_int_equal(bcs_cal_settle(&d, 4, &conf), -2);
+}
+
 /* Every calibrated set shipped in the data folder (a file with "provenance") resolves, and its
  * calibrated values lie in the published ranges (t_rho_c as a ratio). */
 static void test_shipped_sets(void **st) {
@@ -302,6 +339,7 @@ int main(void) {
       cmocka_unit_test(test_write_set),
       cmocka_unit_test(test_feasibility),
       cmocka_unit_test(test_sensitivity),
+      cmocka_unit_test(test_settle),
       cmocka_unit_test(test_shipped_sets),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);

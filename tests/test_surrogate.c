@@ -311,6 +311,14 @@ static void test_cli(void **st) {
   rc = run(mp);
   if (rc) fail_msg("maps: %s", ERR);
   assert_int_equal(access(png, F_OK), 0);
+  /* a base point outside the box the runs span (a calibrated value on its range's bound):
+   * the maps are drawn at the nearest point of the box, and say so */
+  const char *mo[] = {"surrogate", "maps", model, "--metric", "vv0_672h", "--out", png, "--at",
+                      "cbvp=20", NULL};
+  rc = run(mo);
+  if (rc) fail_msg("maps outside: %s", ERR);
+  assert_non_null(strstr(OUT, "outside the training box"));
+  assert_non_null(strstr(OUT, "nearest point of the box"));
   const char *mb[] = {"surrogate", "maps", model, "--metric", "nosuch", "--out", png, NULL};
   assert_int_equal(run(mb), 2);
   assert_non_null(strstr(ERR, "not a metric"));
