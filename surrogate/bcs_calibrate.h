@@ -35,6 +35,8 @@ typedef struct bcs_cal_stage {
 typedef struct bcs_cal_opts {
   int stage;
   char out[4096], base[4096], name[128], fidelity[24];
+  char converged[24]; /* --converged L: check (and correct) the set at this fidelity; "" none */
+  int conv_rounds;    /* --converged-rounds: corrections after the first converged run */
   int samples, rounds, per_round, jobs, candidates;
   double ei_tol;
   unsigned long seed;
@@ -55,6 +57,24 @@ typedef struct bcs_cal_data {
    * which then became the set (row 0, round[0] its round); the GP optimum's run is row 1 */
   int gp_run;
 } bcs_cal_data;
+
+/* The set at a converged discretisation (--converged L): the runs at L, in order. */
+enum { BCS_CAL_MAXCONV = 6 };
+typedef struct bcs_cal_conv {
+  int n;                                   /* runs at L made (0: no check) */
+  double g[BCS_CAL_MAXCONV][BCS_CAL_MAXP]; /* their points */
+  int done[BCS_CAL_MAXCONV];               /* 1 completed, 0 failed */
+  double y[BCS_CAL_MAXCONV][BCS_CAL_MAXT]; /* FE outputs at L */
+  double gp[BCS_CAL_MAXCONV][BCS_CAL_MAXT]; /* GP (cheap fidelity) means at the same point */
+  double misfit[BCS_CAL_MAXCONV];
+  int chosen;                              /* the set's run, -1 when none completed */
+} bcs_cal_conv;
+
+/* Output space mapping (additive bias correction) for one step: with delta = y_L - gp at the
+ * last converged run, the targets the cheap model must hit are mean - delta.  Writes the
+ * shifted stage into *shifted. */
+void bcs_cal_shift_targets(const bcs_cal_stage *st, const double *y_conv, const double *gp_cheap,
+                           bcs_cal_stage *shifted);
 
 /* Which run the calibrated set is, after the confirmation run at the GP optimum (conf, n 1
  * when it completed, 0 when it failed): -1 keeps it; otherwise the index into d of the best
@@ -100,8 +120,9 @@ double bcs_cal_model_ei(const bcs_cal_model *m, const double *g, double best, co
  * file's values; t_rho_c as a ratio formula), checked to load. */
 int bcs_cal_write_report(const bcs_cal_opts *o, const bcs_cal_stage *st, const bcs_cal_data *d,
                          const double *gopt, double gp_misfit, const double *gp_pred,
-                         const double *gp_sd, const bcs_cal_data *conf, const char *path,
-                         char *prov, size_t nprov, bcs_err *e);
+                         const double *gp_sd, const bcs_cal_data *conf,
+                         const bcs_cal_conv *cv, const char *path, char *prov, size_t nprov,
+                         bcs_err *e);
 int bcs_cal_write_set(const bcs_cal_opts *o, const bcs_cal_stage *st, const double *g,
                       const char *prov_json, const char *path, bcs_err *e);
 

@@ -51,8 +51,9 @@ static void check_obj(bcs_sbuf *b, const bcs_cal_stage *st, const double *y, int
 
 int bcs_cal_write_report(const bcs_cal_opts *o, const bcs_cal_stage *st, const bcs_cal_data *d,
                          const double *gopt, double gp_misfit, const double *gp_pred,
-                         const double *gp_sd, const bcs_cal_data *conf, const char *path,
-                         char *prov, size_t nprov, bcs_err *e) {
+                         const double *gp_sd, const bcs_cal_data *conf,
+                         const bcs_cal_conv *cv, const char *path, char *prov, size_t nprov,
+                         bcs_err *e) {
   bcs_sbuf b = {0}, p = {0};
   int ok = 0;
   bcs_sb_printf(&b, "{\n  \"stage\": %d,\n  \"fidelity\": \"%s\",\n  \"base\": ", o->stage, o->fidelity);
@@ -121,7 +122,38 @@ int bcs_cal_write_report(const bcs_cal_opts *o, const bcs_cal_stage *st, const b
     check_obj(&b, st, conf->y[1], &ok1);
     bcs_sb_printf(&b, "}");
   }
-  bcs_sb_printf(&b, "}\n}\n");
+  bcs_sb_printf(&b, "}");
+  int conv_ok = 0, have_conv = cv && cv->n > 0;
+  if (have_conv) {
+    bcs_sb_printf(&b, ",\n  \"converged\": {\"fidelity\": \"%s\", \"method\": \"output space mapping: "
+                  "delta = FE at this fidelity - GP of the calibration fidelity at the same point; "
+                  "the next point minimises the GP misfit against the targets shifted by -delta\", "
+                  "\"runs\": [", o->converged);
+    for (int k = 0; k < cv->n; k++) {
+      bcs_sb_printf(&b, "%s\n    {\"params\": ", k ? "," : "");
+      params_obj(&b, st, cv->g[k]);
+      bcs_sb_printf(&b, ", \"completed\": %s, \"gp_%s\": ", cv->done[k] ? "true" : "false", o->fidelity);
+      outputs_obj(&b, st, cv->gp[k]);
+      if (cv->done[k]) {
+        int okk;
+        bcs_sb_printf(&b, ", \"fe_outputs\": ");
+        outputs_obj(&b, st, cv->y[k]);
+        bcs_sb_printf(&b, ", \"fe_misfit\": %.6g, \"checks\": ", cv->misfit[k]);
+        check_obj(&b, st, cv->y[k], &okk);
+      }
+      bcs_sb_printf(&b, "}");
+    }
+    bcs_sb_printf(&b, "], \"set_is_run\": %d", cv->chosen);
+    if (cv->chosen >= 0) {
+      bcs_sb_printf(&b, ", \"all_met\": ");
+      bcs_sbuf tmp = {0};
+      check_obj(&tmp, st, cv->y[cv->chosen], &conv_ok);
+      free(tmp.s);
+      bcs_sb_printf(&b, "%s", conv_ok ? "true" : "false");
+    }
+    bcs_sb_printf(&b, "}");
+  }
+  bcs_sb_printf(&b, "\n}\n");
   /* provenance for the parameter file: the essentials */
   bcs_sb_printf(&p, "{\"method\": \"bcsplan calibrate --stage %d: GP surrogates (Matern-5/2, one "
                 "per target) on a maximin Latin hypercube of %d runs plus expected-improvement "
@@ -147,6 +179,16 @@ int bcs_cal_write_report(const bcs_cal_opts *o, const bcs_cal_stage *st, const b
     bcs_sb_printf(&p, ", \"set_is\": \"the best FE run (round %d): the GP optimum's own run "
                   "fitted worse (FE misfit %.6g); see calibration.json\"", conf->round[0],
                   conf->misfit[1]);
+  if (have_conv && cv->chosen >= 0) {
+    bcs_sb_printf(&p, ", \"converged\": {\"fidelity\": \"%s\", \"runs\": %d, \"fe_misfit\": %.6g, "
+                  "\"targets_met\": %s, \"checks\": ", o->converged, cv->n, cv->misfit[cv->chosen],
+                  conv_ok ? "true" : "false");
+    check_obj(&p, st, cv->y[cv->chosen], &conv_ok);
+    bcs_sb_printf(&p, "}");
+  } else if (have_conv) {
+    bcs_sb_printf(&p, ", \"converged\": {\"fidelity\": \"%s\", \"runs\": %d, \"completed\": 0}",
+                  o->converged, cv->n);
+  }
   bcs_sb_printf(&p, "}");
   int rc = (b.oom || p.oom) ? bcs_fail(e, BCS_ENOMEM, "out of memory") : bcs_write_text(path, b.s, e);
   if (!rc && strlen(p.s) + 1 > nprov) rc = bcs_fail(e, BCS_ENOMEM, "calibration provenance too long");
@@ -174,7 +216,25 @@ int bcs_cal_write_report(const bcs_cal_opts *o, const bcs_cal_stage *st, const b
         printf("  %s is at the %s bound of its published range (%.1f %% of the range)\n",
                st->p[j].name, f < 0.5 ? "lower" : "upper", 100 * f);
     }
-    printf("  targets %s\n", ok ? "met" : "NOT all met");
+    printf("  targets %s at %s\n", ok ? "met" : "NOT all met", o->fidelity);
+    if (have_conv && cv->chosen >= 0) {
+      const double *y = cv->y[cv->chosen];
+      printf("  the set at %s (converged run %d of %d, misfit %.4g)%s:\n", o->converged,
+             cv->chosen, cv->n, cv->misfit[cv->chosen],
+             cv->chosen ? ", after the discretisation correction" : "");
+      for (int k = 0; k < st->nt; k++) {
+        const bcs_cal_tgt *t = &st->t[k];
+        if (st->id == 1)
+          printf("  %-16s FE %.4g  target %.4g +- %.4g  (z = %+.2f)\n", t->metric, y[k], t->mean,
+                 t->sd, (y[k] - t->mean) / t->sd);
+        else
+          printf("  %-16s FE %.4f  target %.4f  (%+.2f points)\n", t->metric, y[k], t->mean,
+                 100 * (y[k] - t->mean));
+      }
+      printf("  targets %s at %s\n", conv_ok ? "met" : "NOT all met", o->converged);
+    } else if (have_conv) {
+      printf("  no run at %s completed: the set is checked at %s only\n", o->converged, o->fidelity);
+    }
   }
   free(b.s), free(p.s);
   return rc;

@@ -20,7 +20,7 @@
 static const char USAGE[] =
     "usage: bcsplan calibrate --stage 1|2 --out DIR [--base SET|FILE] [--name NAME] "
     "[--fidelity L] [--samples N] [--rounds R] [--per-round K] [--ei-tol X] [--jobs J] "
-    "[--candidates N] [--seed S] [--range NAME=LO:HI ...]";
+    "[--candidates N] [--seed S] [--range NAME=LO:HI ...] [--converged L [--converged-rounds N]]";
 
 static int num_arg(const char *opt, const char *v, double lo, double hi, double *out, bcs_err *e) {
   char *end;
@@ -36,7 +36,7 @@ static int parse(int argc, char **argv, bcs_cal_opts *o, bcs_err *e) {
   snprintf(o->base, sizeof o->base, "harbin2023");
   snprintf(o->fidelity, sizeof o->fidelity, "quick-p2");
   o->samples = 20, o->rounds = 3, o->per_round = 3, o->jobs = 1, o->candidates = 4000;
-  o->ei_tol = -1, o->seed = 1;
+  o->ei_tol = -1, o->seed = 1, o->conv_rounds = 2;
   for (int i = 2; i < argc; i++) {
     const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
     double x;
@@ -59,6 +59,17 @@ static int parse(int argc, char **argv, bcs_cal_opts *o, bcs_err *e) {
       o->range_lo[o->nrange] = lo, o->range_hi[o->nrange++] = hi;
     }
     else if (!strcmp(a, "--fidelity")) snprintf(o->fidelity, sizeof o->fidelity, "%s", v);
+    else if (!strcmp(a, "--converged")) {
+      if (!bcs_fidelity_valid(v) || !strcmp(v, "radial") || strlen(v) >= sizeof o->converged)
+        return bcs_fail(e, BCS_EINPUT, "--converged '%s': accepted a 3-D fidelity level (quick, "
+                        "coarse, standard or fine, optionally -p2), e.g. standard-p2, the level "
+                        "whose answer the set must meet (%s)", v, USAGE);
+      snprintf(o->converged, sizeof o->converged, "%s", v);
+    }
+    else if (!strcmp(a, "--converged-rounds")) {
+      BCS_TRY(num_arg(a, v, 0, BCS_CAL_MAXCONV - 1, &x, e));
+      o->conv_rounds = (int)x;
+    }
     else if (!strcmp(a, "--samples")) {
       BCS_TRY(num_arg(a, v, 6, 200, &x, e));
       o->samples = (int)x;
@@ -171,14 +182,14 @@ static int feasible_box(const bcs_cal_opts *o, bcs_cal_stage *st, bcs_err *e) {
 
 /* A cohort design of the given rows (GP coordinates) for the reference patient. */
 static int write_design(const bcs_cal_opts *o, const bcs_cal_stage *st, const double *g, int n,
-                        const char *path, const char *title, bcs_err *e) {
+                        const char *path, const char *title, const char *fidelity, bcs_err *e) {
   bcs_sbuf b = {0};
   bcs_sb_printf(&b, "{\"kind\": \"table\", \"name\": ");
   bcs_sb_json_str(&b, title);
   bcs_sb_printf(&b, ",\n \"fixed\": {\"params\": ");
   bcs_sb_json_str(&b, o->base);
   bcs_sb_printf(&b, ", \"fidelity\": ");
-  bcs_sb_json_str(&b, o->fidelity);
+  bcs_sb_json_str(&b, fidelity ? fidelity : o->fidelity);
   bcs_sb_printf(&b, ", \"until\": %g},\n \"rows\": [", st->until_h);
   int nw = 0;
   for (int i = 0; i < n; i++) {
@@ -338,6 +349,71 @@ static int propose(const bcs_cal_opts *o, const bcs_cal_stage *st, bcs_cal_model
   return rc;
 }
 
+/* Every target met: within one SD (stage 1) or 3 V/V0 points (stage 2), as the checks. */
+static int targets_met(const bcs_cal_stage *st, const double *y) {
+  for (int k = 0; k < st->nt; k++)
+    if (!(fabs(y[k] - st->t[k].mean) <= (st->id == 1 ? st->t[k].sd : 0.03))) return 0;
+  return 1;
+}
+
+/* The set at a converged discretisation (--converged L).  The rounds ran at the cheaper
+ * o->fidelity, whose answer differs from L's by its discretisation error.  Run the set at L;
+ * if a target is missed, correct by output space mapping (an additive bias): delta = (y at L)
+ * - (the cheap model's GP mean) at that point, assumed locally constant, so the cheap model
+ * must hit the targets shifted by -delta; minimise that on the GP and run the new point at L;
+ * at most o->conv_rounds corrections, stopping when every target is met.  The set becomes the
+ * run at L with the smallest misfit (gopt, gp_pred, gp_sd, *gp_f updated to it). */
+static int converged_check(const bcs_cal_opts *o, const bcs_cal_stage *st, bcs_cal_model *m,
+                           double *gopt, double *gp_f, double *gp_pred, double *gp_sd,
+                           bcs_cal_conv *cv, bcs_err *e) {
+  int rc = BCS_OK;
+  cv->chosen = -1;
+  for (int it = 0; !rc && it <= o->conv_rounds && it < BCS_CAL_MAXCONV; it++) {
+    char dir[4200], des[4300], title[96];
+    snprintf(dir, sizeof dir, "%s/converged%d", o->out, it);
+    snprintf(des, sizeof des, "%s/converged%d.design.json", o->out, it);
+    snprintf(title, sizeof title, "calibration: the set at fidelity %s (%s)", o->converged,
+             it ? "after a discretisation correction" : "as calibrated");
+    rc = write_design(o, st, gopt, 1, des, title, o->converged, e);
+    if (!rc) rc = run_cohort(des, dir, o->jobs, e);
+    static bcs_cal_data one;
+    memset(&one, 0, sizeof one);
+    if (!rc) rc = read_round(st, dir, it, &one, e);
+    if (rc) break;
+    int k = cv->n++;
+    memcpy(cv->g[k], gopt, sizeof(double) * st->np);
+    bcs_cal_model_misfit(m, gopt, cv->gp[k], NULL);
+    cv->done[k] = one.n == 1;
+    if (!cv->done[k]) {
+      printf("converged check %d: the run at %s failed (see %s)\n", it, o->converged, dir);
+      break;
+    }
+    memcpy(cv->y[k], one.y[0], sizeof cv->y[k]);
+    cv->misfit[k] = one.misfit[0];
+    printf("converged check %d (%s): misfit %.4g\n", it, o->converged, cv->misfit[k]);
+    for (int q = 0; q < st->nt; q++)
+      printf("  %-16s %s %.4f  %s GP %.4f  (discretisation %+.4f)  target %.4f\n", st->t[q].metric,
+             o->converged, cv->y[k][q], o->fidelity, cv->gp[k][q], cv->y[k][q] - cv->gp[k][q],
+             st->t[q].mean);
+    if (cv->chosen < 0 || cv->misfit[k] < cv->misfit[cv->chosen]) cv->chosen = k;
+    if (targets_met(st, cv->y[k]) || it == o->conv_rounds) break;
+    static bcs_cal_stage shifted;
+    bcs_cal_shift_targets(st, cv->y[k], cv->gp[k], &shifted);
+    m->st = &shifted;
+    bcs_cal_model_minimise(m, o->candidates * 5, o->seed + 23 + (unsigned long)it, gopt);
+    m->st = st;
+    printf("  corrected point:");
+    print_point(st, gopt);
+    printf("\n");
+  }
+  if (!rc && cv->chosen >= 0) {
+    memcpy(gopt, cv->g[cv->chosen], sizeof(double) * st->np);
+    bcs_cal_model_misfit(m, gopt, gp_pred, gp_sd);
+    *gp_f = bcs_cal_model_misfit(m, gopt, NULL, NULL);
+  }
+  return rc;
+}
+
 int bcs_calibrate_main(int argc, char **argv, bcs_err *e) {
   static bcs_cal_opts o;
   static bcs_cal_stage st;
@@ -373,7 +449,7 @@ int bcs_calibrate_main(int argc, char **argv, bcs_err *e) {
       g[(size_t)i * st.np + j] = st.p[j].lo + g[(size_t)i * st.np + j] * (st.p[j].hi - st.p[j].lo);
   snprintf(dir, sizeof dir, "%s/round0", o.out);
   snprintf(des, sizeof des, "%s/round0.design.json", o.out);
-  if (!rc) rc = write_design(&o, &st, g, o.samples, des, "calibration round 0 (Latin hypercube)", e);
+  if (!rc) rc = write_design(&o, &st, g, o.samples, des, "calibration round 0 (Latin hypercube)", NULL, e);
   if (!rc) rc = run_cohort(des, dir, o.jobs, e);
   if (!rc) rc = read_round(&st, dir, 0, &d, e);
   bcs_cal_model m;
@@ -411,7 +487,7 @@ int bcs_calibrate_main(int argc, char **argv, bcs_err *e) {
     snprintf(des, sizeof des, "%s/round%d.design.json", o.out, r);
     char title[64];
     snprintf(title, sizeof title, "calibration round %d (expected improvement)", r);
-    if (!rc) rc = write_design(&o, &st, g, o.per_round, des, title, e);
+    if (!rc) rc = write_design(&o, &st, g, o.per_round, des, title, NULL, e);
     if (!rc) rc = run_cohort(des, dir, o.jobs, e);
     if (!rc) rc = read_round(&st, dir, r, &d, e);
   }
@@ -425,7 +501,7 @@ int bcs_calibrate_main(int argc, char **argv, bcs_err *e) {
   if (!rc) {
     snprintf(dir, sizeof dir, "%s/confirm", o.out);
     snprintf(des, sizeof des, "%s/confirm.design.json", o.out);
-    rc = write_design(&o, &st, gopt, 1, des, "calibration: confirmation run at the GP optimum", e);
+    rc = write_design(&o, &st, gopt, 1, des, "calibration: confirmation run at the GP optimum", NULL, e);
     if (!rc) rc = run_cohort(des, dir, o.jobs, e);
     if (!rc) rc = read_round(&st, dir, -1, &conf, e);
     if (!rc) {
@@ -448,6 +524,10 @@ int bcs_calibrate_main(int argc, char **argv, bcs_err *e) {
       }
     }
   }
+  static bcs_cal_conv cv;
+  memset(&cv, 0, sizeof cv);
+  cv.chosen = -1;
+  if (!rc && o.converged[0]) rc = converged_check(&o, &st, &m, gopt, &gp_f, gp_pred, gp_sd, &cv, e);
   /* parameter samples consistent with the data: DIR/posterior.csv */
   if (!rc) {
     enum { K = 16 };
@@ -500,7 +580,7 @@ int bcs_calibrate_main(int argc, char **argv, bcs_err *e) {
   if (!rc) {
     char path[4400];
     snprintf(path, sizeof path, "%s/calibration.json", o.out);
-    rc = bcs_cal_write_report(&o, &st, &d, gopt, gp_f, gp_pred, gp_sd, &conf, path, prov, sizeof prov, e);
+    rc = bcs_cal_write_report(&o, &st, &d, gopt, gp_f, gp_pred, gp_sd, &conf, &cv, path, prov, sizeof prov, e);
   }
   if (!rc) {
     char path[4400];

@@ -171,3 +171,9 @@ int bcs_cal_settle(const bcs_cal_data *d, int np, bcs_cal_data *conf) {
   conf->round[0] = d->round[ib];
   return ib;
 }
+
+void bcs_cal_shift_targets(const bcs_cal_stage *st, const double *y_conv, const double *gp_cheap,
+                           bcs_cal_stage *shifted) {
+  *shifted = *st;
+  for (int k = 0; k < st->nt; k++) shifted->t[k].mean = st->t[k].mean - (y_conv[k] - gp_cheap[k]);
+}

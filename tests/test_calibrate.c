@@ -92,6 +92,38 @@ static void test_search(void **st) {
   }
   print_message("\n");
   assert_true(f < 0.005);
+  /* discretisation correction (output space mapping): a "converged" model that differs from
+   * the cheap one by a constant delta = -0.04 c has its optimum on the sphere r^2 = 0.04; one
+   * correction step from the cheap optimum must land there */
+  {
+    double r2 = 0, pred[3], yc[3], yc2[3];
+    for (int j = 0; j < 4; j++) {
+      double ub = (gb[j] - s.p[j].lo) / (s.p[j].hi - s.p[j].lo);
+      r2 += (ub - ustar[j]) * (ub - ustar[j]);
+    }
+    for (int k = 0; k < 3; k++) yc[k] = s.t[k].mean + c[k] * (r2 - 0.04);
+    bcs_cal_model_misfit(&m, gb, pred, NULL);
+    static bcs_cal_stage sh;
+    bcs_cal_shift_targets(&s, yc, pred, &sh);
+    for (int k = 0; k < 3; k++)
+      assert_true(fabs(sh.t[k].mean - (s.t[k].mean - (yc[k] - pred[k]))) < 1e-15);
+    double g2[4], r2b = 0;
+    m.st = &sh;
+    bcs_cal_model_minimise(&m, 5000, 4, g2);
+    m.st = &s;
+    for (int j = 0; j < 4; j++) {
+      double ub = (g2[j] - s.p[j].lo) / (s.p[j].hi - s.p[j].lo);
+      r2b += (ub - ustar[j]) * (ub - ustar[j]);
+    }
+    for (int k = 0; k < 3; k++) yc2[k] = s.t[k].mean + c[k] * (r2b - 0.04);
+    double m1 = bcs_cal_misfit(&s, yc), m2 = bcs_cal_misfit(&s, yc2);
+    print_message("converged-model misfit %.3g at the cheap optimum, %.3g after one correction "
+                  "(r^2 %.4f, want 0.04)\n", m1, m2, r2b);
+    /* the correction is as good as the GP: its misfit at its own optimum is allowed 0.005
+     * above; a correction that did nothing would leave m2 = m1 */
+    assert_true(m1 > 0.015);
+    assert_true(m2 < 0.005 && m2 < m1 / 4);
+  }
   double best = INFINITY;
   for (int i = 0; i < d.n; i++) best = fmin(best, d.misfit[i]);
   double z[64 * 3];
