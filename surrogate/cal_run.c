@@ -365,7 +365,7 @@ static int targets_met(const bcs_cal_stage *st, const double *y) {
  * run at L with the smallest misfit (gopt, gp_pred, gp_sd, *gp_f updated to it). */
 static int converged_check(const bcs_cal_opts *o, const bcs_cal_stage *st, bcs_cal_model *m,
                            double *gopt, double *gp_f, double *gp_pred, double *gp_sd,
-                           bcs_cal_conv *cv, bcs_err *e) {
+                           bcs_cal_conv *cv, bcs_cal_stage *post_st, bcs_err *e) {
   int rc = BCS_OK;
   cv->chosen = -1;
   for (int it = 0; !rc && it <= o->conv_rounds && it < BCS_CAL_MAXCONV; it++) {
@@ -406,7 +406,10 @@ static int converged_check(const bcs_cal_opts *o, const bcs_cal_stage *st, bcs_c
     print_point(st, gopt);
     printf("\n");
   }
+  *post_st = *st;
   if (!rc && cv->chosen >= 0) {
+    /* the posterior then weighs the corrected prediction GP + delta (delta of the set's run) */
+    bcs_cal_shift_targets(st, cv->y[cv->chosen], cv->gp[cv->chosen], post_st);
     memcpy(gopt, cv->g[cv->chosen], sizeof(double) * st->np);
     bcs_cal_model_misfit(m, gopt, gp_pred, gp_sd);
     *gp_f = bcs_cal_model_misfit(m, gopt, NULL, NULL);
@@ -527,7 +530,10 @@ int bcs_calibrate_main(int argc, char **argv, bcs_err *e) {
   static bcs_cal_conv cv;
   memset(&cv, 0, sizeof cv);
   cv.chosen = -1;
-  if (!rc && o.converged[0]) rc = converged_check(&o, &st, &m, gopt, &gp_f, gp_pred, gp_sd, &cv, e);
+  static bcs_cal_stage post_st; /* the targets the posterior weighs the GP against */
+  post_st = st;
+  if (!rc && o.converged[0])
+    rc = converged_check(&o, &st, &m, gopt, &gp_f, gp_pred, gp_sd, &cv, &post_st, e);
   /* parameter samples consistent with the data: DIR/posterior.csv */
   if (!rc) {
     enum { K = 16 };
@@ -535,13 +541,17 @@ int bcs_calibrate_main(int argc, char **argv, bcs_err *e) {
     /* stage 1: the histology SDs; stage 2: the published mean curve has no SD: the 3-point
      * target tolerance stands in for it */
     for (int k = 0; k < st.nt; k++) obs[k] = st.id == 1 ? st.t[k].sd : 0.03;
+    m.st = &post_st;
     double ess = bcs_cal_posterior(&m, obs, o.candidates * 5, K, o.seed + 11, gk, NULL);
     bcs_sbuf pb = {0};
     bcs_sb_printf(&pb, "# Parameter samples consistent with the calibration data (bcsplan calibrate "
                   "--stage %d): %d Latin-hypercube points of the box weighted by the Gaussian "
                   "likelihood of the targets (SD per target: %s, plus the GP variance), %d drawn by "
-                  "systematic resampling; effective sample size %.1f.\n", o.stage,
-                  o.candidates * 5, st.id == 1 ? "the histology SD" : "0.03 V/V0", K, ess);
+                  "systematic resampling; effective sample size %.1f.%s\n", o.stage,
+                  o.candidates * 5, st.id == 1 ? "the histology SD" : "0.03 V/V0", K, ess,
+                  cv.chosen >= 0 ? " The prediction weighed is the GP of the calibration "
+                  "fidelity plus the discretisation error measured at the set by --converged "
+                  "(output space mapping; calibration.json \"converged\")." : "");
     for (int j = 0; j < st.np; j++) bcs_sb_printf(&pb, "%s%s", j ? "," : "", st.p[j].name);
     bcs_sb_printf(&pb, "\n");
     for (int i = 0; i < K; i++) {
@@ -560,6 +570,7 @@ int bcs_calibrate_main(int argc, char **argv, bcs_err *e) {
       enum { KC = 8 };
       double gc[KC * BCS_CAL_MAXP];
       bcs_cal_posterior(&m, obs, o.candidates * 5, KC, o.seed + 1011, gc, NULL);
+      m.st = &st;
       bcs_sbuf cb = {0};
       bcs_sb_printf(&cb, "# %d further samples as posterior.csv, from an independent candidate set: for "
                     "checking the coverage of a band built from posterior.csv\n", KC);
