@@ -20,7 +20,7 @@
 #include "bcs_report.h"
 #include "bcs_strbuf.h"
 
-static const char USAGE[] = "usage: bcsplan band DIR --posterior FILE.csv [--jobs J]";
+static const char USAGE[] = "usage: bcsplan band DIR [--posterior FILE.csv] [--jobs J]";
 
 static double jget(json_object *o, const char *k) {
   json_object *v = NULL;
@@ -238,6 +238,31 @@ static int summarise(const char *dir, const char *bdir, const char *post, bcs_er
   return rc;
 }
 
+/* Without --posterior: the posterior shipped with the run's parameter set,
+ * DATA/params/NAME.posterior.csv (NAME the set's name, or a set file's base name without
+ * .json: a shipped set given by its path finds its samples too). */
+static int shipped_posterior(const char *dir, char *out, size_t n, bcs_err *e) {
+  char path[4300];
+  json_object *p = json_object_from_file(bcs_path(path, sizeof path, dir, "patient.json"));
+  if (!p) return bcs_fail(e, BCS_ESTATE, "%s: no readable patient.json (run `bcsplan plan ... --out %s` first)", dir, dir);
+  const char *par = jstr(p, "params");
+  char set[4096];
+  snprintf(set, sizeof set, "%s", par && *par ? par : "harbin2023");
+  json_object_put(p);
+  /* patient.json keeps a file's base name only: look in the data folder's params/ */
+  const char *base = strrchr(set, '/') ? strrchr(set, '/') + 1 : set;
+  char stem[4096];
+  snprintf(stem, sizeof stem, "%s", base);
+  size_t l = strlen(stem);
+  if (l > 5 && !strcmp(stem + l - 5, ".json")) stem[l - 5] = '\0';
+  snprintf(out, n, "%s/params/%s.posterior.csv", bcs_data_dir(), stem);
+  if (!bcs_exists(out))
+    return bcs_fail(e, BCS_EINPUT, "band: the run's parameter set '%s' ships no posterior samples "
+                    "(looked for %s): give --posterior FILE.csv, e.g. a calibration's "
+                    "posterior.csv (%s)", par && *par ? par : "harbin2023", out, USAGE);
+  return BCS_OK;
+}
+
 int bcs_band_main(int argc, char **argv, bcs_err *e) {
   const char *dir = NULL, *post = NULL, *jobs = "1";
   for (int i = 2; i < argc; i++) {
@@ -247,7 +272,13 @@ int bcs_band_main(int argc, char **argv, bcs_err *e) {
     else if (a[0] != '-' && !dir) dir = a;
     else return bcs_fail(e, BCS_EINPUT, "band: unexpected argument '%s' (%s)", a, USAGE);
   }
-  if (!dir || !post) return bcs_fail(e, BCS_EINPUT, "band: give DIR and --posterior FILE.csv (%s)", USAGE);
+  if (!dir) return bcs_fail(e, BCS_EINPUT, "band: give DIR (%s)", USAGE);
+  static char shipped[4400];
+  if (!post) {
+    BCS_TRY(shipped_posterior(dir, shipped, sizeof shipped, e));
+    post = shipped;
+    printf("band: the posterior samples shipped with the run's parameter set: %s\n", post);
+  }
   bcs_sbuf fixed = {0}, rows = {0}, des = {0};
   char names[16][64];
   int n = 0, nn = 0, rc = posterior_rows(post, &rows, &n, names, &nn, e);

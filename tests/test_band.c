@@ -18,6 +18,7 @@
 
 #include "bcs_cohort.h"
 #include "bcs_fs.h"
+#include "bcs_strbuf.h"
 #include "test_run_util.h"
 
 static char RUN[4200], POST[4200];
@@ -193,13 +194,68 @@ static void test_refusals(void **st) {
   const char *c[] = {"band", TMP, "--posterior", POST, NULL};
   assert_int_equal(run(c), 8);
   assert_non_null(strstr(ERR, "no readable patient.json"));
+  /* no --posterior: the set's shipped samples; harbin2023 ships none, and the message says
+   * where it looked and what to give */
   const char *d[] = {"band", RUN, NULL};
   assert_int_equal(run(d), 2);
+  assert_non_null(strstr(ERR, "ships no posterior samples"));
+  assert_non_null(strstr(ERR, "harbin2023.posterior.csv"));
+  assert_non_null(strstr(ERR, "--posterior FILE.csv"));
+}
+
+/* A shipped set with DATA/params/NAME.posterior.csv: band uses it without --posterior (a
+ * copy of the data folder with one more set, through BCS_DATA_DIR). */
+static void test_band_shipped_posterior(void **st) {
+  (void)st;
+  char set[4400], post[4400], run4[4300], path[8700], data[4300], cmd[9000];
+  snprintf(data, sizeof data, "%s/data", TMP);
+  snprintf(cmd, sizeof cmd, "cp -r '%s' '%s'", bcs_data_dir(), data);
+  assert_int_equal(system(cmd), 0);
+  snprintf(set, sizeof set, "%s/params/shipped.json", data);
+  snprintf(post, sizeof post, "%s/params/shipped.posterior.csv", data);
+  snprintf(run4, sizeof run4, "%s/run_shipped", TMP);
+  const char *old_data = getenv("BCS_DATA_DIR");
+  char saved[4300] = "";
+  if (old_data) snprintf(saved, sizeof saved, "%s", old_data);
+  setenv("BCS_DATA_DIR", data, 1);
+  FILE *f = fopen(set, "w");
+  fputs("{\"extends\": \"harbin2023\", \"name\": \"shipped\", \"parameters\": {"
+        "\"t_rho\": {\"value\": 3.0e-7}}}\n", f);
+  fclose(f);
+  f = fopen(post, "w");
+  fputs("# two samples\nt_rho\n2.6e-7\n3.4e-7\n", f);
+  fclose(f);
+  const char *plan[] = {"plan", "--params", "shipped", "--fidelity", "quick", "--until", "6", "--out", run4, NULL};
+  int rc1 = run(plan);
+  const char *b[] = {"band", run4, NULL};
+  int rc2 = rc1 ? -1 : run(b);
+  if (old_data) setenv("BCS_DATA_DIR", saved, 1);
+  else unsetenv("BCS_DATA_DIR");
+  if (rc1) fail_msg("plan: %s", ERR);
+  if (rc2) fail_msg("band: %s", ERR);
+  assert_non_null(strstr(OUT, "shipped.posterior.csv"));
+  const double want[2] = {2.6e-7, 3.4e-7};
+  for (int k = 0; k < 2; k++) {
+    snprintf(path, sizeof path, "%s/band/rows/%04d/params.json", run4, k);
+    json_object *p = json_object_from_file(path), *ov = NULL;
+    assert_non_null(p);
+    assert_true(json_object_object_get_ex(p, "overrides", &ov));
+    double tr = NAN;
+    for (size_t i = 0; i < json_object_array_length(ov); i++) {
+      json_object *o = json_object_array_get_idx(ov, i), *nm, *v;
+      if (json_object_object_get_ex(o, "name", &nm) && json_object_object_get_ex(o, "value", &v) &&
+          !strcmp(json_object_get_string(nm), "t_rho"))
+        tr = json_object_get_double(v);
+    }
+    json_object_put(p);
+    assert_true(fabs(tr - want[k]) < 1e-20);
+  }
 }
 
 int main(void) {
   const struct CMUnitTest tests[] = {cmocka_unit_test(test_band), cmocka_unit_test(test_band_param_file),
                                      cmocka_unit_test(test_band_failed_sample),
-                                     cmocka_unit_test(test_refusals)};
+                                     cmocka_unit_test(test_refusals),
+                                     cmocka_unit_test(test_band_shipped_posterior)};
   return cmocka_run_group_tests(tests, setup, teardown);
 }
