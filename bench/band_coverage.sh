@@ -5,22 +5,30 @@
 # V/V0 lies inside the band, and the same for the dent depth and nipple displacement intervals.
 # The band's nominal level for K equally weighted samples is (K - 1) / (K + 1).
 #   bench/band_coverage.sh CAL_DIR SET [FIDELITY] [UNTIL] [build-dir]
+#   bench/band_coverage.sh shipped NAME [FIDELITY] [UNTIL] [build-dir]
+# (shipped: the samples shipped with the set, data/params/NAME.posterior.csv and
+# NAME.posterior_check.csv, written by scripts/ship-set.sh)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-CAL="$(cd "$1" && pwd)"; SET="$2"; FID="${3:-quick-p2}"; UNTIL="${4:-672}"
+SET="$2"; FID="${3:-quick-p2}"; UNTIL="${4:-672}"
+if [ "$1" = shipped ]; then
+  POST="$PWD/data/params/$SET.posterior.csv"; CHECK="$PWD/data/params/$SET.posterior_check.csv"
+else
+  CAL="$(cd "$1" && pwd)"; POST="$CAL/posterior.csv"; CHECK="$CAL/posterior_check.csv"
+fi
 B="$(cd "${5:-build}" && pwd)/pipeline/bcsplan"
-[ -f "$CAL/posterior.csv" ] && [ -f "$CAL/posterior_check.csv" ] || { echo "$CAL: no posterior.csv / posterior_check.csv (run bcsplan calibrate)" >&2; exit 1; }
+[ -f "$POST" ] && [ -f "$CHECK" ] || { echo "$1: no $POST / $CHECK (run bcsplan calibrate, or scripts/ship-set.sh)" >&2; exit 1; }
 case "$SET" in */*|*.json) SET="$(cd "$(dirname "$SET")" && pwd)/$(basename "$SET")";; esac
 tmp="${KEEP:-$(mktemp -d)}"; [ -n "${KEEP:-}" ] || trap 'rm -rf "$tmp"' EXIT
 mkdir -p "$tmp"
 [ -f "$tmp/run/report.json" ] || "$B" plan --params "$SET" --fidelity "$FID" --until "$UNTIL" --out "$tmp/run" > "$tmp/plan.log"
-[ -f "$tmp/run/band.csv" ] || "$B" band "$tmp/run" --posterior "$CAL/posterior.csv" > "$tmp/band.log"
+[ -f "$tmp/run/band.csv" ] || "$B" band "$tmp/run" --posterior "$POST" > "$tmp/band.log"
 fix=$(python3 - "$tmp/run/band.design.json" <<'PY'
 import json, sys
 print(json.dumps(json.load(open(sys.argv[1]))["fixed"]))
 PY
 )
-python3 - "$CAL/posterior_check.csv" "$fix" > "$tmp/check.json" <<'PY'
+python3 - "$CHECK" "$fix" > "$tmp/check.json" <<'PY'
 import csv, json, sys
 rows = [r for r in csv.reader(l for l in open(sys.argv[1]) if not l.startswith('#'))]
 print(json.dumps({"kind": "table", "name": "band coverage check", "fixed": json.loads(sys.argv[2]),
