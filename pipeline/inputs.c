@@ -74,6 +74,17 @@ void bcs_patient_input_init(bcs_patient_input *in) {
   in->axes[0] = in->axes[1] = in->axes[2] = 1.0;
 }
 
+/* A JSON array of exactly 3 numbers into a[]: 1, else 0. */
+static int json_num3(json_object *arr, double a[3]) {
+  if (!json_object_is_type(arr, json_type_array) || json_object_array_length(arr) != 3) return 0;
+  for (size_t i = 0; i < 3; i++) {
+    json_object *x = json_object_array_get_idx(arr, i);
+    if (!json_object_is_type(x, json_type_double) && !json_object_is_type(x, json_type_int)) return 0;
+    a[i] = json_object_get_double(x);
+  }
+  return 1;
+}
+
 /* ---- scalar parsing ---- */
 
 static int parse_number(const char *s, double *x) {
@@ -954,13 +965,7 @@ int bcs_patient_input_from_json(const void *obj, const char *where, const char *
         v = json_object_get_string(val);
       } else if (t == json_type_array && json_object_array_length(val) == 3) {
         double a[3];
-        int ok = 1;
-        for (size_t i = 0; i < 3; i++) {
-          json_object *x = json_object_array_get_idx(val, i);
-          if (!json_object_is_type(x, json_type_double) && !json_object_is_type(x, json_type_int))
-            ok = 0;
-          else a[i] = json_object_get_double(x);
-        }
+        int ok = json_num3(val, a);
         if (!ok) {
           rc = bcs_fail(e, BCS_EINPUT, "%s must be \"A:B:C\" or an array of 3 numbers", fn.s);
           break;
@@ -982,13 +987,7 @@ int bcs_patient_input_from_json(const void *obj, const char *where, const char *
                  strlen(json_object_get_string(sq)) < 8 &&
                  json_object_is_type(ax, json_type_array) && json_object_array_length(ax) == 3) {
         double a[3];
-        ok = 1;
-        for (size_t i = 0; i < 3; i++) {
-          json_object *x = json_object_array_get_idx(ax, i);
-          if (!json_object_is_type(x, json_type_double) && !json_object_is_type(x, json_type_int))
-            ok = 0;
-          else a[i] = json_object_get_double(x);
-        }
+        ok = json_num3(ax, a);
         /* apply() refuses a bad sequence, naming the accepted ones */
         const char *sqs = json_object_get_string(sq);
         snprintf(text, sizeof text, "%s:%.17g:%.17g:%.17g", *sqs ? sqs : "(empty)", a[0], a[1],
@@ -999,13 +998,7 @@ int bcs_patient_input_from_json(const void *obj, const char *where, const char *
                  json_object_is_type(ax, json_type_array) && json_object_array_length(ax) == 3 &&
                  (json_object_is_type(dg, json_type_double) || json_object_is_type(dg, json_type_int))) {
         double a[3];
-        ok = 1;
-        for (size_t i = 0; i < 3; i++) {
-          json_object *x = json_object_array_get_idx(ax, i);
-          if (!json_object_is_type(x, json_type_double) && !json_object_is_type(x, json_type_int))
-            ok = 0;
-          else a[i] = json_object_get_double(x);
-        }
+        ok = json_num3(ax, a);
         snprintf(text, sizeof text, "%.17g:%.17g:%.17g:%.17g", a[0], a[1], a[2],
                  json_object_get_double(dg));
       }
