@@ -137,7 +137,8 @@ double bcs_cal_posterior(const bcs_cal_model *m, const double *obs_sd, int ncand
  * Sobol pictures and JSON, the pair maps at the calibrated set set_path; and calibration.html. */
 int bcs_cal_sensitivity(const bcs_cal_opts *o, int nrounds, const char *set_path, bcs_err *e);
 int bcs_cal_html(const bcs_cal_opts *o, const bcs_cal_stage *st, const double *gopt,
-                 double gp_misfit, const bcs_cal_data *d, const bcs_cal_data *conf, bcs_err *e);
+                 double gp_misfit, const bcs_cal_data *d, const bcs_cal_data *conf,
+                 const bcs_cal_conv *cv, bcs_err *e);
 
 int bcs_calibrate_main(int argc, char **argv, bcs_err *e);
 

@@ -599,7 +599,7 @@ int bcs_calibrate_main(int argc, char **argv, bcs_err *e) {
     rc = bcs_cal_write_set(&o, &st, gopt, prov, path, e);
     if (!rc) printf("wrote %s (use it with --params %s, or copy it into data/params/)\n", path, path);
     if (!rc) rc = bcs_cal_sensitivity(&o, o.rounds + 1, path, e);
-    if (!rc) rc = bcs_cal_html(&o, &st, gopt, gp_f, &d, &conf, e);
+    if (!rc) rc = bcs_cal_html(&o, &st, gopt, gp_f, &d, &conf, &cv, e);
     if (!rc) printf("wrote %s/calibration.html\n", o.out);
   }
   bcs_cal_model_free(&m);

@@ -73,7 +73,8 @@ int bcs_cal_sensitivity(const bcs_cal_opts *o, int nrounds, const char *set_path
 /* DIR/calibration.html: the result, the per-target checks (from the printed summary's data),
  * the pictures. */
 int bcs_cal_html(const bcs_cal_opts *o, const bcs_cal_stage *st, const double *gopt,
-                 double gp_misfit, const bcs_cal_data *d, const bcs_cal_data *conf, bcs_err *e) {
+                 double gp_misfit, const bcs_cal_data *d, const bcs_cal_data *conf,
+                 const bcs_cal_conv *cv, bcs_err *e) {
   bcs_sbuf b = {0};
   double raw[BCS_CAL_MAXP];
   bcs_cal_to_raw(st, gopt, raw);
@@ -112,7 +113,32 @@ int bcs_cal_html(const bcs_cal_opts *o, const bcs_cal_stage *st, const double *g
                     ok ? "within 3 points" : "more than 3 points off");
     }
   }
-  bcs_sb_printf(&b, "</table><p>GP misfit at the optimum %.4g; FE misfit %.4g.</p>\n", gp_misfit, conf->misfit[0]);
+  bcs_sb_printf(&b, "</table><p>GP misfit at the optimum %.4g; FE misfit %.4g (fidelity %s).</p>\n",
+                gp_misfit, conf->misfit[0], o->fidelity);
+  if (cv && cv->n > 0) {
+    bcs_sb_printf(&b, "<h2>At a converged discretisation (%s)</h2><p>The set run at %s; where a target "
+                  "was missed, the discretisation error measured there (FE at %s minus the GP of %s) "
+                  "shifted the targets and the GP was minimised again (output space mapping). The "
+                  "calibrated set is run %d.</p><table><tr><th>run</th>", o->converged, o->converged,
+                  o->converged, o->fidelity, cv->chosen);
+    for (int k = 0; k < st->nt; k++) bcs_sb_printf(&b, "<th>%s (target %.4g)</th>", st->t[k].metric, st->t[k].mean);
+    bcs_sb_printf(&b, "<th>misfit</th></tr>\n");
+    for (int i = 0; i < cv->n; i++) {
+      bcs_sb_printf(&b, "<tr><td>%d%s</td>", i, i == cv->chosen ? " (the set)" : "");
+      for (int k = 0; k < st->nt; k++) {
+        if (!cv->done[i]) {
+          bcs_sb_printf(&b, "<td>failed</td>");
+          continue;
+        }
+        double y = cv->y[i][k], tol = st->id == 1 ? st->t[k].sd : 0.03;
+        bcs_sb_printf(&b, "<td%s>%.4g (%s GP %.4g)</td>", fabs(y - st->t[k].mean) <= tol ? "" : " class=\"no\"",
+                      y, o->fidelity, cv->gp[i][k]);
+      }
+      if (cv->done[i]) bcs_sb_printf(&b, "<td>%.4g</td></tr>\n", cv->misfit[i]);
+      else bcs_sb_printf(&b, "<td></td></tr>\n");
+    }
+    bcs_sb_printf(&b, "</table>\n");
+  }
   const char *pics[][2] = {{"maps_vv0_672h.png", "V/V0 at 4 weeks over each pair of parameters, the others at "
                             "the calibrated values (grey: the GP's 95 % half-width above 3 points)"},
                            {"sobol_vv0_672h.png", "Sobol indices of V/V0 at 4 weeks over the box"},
