@@ -8,7 +8,8 @@
  * plus the ordinary run-folder files (checkpoint.h5, solve.json, report.json, metrics.csv).
  * "running" whose process is gone (same host, no such pid) is an interrupted row: pending,
  * resumed from checkpoint.h5 when there is one (so is a failed row retried with
- * --retry-failed). */
+ * --retry-failed); so is a row "failed" because its supervisor was killed by a signal (the
+ * runner's record when the session or the machine stopped it: not the model's failure). */
 #include <errno.h>
 #include <json-c/json.h>
 #include <signal.h>
@@ -92,7 +93,9 @@ void bcs_row_state_read(const char *row_dir, const char *row_json, const char *r
   if (!strcmp(status, "complete")) {
     if (bcs_exists(bcs_path(path, sizeof path, row_dir, "report.json"))) s->status = BCS_ROW_COMPLETE;
   } else if (!strcmp(status, "failed")) {
-    s->status = BCS_ROW_FAILED;
+    /* the runner records a supervisor that was killed (the session or the machine stopped it,
+     * not the model) as failed; that is an interruption: pending again */
+    if (strncmp(s->error, "row supervisor killed by signal", 31)) s->status = BCS_ROW_FAILED;
   } else if (!strcmp(status, "running")) {
     char host[128] = "";
     gethostname(host, sizeof host - 1);

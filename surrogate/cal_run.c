@@ -358,15 +358,19 @@ static int targets_met(const bcs_cal_stage *st, const double *y) {
 
 /* The set at a converged discretisation (--converged L).  The rounds ran at the cheaper
  * o->fidelity, whose answer differs from L's by its discretisation error.  Run the set at L;
- * if a target is missed, correct by output space mapping (an additive bias): delta = (y at L)
- * - (the cheap model's GP mean) at that point, assumed locally constant, so the cheap model
- * must hit the targets shifted by -delta; minimise that on the GP and run the new point at L;
- * at most o->conv_rounds corrections, stopping when every target is met.  The set becomes the
- * run at L with the smallest misfit (gopt, gp_pred, gp_sd, *gp_f updated to it). */
+ * if a target is missed, correct by output space mapping (an additive bias) in a trust region:
+ * delta = (y at L) - (the cheap model's GP mean) at the best run at L so far, assumed constant
+ * near it, so the cheap model must hit the targets shifted by -delta; minimise that on the GP
+ * within +-r of the best point (r a fraction of each coordinate's box, 0.15 at first: delta is
+ * a local measurement), and run the new point at L.  A run that fails (the model breaks down)
+ * or does not improve the misfit halves r around the same best point.  At most
+ * o->conv_rounds corrections, stopping when every target is met.  The set becomes the run at L
+ * with the smallest misfit (gopt, gp_pred, gp_sd, *gp_f updated to it). */
 static int converged_check(const bcs_cal_opts *o, const bcs_cal_stage *st, bcs_cal_model *m,
                            double *gopt, double *gp_f, double *gp_pred, double *gp_sd,
                            bcs_cal_conv *cv, bcs_cal_stage *post_st, bcs_err *e) {
   int rc = BCS_OK;
+  double r = 0.15;
   cv->chosen = -1;
   for (int it = 0; !rc && it <= o->conv_rounds && it < BCS_CAL_MAXCONV; it++) {
     char dir[4200], des[4300], title[96];
@@ -384,25 +388,36 @@ static int converged_check(const bcs_cal_opts *o, const bcs_cal_stage *st, bcs_c
     memcpy(cv->g[k], gopt, sizeof(double) * st->np);
     bcs_cal_model_misfit(m, gopt, cv->gp[k], NULL);
     cv->done[k] = one.n == 1;
+    int improved = 0;
     if (!cv->done[k]) {
       printf("converged check %d: the run at %s failed (see %s)\n", it, o->converged, dir);
-      break;
+    } else {
+      memcpy(cv->y[k], one.y[0], sizeof cv->y[k]);
+      cv->misfit[k] = one.misfit[0];
+      printf("converged check %d (%s): misfit %.4g\n", it, o->converged, cv->misfit[k]);
+      for (int q = 0; q < st->nt; q++)
+        printf("  %-16s %s %.4f  %s GP %.4f  (discretisation %+.4f)  target %.4f\n", st->t[q].metric,
+               o->converged, cv->y[k][q], o->fidelity, cv->gp[k][q], cv->y[k][q] - cv->gp[k][q],
+               st->t[q].mean);
+      improved = cv->chosen < 0 || cv->misfit[k] < cv->misfit[cv->chosen];
+      if (improved) cv->chosen = k;
+      if (targets_met(st, cv->y[k])) break;
     }
-    memcpy(cv->y[k], one.y[0], sizeof cv->y[k]);
-    cv->misfit[k] = one.misfit[0];
-    printf("converged check %d (%s): misfit %.4g\n", it, o->converged, cv->misfit[k]);
-    for (int q = 0; q < st->nt; q++)
-      printf("  %-16s %s %.4f  %s GP %.4f  (discretisation %+.4f)  target %.4f\n", st->t[q].metric,
-             o->converged, cv->y[k][q], o->fidelity, cv->gp[k][q], cv->y[k][q] - cv->gp[k][q],
-             st->t[q].mean);
-    if (cv->chosen < 0 || cv->misfit[k] < cv->misfit[cv->chosen]) cv->chosen = k;
-    if (targets_met(st, cv->y[k]) || it == o->conv_rounds) break;
+    if (cv->chosen < 0 || it == o->conv_rounds) break; /* nothing to correct from, or done */
+    if (k > 0 && !improved) r *= 0.5;
+    /* the next point: targets shifted by the best run's delta, inside the trust region */
+    const int b = cv->chosen;
     static bcs_cal_stage shifted;
-    bcs_cal_shift_targets(st, cv->y[k], cv->gp[k], &shifted);
+    bcs_cal_shift_targets(st, cv->y[b], cv->gp[b], &shifted);
+    for (int j = 0; j < st->np; j++) {
+      double w = st->p[j].hi - st->p[j].lo;
+      shifted.p[j].lo = fmax(st->p[j].lo, cv->g[b][j] - r * w);
+      shifted.p[j].hi = fmin(st->p[j].hi, cv->g[b][j] + r * w);
+    }
     m->st = &shifted;
     bcs_cal_model_minimise(m, o->candidates * 5, o->seed + 23 + (unsigned long)it, gopt);
     m->st = st;
-    printf("  corrected point:");
+    printf("  corrected point (trust region +-%.3g of each range around converged run %d):", r, b);
     print_point(st, gopt);
     printf("\n");
   }

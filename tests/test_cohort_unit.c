@@ -316,6 +316,15 @@ static void test_collect_states(void **st) {
   bcs_row_state_read(row, d.row_json[3], d.row_geom[3], &rs);
   assert_int_equal(rs.status, BCS_ROW_PENDING);
   assert_true(rs.interrupted);
+  /* 3 again: recorded failed because its supervisor was killed (the session ended): an
+   * interruption, pending and resumed, not kept as a model failure */
+  put(row, "status.json", "{\"status\": \"failed\", \"attempts\": 1, \"error\": \"row supervisor "
+                          "killed by signal 9\"}");
+  bcs_row_state_read(row, d.row_json[3], d.row_geom[3], &rs);
+  assert_int_equal(rs.status, BCS_ROW_PENDING);
+  assert_true(rs.interrupted);
+  snprintf(s, sizeof s, "{\"status\": \"running\", \"attempts\": 1, \"host\": \"%s\", \"pid\": 999999999}", host);
+  put(row, "status.json", s);
   /* 4: input.json of another patient (the design changed): stale, pending */
   bcs_row_dir(out, 4, d.nrows, row, sizeof row);
   put(row, "status.json", "{\"status\": \"complete\"}");
