@@ -206,8 +206,9 @@ static void fid_text(const rp_ref *R, const char *level, char *out, size_t n) {
   char d[64] = "", nn[64] = "";
   if (isfinite(R->fid_dent[k])) snprintf(d, sizeof d, ", dent depth within %.0f %% of the standard level's", R->fid_dent[k]);
   if (isfinite(R->fid_nip[k])) snprintf(nn, sizeof nn, ", nipple displacement within %.0f %%", R->fid_nip[k]);
-  snprintf(out, n, "%s: measured on the reference patient, V/V0 within %.1f points of the converged answer "
-           "(1 week to 16 weeks)%s%s (fidelity_levels.csv%s%s)", lv, R->fid_verr[k], d, nn,
+  snprintf(out, n, "%s: measured on the reference patient under harbin2023, V/V0 within %.1f points of the "
+           "converged answer (1 week to 16 weeks)%s%s (fidelity_levels.csv%s%s); under another parameter "
+           "set the error can be larger", lv, R->fid_verr[k], d, nn,
            R->fid_measured[k][0] ? ", " : "", R->fid_measured[k]);
 }
 
