@@ -171,10 +171,22 @@ int bcs_cal_write_report(const bcs_cal_opts *o, const bcs_cal_stage *st, const b
                   o->range_hi[r]);
   if (o->nrange) bcs_sb_printf(&p, "\"");
   bcs_sb_printf(&p, ", \"failed_runs\": %d", d->nf);
+  /* after a discretisation correction the set is no longer the point the calibration-fidelity
+   * run confirmed: that run is then recorded as what it is, and targets_met is the converged
+   * check's */
+  int moved = have_conv && cv->chosen > 0, ok_cal = ok;
   bcs_sb_printf(&p, ", \"runs\": %d, \"seed\": %lu, \"gp_misfit\": %.6g, \"fe_misfit\": %.6g, "
-                "\"targets_met\": %s, \"confirmation\": ", d->n, o->seed, gp_misfit,
-                conf->misfit[0], ok ? "true" : "false");
+                "\"targets_met\": %s, \"targets_met_at\": \"%s\", \"%s\": ", d->n, o->seed, gp_misfit,
+                have_conv && cv->chosen >= 0 ? cv->misfit[cv->chosen] : conf->misfit[0],
+                (have_conv && cv->chosen >= 0 ? conv_ok : ok) ? "true" : "false",
+                have_conv && cv->chosen >= 0 ? o->converged : o->fidelity,
+                moved ? "confirmation_before_correction" : "confirmation");
   check_obj(&p, st, conf->y[0], &ok);
+  if (moved) {
+    bcs_sb_printf(&p, ", \"confirmation_before_correction_params\": ");
+    params_obj(&p, st, conf->g[0]);
+  }
+  ok = ok_cal;
   if (conf->gp_run)
     bcs_sb_printf(&p, ", \"set_is\": \"the best FE run (round %d): the GP optimum's own run "
                   "fitted worse (FE misfit %.6g); see calibration.json\"", conf->round[0],

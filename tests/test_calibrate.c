@@ -332,6 +332,72 @@ static void test_settle(void **st) {
   assert_int_equal(bcs_cal_settle(&d, 4, &conf), -2);
 }
 
+/* calibration.json and the set's provenance after a converged check that moved the point: the
+ * set's misfit and targets_met are the converged run's, and the calibration-fidelity
+ * confirmation is labelled as the point before the correction. */
+static void test_report_converged(void **st) {
+  (void)st;
+  static bcs_cal_stage s;
+  static bcs_cal_data d, conf;
+  static bcs_cal_conv cv;
+  bcs_err e;
+  assert_int_equal(bcs_cal_stage_init(2, &s, &e), 0);
+  memset(&d, 0, sizeof d), memset(&conf, 0, sizeof conf), memset(&cv, 0, sizeof cv);
+  double g0[4], g1[4];
+  for (int j = 0; j < 4; j++) {
+    g0[j] = s.p[j].lo + 0.4 * (s.p[j].hi - s.p[j].lo);
+    g1[j] = s.p[j].lo + 0.5 * (s.p[j].hi - s.p[j].lo);
+  }
+  d.n = 1;
+  memcpy(d.g[0], g0, sizeof g0);
+  for (int k = 0; k < 3; k++) d.y[0][k] = s.t[k].mean + 0.01; /* met at the cheap level */
+  d.misfit[0] = bcs_cal_misfit(&s, d.y[0]);
+  conf = d;
+  cv.n = 2, cv.chosen = 1;
+  memcpy(cv.g[0], g0, sizeof g0), memcpy(cv.g[1], g1, sizeof g1);
+  cv.done[0] = cv.done[1] = 1;
+  for (int k = 0; k < 3; k++) {
+    cv.y[0][k] = s.t[k].mean + 0.08;
+    cv.y[1][k] = s.t[k].mean + (k == 2 ? -0.045 : 0.01); /* 4.5 points off at 4 weeks */
+  }
+  cv.misfit[0] = bcs_cal_misfit(&s, cv.y[0]), cv.misfit[1] = bcs_cal_misfit(&s, cv.y[1]);
+  bcs_cal_opts o;
+  memset(&o, 0, sizeof o);
+  o.stage = 2, o.samples = 16, o.seed = 1;
+  snprintf(o.base, sizeof o.base, "harbin2023");
+  snprintf(o.fidelity, sizeof o.fidelity, "quick-p2");
+  snprintf(o.converged, sizeof o.converged, "standard-p2");
+  snprintf(o.out, sizeof o.out, "/tmp/bcs_test_calrep_%d", (int)getpid());
+  mkdir(o.out, 0755);
+  char path[4400], prov[16384];
+  snprintf(path, sizeof path, "%s/calibration.json", o.out);
+  double pred[3] = {0}, sd[3] = {0};
+  assert_int_equal(bcs_cal_write_report(&o, &s, &d, g1, 0.01, pred, sd, &conf, &cv, path, prov,
+                                        sizeof prov, &e), 0);
+  json_object *p = json_tokener_parse(prov), *v;
+  assert_non_null(p);
+  assert_true(json_object_object_get_ex(p, "targets_met", &v));
+  assert_false(json_object_get_boolean(v));
+  assert_true(json_object_object_get_ex(p, "targets_met_at", &v));
+  assert_string_equal(json_object_get_string(v), "standard-p2");
+  assert_true(json_object_object_get_ex(p, "fe_misfit", &v));
+  assert_true(fabs(json_object_get_double(v) - cv.misfit[1]) < 1e-6);
+  assert_true(json_object_object_get_ex(p, "confirmation_before_correction", &v));
+  assert_false(json_object_object_get_ex(p, "confirmation", &v));
+  json_object_put(p);
+  json_object *r = json_object_from_file(path), *c;
+  assert_non_null(r);
+  assert_true(json_object_object_get_ex(r, "converged", &c));
+  assert_true(json_object_object_get_ex(c, "set_is_run", &v));
+  assert_int_equal(json_object_get_int(v), 1);
+  assert_true(json_object_object_get_ex(c, "all_met", &v));
+  assert_false(json_object_get_boolean(v));
+  json_object_put(r);
+  char cmd[4500];
+  snprintf(cmd, sizeof cmd, "rm -rf %s", o.out);
+  assert_int_equal(system(cmd), 0);
+}
+
 /* Every calibrated set shipped in the data folder (a file with "provenance") resolves, and its
  * calibrated values lie in the published ranges (t_rho_c as a ratio). */
 static void test_shipped_sets(void **st) {
@@ -372,6 +438,7 @@ int main(void) {
       cmocka_unit_test(test_feasibility),
       cmocka_unit_test(test_sensitivity),
       cmocka_unit_test(test_settle),
+      cmocka_unit_test(test_report_converged),
       cmocka_unit_test(test_shipped_sets),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
