@@ -1139,6 +1139,8 @@ const char *bcs_usage(void) {
          "  --intact                no cavity (intact breast)\n"
          "  --params NAME|FILE      model parameter set: harbin2023 (default, the calibrated\n"
          "                          model), harbin2025, cbm2023-code (the 2023 code snapshot),\n"
+         "                          bcsplan2026-s1-radial, bcsplan2026-s2-on-s1 (bcsplan's own\n"
+         "                          calibration: contraction within 3 points at standard-p2),\n"
          "                          or a JSON file {\"extends\": \"harbin2023\", \"parameters\":\n"
          "                          {\"t_rho\": 3e-7}}; sets are in the data folder's params/\n"
          "  --set NAME=VALUE        override one parameter (repeatable, later wins), e.g.\n"
