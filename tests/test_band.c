@@ -108,6 +108,16 @@ static void test_band(void **st) {
   free(text);
 }
 
+/* The value of override NAME in a run's params.json "overrides" array (NaN if absent). */
+static double override_value(json_object *ov, const char *name) {
+  for (size_t i = 0; i < json_object_array_length(ov); i++) {
+    json_object *o = json_object_array_get_idx(ov, i), *nm, *v;
+    assert_true(json_object_object_get_ex(o, "name", &nm) && json_object_object_get_ex(o, "value", &v));
+    if (!strcmp(json_object_get_string(nm), name)) return json_object_get_double(v);
+  }
+  return NAN;
+}
+
 /* A run planned with a parameter FILE: patient.json keeps only the file's name, so the band's
  * sample runs must rebuild the set from the run's params.json: the base, every override the
  * posterior does not vary (here tau_lp, which must reach every sample row), and the posterior's
@@ -137,13 +147,7 @@ static void test_band_param_file(void **st) {
     assert_true(json_object_object_get_ex(p, "base", &base));
     assert_string_equal(json_object_get_string(base), "harbin2023");
     assert_true(json_object_object_get_ex(p, "overrides", &ov));
-    double tau = NAN, tr = NAN;
-    for (size_t i = 0; i < json_object_array_length(ov); i++) {
-      json_object *o = json_object_array_get_idx(ov, i), *nm, *v;
-      assert_true(json_object_object_get_ex(o, "name", &nm) && json_object_object_get_ex(o, "value", &v));
-      if (!strcmp(json_object_get_string(nm), "tau_lp")) tau = json_object_get_double(v);
-      if (!strcmp(json_object_get_string(nm), "t_rho")) tr = json_object_get_double(v);
-    }
+    double tau = override_value(ov, "tau_lp"), tr = override_value(ov, "t_rho");
     json_object_put(p);
     assert_true(fabs(tau - 0.0777) < 1e-15);
     assert_true(fabs(tr - want[k]) < 1e-20);
@@ -240,13 +244,7 @@ static void test_band_shipped_posterior(void **st) {
     json_object *p = json_object_from_file(path), *ov = NULL;
     assert_non_null(p);
     assert_true(json_object_object_get_ex(p, "overrides", &ov));
-    double tr = NAN;
-    for (size_t i = 0; i < json_object_array_length(ov); i++) {
-      json_object *o = json_object_array_get_idx(ov, i), *nm, *v;
-      if (json_object_object_get_ex(o, "name", &nm) && json_object_object_get_ex(o, "value", &v) &&
-          !strcmp(json_object_get_string(nm), "t_rho"))
-        tr = json_object_get_double(v);
-    }
+    double tr = override_value(ov, "t_rho");
     json_object_put(p);
     assert_true(fabs(tr - want[k]) < 1e-20);
   }
