@@ -28,7 +28,10 @@
  *     and d(R_rho)/dc enters the Jacobian (below).
  *   Non-negativity then holds when the stiffness is an M-matrix (non-obtuse (sub-)tets and
  *   C^-1 not too anisotropic; e.g. Kuhn box meshes with diagonal C) and dt * (proliferation
- *   rate) < 1; on general meshes callers must still check stats.min_rho / stats.min_c.
+ *   rate) < 1.  On Delaunay meshes some (sub-)tets are obtuse (17 % of the off-diagonals of
+ *   the quick-p2 reference mesh are positive) and c undershoots ahead of its front (-1.2e-3
+ *   c_max there); opts.dmp (discrete upwinding, off by default: see there) removes that at a
+ *   cost in accuracy.  Callers must check stats.min_rho / stats.min_c.
  *
  * Unknowns are solved in scaled form (rho/rho_phys, c/c_max); all arrays in this API are in
  * physical units (cells/mm^3, g/mm^3).  Linear algebra: the coupled Newton system has two
@@ -68,6 +71,18 @@ typedef struct bcs_transport_opts {
   int tet10_p2;  /* tet10 diffusion: 0 (default) P1 on the 8 sub-tets through the 10 nodes
                     (M-matrix: non-negative rho, c); 1 P2 Galerkin (4-point rule), which
                     undershoots fronts (no maximum principle).  Ignored for tet4. */
+  int dmp;       /* discrete upwinding of the P1 (tet4, tet10 sub-tet) diffusion matrices
+                    (bcs_transport_dmp_fix), a bit per field: 1 rho, 2 c (3 both).  Default
+                    0 (off), a measured choice: on the quick-p2 reference mesh 17 % of the
+                    off-diagonals are positive, and upwinding c moves V/V0 by +1.2 / +1.4
+                    points at 384 / 672 h (fixed 2 h steps, harbin2023; rho: < 0.03 points),
+                    away from the converged answer, while the undershoot it removes is
+                    -1.2e-3 c_max ahead of the front (see healing_internal.h NEG_TOL).  With
+                    it, rho, c stay non-negative on any mesh (tests/test_transport_time.c).
+                    K_rho on the c-dependent path (d_rho_cyt != 0) is never upwinded (its
+                    derivative G would have to follow the sign pattern); tet10 P2 Galerkin
+                    (opts.tet10_p2) is never upwinded.  The environment BCS_TRANSPORT_DMP=0..3
+                    sets the default (measuring). */
   int reuse_factor; /* 0 (default): factors refreshed at every call (results depend only on
                     the call's inputs).  1: keep the block factors across calls with the same
                     dt (e.g. the stagger iterations of one step, or steps of equal size),
@@ -96,6 +111,12 @@ typedef struct bcs_transport_stats {
 } bcs_transport_stats;
 
 void bcs_transport_opts_default(bcs_transport_opts *o);
+
+/* Discrete upwinding of a symmetric matrix K in CSR (rp, ci: sorted rows with the diagonal):
+ * each positive off-diagonal is added to its row's diagonal and set to 0, which keeps the row
+ * sums and the symmetry and leaves non-positive off-diagonals (an M-matrix with the lumped
+ * mass).  Returns the number of entries moved.  Pure function of its arguments. */
+int64_t bcs_transport_dmp_fix(const int64_t *rp, const int64_t *ci, int64_t nn, double *K);
 
 /* Create for a mesh (kept by pointer: must outlive T) and parameters (copied).  Builds the
  * node graph, lumped masses and the default Dirichlet set (the symbolic analysis of the

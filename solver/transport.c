@@ -75,6 +75,8 @@ struct bcs_transport {
   int64_t *rp, *ci;
   int64_t nnzn;
   double *K[2];                    /* [nnzn] diffusion per field */
+  int64_t upwinded[2];             /* entries moved by bcs_transport_dmp_fix at the last
+                                      assembly (opts.dmp) */
   int64_t *dk;                     /* [nn] position of the diagonal in row a */
   /* Jacobian blocks J_ff on the node graph (int copy of the pattern for bcs_linsolve) */
   int64_t ndof;
@@ -105,6 +107,8 @@ void bcs_transport_opts_default(bcs_transport_opts *o) {
   o->max_iter = 20;
   o->tet10_p2 = 0;
   o->reuse_factor = 0;
+  const char *dm = getenv("BCS_TRANSPORT_DMP"); /* 0: the plain discretisation (measuring) */
+  o->dmp = (dm && dm[0] >= '0' && dm[0] <= '3' && !dm[1]) ? dm[0] - '0' : 0;
   o->rtol = 1e-10;
   o->verbose = getenv("BCS_TRANSPORT_VERBOSE") ? 1 : 0;
 }
@@ -851,7 +855,52 @@ static int assemble_K(bcs_transport *T, const double *C_qp, const double *phi_qp
   T->phiq = phi_qp;
   T->cyt = (T->p.d_rho_cyt != 0.0 || T->force_cyt);
   if (T->cyt) BCS_TRY(ensure_cyt(T, e));
-  return assemble(T, T->cyt ? T->uold : NULL, ASM_BOTH, e);
+  BCS_TRY(assemble(T, T->cyt ? T->uold : NULL, ASM_BOTH, e));
+  if (T->o.dmp && (T->npe == 4 || !T->o.tet10_p2)) { /* P1 (sub-)tets only: P2 Galerkin
+                                                          has positive entries by design */
+    /* K_rho (opts.dmp bit 1) only where it does not depend on c: on the c-dependent path it
+     * is re-assembled at every residual and G would have to follow the sign pattern */
+    T->upwinded[0] = T->upwinded[1] = 0;
+    if ((T->o.dmp & 1) && !T->cyt)
+      T->upwinded[0] = bcs_transport_dmp_fix(T->rp, T->ci, T->nn, T->K[0]);
+    if (T->o.dmp & 2) T->upwinded[1] = bcs_transport_dmp_fix(T->rp, T->ci, T->nn, T->K[1]);
+    if (T->o.verbose)
+      fprintf(stderr, "transport: discrete upwinding moved %lld (rho) and %lld (c) of %lld "
+              "entries\n", (long long)T->upwinded[0], (long long)T->upwinded[1],
+              (long long)T->nnzn);
+  }
+  return BCS_OK;
+}
+
+/* Discrete upwinding of a symmetric diffusion matrix (Kuzmin, "On the design of general-
+ * purpose flux limiters for finite element schemes", J. Comput. Phys. 219, 2006; the "L = K
+ * + D" of algebraic flux correction): every positive off-diagonal K_ab (an edge whose
+ * element angles are obtuse, or C^-1 strongly anisotropic) is moved onto the diagonals,
+ * K_ab = K_ba = 0, K_aa += K_ab, K_bb += K_ab.  Row sums (and, K symmetric, column sums)
+ * are unchanged, so mass is conserved and constants stay in the kernel; the result has
+ * non-positive off-diagonals, so M/dt + K is an M-matrix with the lumped mass and backward
+ * Euler keeps rho, c non-negative under non-negative data (a discrete maximum principle).
+ * The added operator is the graph Laplacian of the removed entries: diffusion of order
+ * K_ab h^2 along those edges only; where K already has the sign pattern nothing changes
+ * (Kuhn meshes, the convergence tests).  Returns the number of entries moved (both
+ * triangles). */
+int64_t bcs_transport_dmp_fix(const int64_t *rp, const int64_t *ci, int64_t nn, double *K) {
+  int64_t moved = 0;
+  for (int64_t a = 0; a < nn; a++) {
+    int64_t kd = -1;
+    double add = 0.0;
+    for (int64_t k = rp[a]; k < rp[a + 1]; k++) {
+      if (ci[k] == a) {
+        kd = k;
+      } else if (K[k] > 0.0) {
+        add += K[k];
+        K[k] = 0.0;
+        moved++;
+      }
+    }
+    if (kd >= 0) K[kd] += add;
+  }
+  return moved;
 }
 
 static void nodal_H(bcs_transport *T, const double *Je) {

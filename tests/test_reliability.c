@@ -442,6 +442,9 @@ static void test_determinism(void **state) {
  * partial.  The failures are the solver's own checks; env (NULL-terminated "NAME=VALUE", the
  * solver's test hooks) is set for the plan: BCS_DT_MIN makes the smallest step larger, so the
  * case ends after a few cuts instead of the ~10 halvings to 1e-3 h. */
+/* The message prints the time with %g (6 significant digits): relative rounding <= 5e-6. */
+#define TPRINT 1e-5
+
 static void numerical_failure(const char *name, const char *const *args, const char *const *env,
                               const char *reason, const char *const *want) {
   char dir[4200], p[4300];
@@ -482,13 +485,13 @@ static void numerical_failure(const char *name, const char *const *args, const c
   assert_non_null(strstr(sj, "\"status\": \"partial\""));
   const char *tr = strstr(sj, "\"t_reached_h\": ");
   assert_non_null(tr);
-  assert_true(fabs(atof(tr + 15) - t) <= 1e-6 * fmax(1.0, t));
+  assert_true(fabs(atof(tr + 15) - t) <= TPRINT * fmax(1.0, t));
   free(sj);
   /* checkpoint.h5 readable, at the last good state */
   double sc[256];
   int nsc = read_scalars(dir, sc, 256);
   if (nsc <= CK_WALL) fail_msg("%s: checkpoint.h5 missing or unreadable", name);
-  assert_true(fabs(sc[0] - t) <= 1e-6 * fmax(1.0, t));
+  assert_true(fabs(sc[0] - t) <= TPRINT * fmax(1.0, t));
   /* fields.h5's last saved time is the last good state */
   snprintf(cmd, sizeof cmd, "h5dump -d /times -w 1 -y '%.4000s/fields.h5' | grep -q '%.6g'",
            dir, t);
@@ -500,7 +503,7 @@ static void numerical_failure(const char *name, const char *const *args, const c
   while (L > 0 && cv[L - 1] == '\n') cv[--L] = '\0';
   char *last = strrchr(cv, '\n');
   assert_non_null(last);
-  assert_true(fabs(atof(last + 1) - t) <= 1e-6 * fmax(1.0, t));
+  assert_true(fabs(atof(last + 1) - t) <= TPRINT * fmax(1.0, t));
   free(cv);
   char *rj = slurp_len(bcs_path(p, sizeof p, dir, "report.json"), NULL);
   assert_non_null(rj);
@@ -512,10 +515,11 @@ static void numerical_failure(const char *name, const char *const *args, const c
 static void test_failure_negative_density(void **state) {
   (void)state;
   /* The first cut of this run is a cytokine undershoot below the clamp tolerance (t = 15.75 h
-   * with p_rho = 0.3 /h; the calibrated set has the same kind of cut at 15.75 h, which a
-   * halved step resolves there): with BCS_DT_MIN=1000 it is final. */
+   * with p_rho = 0.3 /h) of the plain discretisation, pinned by BCS_TRANSPORT_DMP=0 (the
+   * transport's discrete upwinding, off by default, would keep c non-negative on the obtuse
+   * tets of this Delaunay mesh and remove the case); with BCS_DT_MIN=1000 the cut is final. */
   const char *args[] = {"--fidelity", "coarse", "--until", "100", "--set", "p_rho=0.3", NULL};
-  const char *env[] = {"BCS_DT_MIN=1000", NULL};
+  const char *env[] = {"BCS_DT_MIN=1000", "BCS_TRANSPORT_DMP=0", NULL};
   const char *want[] = {"negative density beyond the clamp tolerance", "node ", "element ",
                         "(region ", NULL};
   numerical_failure("fail_negative", args, env, "last cut: negative", want);
@@ -546,9 +550,9 @@ static void test_failure_newton(void **state) {
  * hl_test_invert in solver/healing_step.c: the collapse above loses equilibrium first, its
  * smallest element volume ratio still 0.07-0.13), so the solver's test hook
  * BCS_TEST_INVERT_AT_H=24 inverts the cavity-centre element in the predictor of every step
- * that starts at t >= 24 h (here the step from 28.28 h, after 8 accepted steps); the solver's
- * own check (det F <= 0 at the step's first evaluation of the deformation) cuts the step like
- * any inversion, four times from 12.5 h to below BCS_DT_MIN=1 h, and the run ends. */
+ * that starts at t >= 24 h (the first step from t >= 24 h, after some 8 accepted steps); the
+ * solver's own check (det F <= 0 at the step's first evaluation of the deformation) cuts the
+ * step like any inversion, a few times down to below BCS_DT_MIN=1 h, and the run ends. */
 static void test_failure_inverted(void **state) {
   (void)state;
   const char *args[] = {"--fidelity", "coarse", "--until", "100", NULL};

@@ -517,6 +517,89 @@ static void test_projections(void **state) {
   }
 }
 
+
+/* ------------------------------------------------------------------ discrete upwinding */
+
+/* bcs_transport_dmp_fix on a 3x3 symmetric matrix with one positive off-diagonal pair: the
+ * pair moves onto the two diagonals, row sums and symmetry are kept, the rest is untouched. */
+static void test_dmp_fix_matrix(void **state) {
+  (void)state;
+  const int64_t rp[4] = {0, 3, 6, 9}, ci[9] = {0, 1, 2, 0, 1, 2, 0, 1, 2};
+  double K[9] = {2.0, -3.0, 0.5, -3.0, 4.0, -1.0, 0.5, -1.0, 0.5};
+  double K0[9];
+  memcpy(K0, K, sizeof K);
+  assert_int_equal(bcs_transport_dmp_fix(rp, ci, 3, K), 2);
+  for (int a = 0; a < 3; a++) {
+    double s = 0.0, s0 = 0.0;
+    for (int b = 0; b < 3; b++) {
+      s += K[3 * a + b];
+      s0 += K0[3 * a + b];
+      assert_true(K[3 * a + b] == K[3 * b + a]);
+      if (a != b) assert_true(K[3 * a + b] <= 0.0);
+    }
+    assert_true(fabs(s - s0) <= 1e-15);
+  }
+  assert_true(K[0] == 2.5 && K[8] == 1.0 && K[2] == 0.0 && K[1] == -3.0 && K[4] == 4.0);
+  /* already an M-matrix: nothing moves, same bits */
+  memcpy(K0, K, sizeof K);
+  assert_int_equal(bcs_transport_dmp_fix(rp, ci, 3, K), 0);
+  assert_memory_equal(K, K0, sizeof K);
+}
+
+/* The cavity problem of test_nonnegative on a sheared box (x' = x + 0.9 y: the Kuhn tets
+ * become obtuse, so the stiffness has positive off-diagonals, as on the Delaunay meshes of
+ * the pipeline).  Without discrete upwinding (opts.dmp = 0) c undershoots ahead of its front
+ * by more than 1e-5 c_max (this makes the test able to fail: the mesh does violate the
+ * maximum principle); with it (the default) rho, c stay >= -1e-12 of their scales at every
+ * step, and the balance d/dt int = source + inflow still holds (row sums unchanged), to the
+ * Newton tolerance bound of balance_run. */
+static void test_dmp_sheared(void **state) {
+  (void)state;
+  for (int order = 1; order <= 2; order++) {
+    double worst[2] = {0.0, 0.0};
+    for (int dmp = 0; dmp <= 1; dmp++) {
+      cavity cv;
+      cavity_setup(&cv, 5, order);
+      for (int64_t a = 0; a < cv.nn; a++) cv.m.x[3 * a] += 0.9 * cv.m.x[3 * a + 1];
+      bcs_transport_destroy(cv.T); /* masses and graph of the sheared mesh */
+      cv.T = make_T(&cv.m, &cv.p);
+      bcs_transport_opts o;
+      bcs_transport_opts_default(&o);
+      o.dmp = dmp ? 3 : 0; /* both fields */
+      bcs_transport_set_opts(cv.T, &o);
+      const double *mass = bcs_transport_lumped_mass(cv.T);
+      double V = 0.0;
+      for (int64_t a = 0; a < cv.nn; a++) V += mass[a];
+      double mn = 0.0;
+      for (int k = 0; k < 8; k++) {
+        double dt = k < 2 ? 2.0 : 12.0;
+        bcs_transport_stats st;
+        bcs_err e;
+        int s = cavity_step(&cv, dt, &st, &e);
+        if (s) fprintf(stderr, "%s\n", e.msg);
+        assert_int_equal(s, 0);
+        mn = fmin(mn, fmin(st.min_rho / cv.p.rho_phys, st.min_c / cv.p.c_max));
+        if (dmp) {
+          for (int f = 0; f < 2; f++) {
+            double sc = f ? cv.p.c_max : cv.p.rho_phys;
+            double defect = fabs(st.rate[f] - st.source[f] - st.inflow[f]) / sc;
+            double bound = 1e-10 * 2.0 * V / dt + 1e-12 * (fabs(st.rate[f]) + fabs(st.source[f]) +
+                                                           fabs(st.inflow[f])) / sc;
+            assert_true(defect <= bound);
+          }
+        }
+        cavity_accept(&cv);
+      }
+      worst[dmp] = mn;
+      cavity_free(&cv);
+    }
+    printf("tet%d sheared cavity: min(rho/rho_phys, c/c_max) over 8 steps %.3e without "
+           "discrete upwinding, %.3e with\n", order == 1 ? 4 : 10, worst[0], worst[1]);
+    assert_true(worst[0] < -1e-5);
+    assert_true(worst[1] >= -1e-12);
+  }
+}
+
 int main(void) {
   const struct CMUnitTest tests[] = {
       cmocka_unit_test(test_decay_order),
@@ -525,6 +608,8 @@ int main(void) {
       cmocka_unit_test(test_failure_and_dirichlet),
       cmocka_unit_test(test_reuse_factor),
       cmocka_unit_test(test_projections),
+      cmocka_unit_test(test_dmp_fix_matrix),
+      cmocka_unit_test(test_dmp_sheared),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
 }
