@@ -150,6 +150,15 @@ int bcs_local_update_guess(const bcs_params *p, double dt, double rho, double c,
                            const double C[9], const bcs_ipstate *qold, const bcs_ipstate *qguess,
                            bcs_ipstate *qnew, double *dq_dC, bcs_err *e);
 
+/* bcs_local_update_guess for a BDF2 step (solver/healing_step.c): the backward-Euler
+ * equations of phi, kappa and lp with the step dt = b h and the old values of qold replaced by
+ * the BDF2 combination (qold's phi, kappa, lp hold a1 x_n - a2 x_{n-1}), while the frame
+ * equation keeps its own backward-Euler step dtf = h from qold's frame (the frame of t_n).
+ * With dtf == dt it is bcs_local_update_guess. */
+int bcs_local_update_bdf(const bcs_params *p, double dt, double dtf, double rho, double c,
+                         const double C[9], const bcs_ipstate *qold, const bcs_ipstate *qguess,
+                         bcs_ipstate *qnew, double *dq_dC, bcs_err *e);
+
 /* Symmetric 3x3 eigen-decomposition (cyclic Jacobi, deterministic): lam[0] >= lam[1] >=
  * lam[2], row i of V is the unit eigenvector of lam[i], signed so that its largest-magnitude
  * component is positive.  Returns BCS_ENUM on non-finite input. */

@@ -47,6 +47,10 @@ typedef struct bcs_solve_opts {
   double tol_scale;    /* multiplies every time-step tolerance (error and change bounds);
                           default 1 (for refinement studies; env BCS_TOL_SCALE multiplies
                           it, so the CLI can be used for them) */
+  int time_order;      /* 1 = backward Euler (default), 2 = variable-step BDF2 for the
+                          transport and the point ODEs (see solver/healing_step.c); 0 = the
+                          default, which env BCS_TIME_ORDER=1/2 replaces.  solve.json records
+                          "time_order"; a checkpoint resumes with its own order. */
   int fbar;            /* tet4 F-bar-patch mechanics (bcs_mech_set_fbar): -1 = default (on for
                           tet4; env BCS_FBAR=0/1 replaces the default), 0 = off, 1 = on;
                           ignored for tet10 (no locking).  solve.json records "fbar". */

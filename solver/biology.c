@@ -315,6 +315,7 @@ typedef struct ctx {
   double dt, rho, c;
   const bcs_ipstate *qn;
   eig_cache *ec;
+  double dtf; /* the frame equation's step (dt, except for BDF2: see bcs_local_update_bdf) */
 } ctx;
 
 static int eig_cached(eig_cache *ec, const double A[9], double lam[3], double V[9]) {
@@ -448,7 +449,7 @@ static int frame_map(const ctx *X, dl e[3][3], const dl lp[3], dl r, const dl C[
   dl ct2 = mul(ct, ct);
   dl fsw = scl(dvd(ct, dsq(add(ct2, K(BCS_ROT_ECOS * BCS_ROT_ECOS)))),
                sqrt(1.0 + BCS_ROT_ECOS * BCS_ROT_ECOS));
-  dl beta = scl(mul(mul(mul(r, lam[0]), w), fsw), X->dt * 2.0 * BCS_PI / p->tau_omega);
+  dl beta = scl(mul(mul(mul(r, lam[0]), w), fsw), X->dtf * 2.0 * BCS_PI / p->tau_omega);
   dl mm = dot3(m3, m3);
   dl rho1, rho2;
   if (mm.v > 1e-14) {
@@ -882,6 +883,12 @@ int bcs_local_update(const bcs_params *p, double dt, double rho, double c, const
 int bcs_local_update_guess(const bcs_params *p, double dt, double rho, double c,
                            const double C[9], const bcs_ipstate *qold, const bcs_ipstate *qguess,
                            bcs_ipstate *qnew, double *dq_dC, bcs_err *e) {
+  return bcs_local_update_bdf(p, dt, dt, rho, c, C, qold, qguess, qnew, dq_dC, e);
+}
+
+int bcs_local_update_bdf(const bcs_params *p, double dt, double dtf, double rho, double c,
+                         const double C[9], const bcs_ipstate *qold, const bcs_ipstate *qguess,
+                         bcs_ipstate *qnew, double *dq_dC, bcs_err *e) {
   double a_guess[3] = {0, 0, 0};
   int use_guess = 0;
   if (qguess) {
@@ -912,14 +919,14 @@ int bcs_local_update_guess(const bcs_params *p, double dt, double rho, double c,
   }
   qold = &qo;
   eig_cache ec = {0};
-  ctx X = {p, dt, rho > 0.0 ? rho : 0.0, c > 0.0 ? c : 0.0, qold, &ec};
+  ctx X = {p, dt, rho > 0.0 ? rho : 0.0, c > 0.0 ? c : 0.0, qold, &ec, dtf};
   double detC = C[0] * (C[4] * C[8] - C[5] * C[7]) - C[1] * (C[3] * C[8] - C[5] * C[6]) +
                 C[2] * (C[3] * C[7] - C[4] * C[6]);
   if (!(detC > 0.0) || !isfinite(detC))
     return bcs_fail(e, BCS_ENUM,
                     "local update: det C = %g <= 0 (inverted element); cut the time step", detC);
-  if (!(dt >= 0.0))
-    return bcs_fail(e, BCS_ENUM, "local update: negative time step %g", dt);
+  if (!(dt >= 0.0) || !(dtf >= 0.0))
+    return bcs_fail(e, BCS_ENUM, "local update: negative time step %g (frame %g)", dt, dtf);
   /* Solve; if Newton fails, continue in the step size (homotopy s dt, s = 1/K .. 1, each
    * solved from the previous solution: the final equations are those of the full dt, this
    * is not sub-cycling in time). */
@@ -943,6 +950,7 @@ int bcs_local_update_guess(const bcs_params *p, double dt, double rho, double c,
     for (int k = 1; k <= Kh && conv; k++) {
       ctx Xs = X;
       Xs.dt = dt * (double)k / (double)Kh;
+      Xs.dtf = dtf * (double)k / (double)Kh;
       conv = solve_frame(&Xs, C, a, fr, out, &kap, &m, &iters);
     }
   }

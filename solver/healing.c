@@ -229,7 +229,8 @@ static void hctx_free(hctx *H) {
                   H->q1,     H->ut,     H->rhot,   H->ct,    H->qt,    H->uk,    H->rhok,
                   H->ck,     H->qk,     H->C,      H->phi_qp, H->Je_qp, H->Je_nod, H->rho_qp,
                   H->c_qp,   H->ephi,   H->ekap,   H->eJp,   H->eJe,   H->ea0,   H->cav_node,
-                  H->curves, H->wall_elem, H->lu_chg, H->lu_frozen, H->C_lu, H->rho_lu, H->c_lu, H->ur};
+                  H->curves, H->wall_elem, H->lu_chg, H->lu_frozen, H->C_lu, H->rho_lu, H->c_lu, H->ur,
+                  H->rho2,   H->c2,     H->q2,     H->rhos,  H->cs,    H->qs};
   for (size_t i = 0; i < sizeof ptrs / sizeof ptrs[0]; i++) free(ptrs[i]);
   if (H->R) bcs_results_destroy(H->R);
   if (H->M) bcs_mech_destroy(H->M);
@@ -279,6 +280,11 @@ static int init_options(hctx *H, int *stop_after, bcs_err *e) {
   if (H->nthreads > BCS_PARFOR_MAX_THREADS) H->nthreads = BCS_PARFOR_MAX_THREADS;
   H->ck_every = CK_BOUNDARY;
   H->tol_scale = o->tol_scale > 0 ? o->tol_scale : 1.0;
+  H->order = o->time_order;
+  const char *toe = getenv("BCS_TIME_ORDER"); /* benchmarks through the CLI */
+  if (H->order == 0) H->order = (toe && !strcmp(toe, "2")) ? 2 : 1;
+  if (H->order != 1 && H->order != 2)
+    return bcs_fail(e, BCS_EINPUT, "time order %d: use 1 (backward Euler) or 2 (BDF2)", H->order);
   const char *tse = getenv("BCS_TOL_SCALE"); /* refinement studies through the CLI */
   if (tse && atof(tse) > 0) H->tol_scale *= atof(tse);
   *stop_after = o->stop_after_steps;
@@ -398,6 +404,14 @@ static int alloc_fields(hctx *H, bcs_err *e) {
   H->Je_nod = xcalloc(N, sizeof(double), &bad);
   H->q = xcalloc(nq, sizeof(bcs_ipstate), &bad);
   H->q1 = xcalloc(nq, sizeof(bcs_ipstate), &bad);
+  if (H->order == 2) {
+    H->rho2 = xcalloc(N, sizeof(double), &bad);
+    H->c2 = xcalloc(N, sizeof(double), &bad);
+    H->rhos = xcalloc(N, sizeof(double), &bad);
+    H->cs = xcalloc(N, sizeof(double), &bad);
+    H->q2 = xcalloc(nq, sizeof(bcs_ipstate), &bad);
+    H->qs = xcalloc(nq, sizeof(bcs_ipstate), &bad);
+  }
   H->qt = xcalloc(nq, sizeof(bcs_ipstate), &bad);
   H->qk = xcalloc(nq, sizeof(bcs_ipstate), &bad);
   H->lu_chg = xcalloc(nq, sizeof(double), &bad);
@@ -505,6 +519,12 @@ static int start_run(hctx *H, bcs_err *e) {
   memcpy(H->rho1, H->rho, (size_t)H->N * sizeof(double));
   memcpy(H->c1, H->c, (size_t)H->N * sizeof(double));
   memcpy(H->q1, H->q, (size_t)H->nq * sizeof(bcs_ipstate));
+  if (H->order == 2) {
+    memcpy(H->rho2, H->rho, (size_t)H->N * sizeof(double));
+    memcpy(H->c2, H->c, (size_t)H->N * sizeof(double));
+    memcpy(H->q2, H->q, (size_t)H->nq * sizeof(bcs_ipstate));
+    H->Vc2 = H->Vc;
+  }
   hl_curves_start(H);
   if (hl_write_curve_row(H, 0.0, newton, 0))
     return bcs_fail(e, BCS_ENOMEM, "out of memory for curves");
@@ -519,7 +539,8 @@ static int cut_step(hctx *H, double dt, int reason, const step_info *si, bcs_err
   H->cuts[reason] += 1;
   hl_report_cut(H, dt, reason, si->why);
   double fac = 0.5;
-  if (reason == BCS_CUT_ERROR) fac = fmin(0.5, fmax(0.1, 0.9 / sqrt(si->err)));
+  if (reason == BCS_CUT_ERROR)
+    fac = fmin(0.5, fmax(0.1, 0.9 / (si->err_order == 2 ? cbrt(si->err) : sqrt(si->err))));
   if (reason == BCS_CUT_BOUND) fac = fmin(0.5, fmax(0.1, 0.9 / si->bound));
   H->dt = dt * fac;
   H->after_cut = 1;
@@ -555,6 +576,16 @@ static void accept_step(hctx *H, double dt, double tgt, int clipped, const step_
   double *sw;
   bcs_ipstate *qs;
 #define ROT3(a, b, c) (sw = a, a = b, b = c, c = sw)
+  if (H->order == 2) {
+    /* BDF2 keeps one more state: n2 <- n1 before the rotation below (n2's old buffer becomes
+     * n1's, which the rotation then hands to the trial) */
+    sw = H->rho2, H->rho2 = H->rho1, H->rho1 = sw;
+    sw = H->c2, H->c2 = H->c1, H->c1 = sw;
+    qs = H->q2, H->q2 = H->q1, H->q1 = qs;
+    H->Vc2 = H->Vc1;
+    H->dt_prev2 = H->dt_prev;
+    H->have_prev2 = H->have_prev;
+  }
   /* n1 <- n, n <- trial, trial buffer <- old n1 */
   ROT3(H->u1, H->u, H->ut);
   ROT3(H->rho1, H->rho, H->rhot);
@@ -584,7 +615,7 @@ static void accept_step(hctx *H, double dt, double tgt, int clipped, const step_
  * clipped to a target). */
 static void set_next_dt(hctx *H, double dt, double dt_nat, int clipped, const step_info *si) {
   double fac = 2.0;
-  if (si->err > 0) fac = fmin(fac, 0.9 / sqrt(si->err));
+  if (si->err > 0) fac = fmin(fac, 0.9 / (si->err_order == 2 ? cbrt(si->err) : sqrt(si->err)));
   if (si->bound > 0) fac = fmin(fac, 0.9 / si->bound);
   if (si->stagger > H->tol.stagger_max / 2) fac = fmin(fac, 1.0);
   if (H->after_cut) fac = fmin(fac, 1.0);

@@ -74,6 +74,15 @@ typedef struct hctx {
   bcs_ipstate *q;
   double *u1, *rho1, *c1;
   bcs_ipstate *q1;
+  /* BDF2 (time_order 2): the state before n1 (n2) and the step's effective old values
+   * x* = a1 x_n - a2 x_{n1} (rhos, cs; qs: phi, kappa, lp of q*, the frame of q_n) */
+  int order;
+  double *rho2, *c2;
+  bcs_ipstate *q2;
+  double *rhos, *cs;
+  bcs_ipstate *qs;
+  double dte; /* the step's effective backward-Euler step b dt (dt for order 1) */
+  int bdf;    /* the current trial step is BDF2 (order 2 and a previous step exists) */
   double *ut, *rhot, *ct;
   bcs_ipstate *qt;
   double *uk, *rhok, *ck;
@@ -97,6 +106,8 @@ typedef struct hctx {
   /* time and controller */
   double t, dt, dt_prev, Vc, Vc1;
   int have_prev, after_cut;
+  double dt_prev2, Vc2; /* the step before dt_prev and V/V0 at n2 (BDF2) */
+  int have_prev2;
   /* counters */
   double steps, rejected, cuts[BCS_CUT_NREASONS], newton, stagger, factorizations, tr_iters;
   double wall_before, rho_peak, rho_peak_t;
@@ -138,6 +149,7 @@ typedef struct hctx {
 typedef struct step_info {
   int stagger, newton, factorizations, transport_its;
   double err;   /* error estimate / tolerance (0 if no estimate) */
+  int err_order; /* order of the method the estimate is for (1, or 2: BDF2 with n2) */
   double bound; /* max change / bound */
   const char *err_field, *bound_field; /* which quantity set err / bound */
   double omega;   /* last Aitken factor of the step */

@@ -197,6 +197,7 @@ int hl_write_solve_json(hctx *H, const char *status, bcs_err *e) {
                 JNUM(v384, f2));
   n += snprintf(buf + n, sizeof buf - n, "  \"cavity_volume_fraction_672h\": %s,\n",
                 JNUM(v672, f3));
+  n += snprintf(buf + n, sizeof buf - n, "  \"time_order\": %d,\n", H->order);
   n += snprintf(buf + n, sizeof buf - n, "  \"clamped_max\": %.3g,\n", H->clamped_max);
   double skipped = 0;
   for (int i = 0; i < BCS_PARFOR_MAX_THREADS; i++) skipped += H->lu_skipped[i];
@@ -285,6 +286,11 @@ static void ckpt_put_scalars(const hctx *H, double *sc) {
   for (int i = 0; i < BCS_PARFOR_MAX_THREADS; i++) skipped += H->lu_skipped[i];
   sc[j++] = skipped;
   sc[j++] = H->lu_evals;
+  /* time order (0 in older checkpoints: 1) and the BDF2 history scalars */
+  sc[j++] = H->order;
+  sc[j++] = H->dt_prev2;
+  sc[j++] = H->Vc2;
+  sc[j++] = H->have_prev2;
 }
 
 /* Restores the scalars of the checkpoint; fails if it belongs to another mesh, F-bar setting or
@@ -341,6 +347,15 @@ static int ckpt_get_scalars(hctx *H, const double *sc, bcs_err *e) {
   for (int i = 0; i < BCS_PARFOR_MAX_THREADS; i++) H->lu_skipped[i] = 0;
   H->lu_skipped[0] = sc[j++];
   H->lu_evals = sc[j++];
+  int order = sc[j] > 0 ? (int)sc[j] : 1;
+  if (!rc && order != H->order)
+    rc = bcs_fail(e, BCS_ESTATE, "checkpoint of '%s' was written with time order %d; resume "
+                  "with the same order (BCS_TIME_ORDER=%d) or start again without --resume",
+                  H->dir, order, order);
+  j++;
+  H->dt_prev2 = sc[j++];
+  H->Vc2 = sc[j++];
+  H->have_prev2 = (int)sc[j++];
   return rc;
 }
 
@@ -354,17 +369,27 @@ int hl_checkpoint_io(hctx *H, int write, bcs_err *e) {
     free(qb);
     return bcs_fail(e, BCS_ENOMEM, "out of memory for the checkpoint");
   }
+  double *qc = H->order == 2 ? malloc((size_t)H->nq * NQV * sizeof(double)) : NULL;
+  if (H->order == 2 && !qc) {
+    free(qa);
+    free(qb);
+    return bcs_fail(e, BCS_ENOMEM, "out of memory for the checkpoint");
+  }
   if (write) {
     ckpt_put_scalars(H, sc);
     pack_q(H->q, H->nq, qa);
     pack_q(H->q1, H->nq, qb);
+    if (qc) pack_q(H->q2, H->nq, qc);
   }
   bcs_ckpt_var v[] = {{"scalars", sc, NSCAL},          {"u", H->u, 3 * H->N},
                       {"rho", H->rho, H->N},           {"c", H->c, H->N},
                       {"q", qa, NQV * H->nq},          {"u_prev", H->u1, 3 * H->N},
                       {"rho_prev", H->rho1, H->N},     {"c_prev", H->c1, H->N},
-                      {"q_prev", qb, NQV * H->nq}};
-  int nv = (int)(sizeof v / sizeof v[0]);
+                      {"q_prev", qb, NQV * H->nq},
+                      /* BDF2 only (time_order 2): the state before the previous one */
+                      {"rho_prev2", H->rho2, H->N},    {"c_prev2", H->c2, H->N},
+                      {"q_prev2", qc, NQV * H->nq}};
+  int nv = (int)(sizeof v / sizeof v[0]) - (H->order == 2 ? 0 : 3);
   int rc;
   if (write) {
     rc = bcs_checkpoint_write(H->dir, v, nv, H->curves, H->R, e);
@@ -379,10 +404,12 @@ int hl_checkpoint_io(hctx *H, int write, bcs_err *e) {
       rc = ckpt_get_scalars(H, sc, e);
       unpack_q(qa, H->nq, H->q);
       unpack_q(qb, H->nq, H->q1);
+      if (qc) unpack_q(qc, H->nq, H->q2);
     }
   }
   free(qa);
   free(qb);
+  free(qc);
   return rc;
 }
 

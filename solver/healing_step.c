@@ -91,6 +91,9 @@ typedef struct {
   double lazy; /* 0 = evaluate every point, else the input-change threshold */
 } lu_ctx;
 
+/* The old point state of the step's backward-Euler equations: q_n, or q* for BDF2. */
+#define QOLD(H, i) ((H)->bdf ? &(H)->qs[i] : &(H)->q[i])
+
 static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
   lu_ctx *L = vc;
   hctx *H = L->H;
@@ -112,8 +115,8 @@ static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
       const bcs_params *par = &H->par[reg >= 1 && reg <= 3 ? reg - 1 : 0];
       bcs_err e;
       bcs_err_clear(&e);
-      int s = bcs_local_update_guess(par, L->dt, rm, cm, H->C + 9 * i, &H->q[i], &H->qk[i],
-                                     &H->qt[i], NULL, &e);
+      int s = bcs_local_update_bdf(par, H->dte, L->dt, rm, cm, H->C + 9 * i, QOLD(H, i),
+                                   &H->qk[i], &H->qt[i], NULL, &e);
       for (int g = 1; g < 4; g++) H->qt[i + g] = H->qt[i];
       if (s && H->lu_bad[tid] < 0) {
         H->lu_bad[tid] = i;
@@ -146,8 +149,8 @@ static void lu_range(void *vc, int64_t lo, int64_t hi, int tid) {
     const bcs_params *par = &H->par[reg >= 1 && reg <= 3 ? reg - 1 : 0];
     bcs_err e;
     bcs_err_clear(&e);
-    int s = bcs_local_update_guess(par, L->dt, H->rho_qp[i], H->c_qp[i], H->C + 9 * i, &H->q[i],
-                                   &H->qk[i], &H->qt[i], NULL, &e);
+    int s = bcs_local_update_bdf(par, H->dte, L->dt, H->rho_qp[i], H->c_qp[i], H->C + 9 * i,
+                                 QOLD(H, i), &H->qk[i], &H->qt[i], NULL, &e);
     if (s && H->lu_bad[tid] < 0) {
       H->lu_bad[tid] = i;
       H->lu_err[tid] = e;
@@ -274,8 +277,9 @@ static void hl_test_invert(hctx *H) {
   for (int j = 0; j < 3; j++) H->ut[3 * a[0] + j] -= 2.0 * d * nv[j];
 }
 
-/* Stagger iteration k, step 1: rho, c at t_{n+1}.  Returns -1, or the cut reason. */
-static int transport_solve(hctx *H, double dt, int k, step_info *si, bcs_err *e) {
+/* Stagger iteration k, step 1: rho, c at t_{n+1} (over the step H->dte from the old values,
+ * see bdf_setup).  Returns -1, or the cut reason. */
+static int transport_solve(hctx *H, int k, step_info *si, bcs_err *e) {
   const int64_t N = H->N;
   const double rp = H->par[0].rho_phys, cm = H->par[0].c_max;
   /* 1. transport with C(u^k), phi(q^k), Je(u^k, q^k) */
@@ -290,8 +294,8 @@ static int transport_solve(hctx *H, double dt, int k, step_info *si, bcs_err *e)
   bcs_transport_qp_to_nodes(H->T, 1, H->Je_qp, 0, H->Je_nod);
   bcs_transport_stats ts;
   double tw0 = bcs_wtime();
-  int s = bcs_transport_step(H->T, dt, H->rho, H->c, H->C, H->phi_qp, H->Je_nod, H->rhot, H->ct,
-                             &ts, e);
+  int s = bcs_transport_step(H->T, H->dte, H->bdf ? H->rhos : H->rho, H->bdf ? H->cs : H->c,
+                             H->C, H->phi_qp, H->Je_nod, H->rhot, H->ct, &ts, e);
   si->transport_its += ts.iterations;
   H->t_transport += bcs_wtime() - tw0;
   if (s) {
@@ -545,12 +549,16 @@ static int check_bounds(const hctx *H, step_info *si) {
 
 /* The error estimate against the linear predictor (two accepted states needed); si->err = the
  * largest estimate / its tolerance. */
+static int check_error_bdf2(const hctx *H, double dt, step_info *si);
+
 static int check_error(const hctx *H, double dt, step_info *si) {
+  if (H->bdf && H->have_prev2) return check_error_bdf2(H, dt, si);
   const int64_t N = H->N, nq = H->nq;
   const double rp = H->par[0].rho_phys, cm = H->par[0].c_max;
   double ts = H->tol_scale;
   double a = dt / H->dt_prev, fe = dt / (dt + H->dt_prev);
   double est[6] = {0, 0, 0, 0, 0, 0};
+  si->err_order = 1;
   for (int64_t i = 0; i < N; i++) {
     double pr = H->rho[i] + a * (H->rho[i] - H->rho1[i]);
     double pc = H->c[i] + a * (H->c[i] - H->c1[i]);
@@ -586,6 +594,87 @@ static int check_error(const hctx *H, double dt, step_info *si) {
   return -1;
 }
 
+/* BDF2 (time_order 2, from the second step on): with omega = dt/dt_prev the variable-step
+ * formula x_{n+1} - a1 x_n + a2 x_{n-1} = b dt f(x_{n+1}), a1 = (1+omega)^2/(1+2 omega),
+ * a2 = omega^2/(1+2 omega), b = (1+omega)/(1+2 omega), is backward Euler with the step b dt
+ * from the old value x* = a1 x_n - a2 x_{n-1}.  So the transport and the local update run
+ * unchanged on (x*, b dt): rho, c and the point variables phi, kappa, lp.  The exceptions:
+ * x* is clipped to the variables' ranges (rho, c, phi >= 0; kappa in [0, 1/3]; lp >= 1e-3;
+ * a clipped point is first order there), and the fibre frame keeps backward Euler (its
+ * equation turns the frame of t_n; local_update passes it the step dt).  The mechanics has
+ * no time derivative.  The u-q splitting of the stagger (header) stays first order. */
+static void bdf_setup(hctx *H, double dt) {
+  H->bdf = H->order == 2 && H->have_prev;
+  H->dte = dt;
+  if (!H->bdf) return;
+  double w = dt / H->dt_prev, d = 1.0 + 2.0 * w;
+  double a1 = (1.0 + w) * (1.0 + w) / d, a2 = w * w / d;
+  H->dte = dt * (1.0 + w) / d;
+  for (int64_t i = 0; i < H->N; i++) {
+    H->rhos[i] = fmax(0.0, a1 * H->rho[i] - a2 * H->rho1[i]);
+    H->cs[i] = fmax(0.0, a1 * H->c[i] - a2 * H->c1[i]);
+  }
+  for (int64_t i = 0; i < H->nq; i++) {
+    const bcs_ipstate *x0 = &H->q[i], *x1 = &H->q1[i];
+    bcs_ipstate *y = &H->qs[i];
+    *y = *x0;
+    y->phi = fmax(0.0, a1 * x0->phi - a2 * x1->phi);
+    y->kappa = fmin(1.0 / 3.0, fmax(0.0, a1 * x0->kappa - a2 * x1->kappa));
+    for (int j = 0; j < 3; j++) y->lp[j] = fmax(1e-3, a1 * x0->lp[j] - a2 * x1->lp[j]);
+  }
+}
+
+/* The error estimate of a BDF2 step (three accepted states needed): the distance to the
+ * quadratic through x_{n-2}, x_{n-1}, x_n extrapolated to t_{n+1} is x''' h (h + h1)
+ * (h + h1 + h2)/6 to leading order; BDF2's local error is (2/9) h^3 x''' at constant steps,
+ * so est = (4/3) h^2 / ((h + h1)(h + h1 + h2)) |x_{n+1} - P2| (= 2/9 |x - P2| at constant
+ * steps), over the same quantities as check_error.  The controller then uses the exponent
+ * 1/3 (si->err_order = 2). */
+static int check_error_bdf2(const hctx *H, double dt, step_info *si) {
+  const int64_t N = H->N, nq = H->nq;
+  const double rp = H->par[0].rho_phys, cm = H->par[0].c_max;
+  const double h = dt, h1 = H->dt_prev, h2 = H->dt_prev2;
+  const double w0 = (h + h1) * (h + h1 + h2) / (h1 * (h1 + h2)),
+               w1 = -h * (h + h1 + h2) / (h1 * h2), w2 = h * (h + h1) / ((h1 + h2) * h2);
+  const double fe = (4.0 / 3.0) * h * h / ((h + h1) * (h + h1 + h2));
+  double ts = H->tol_scale;
+  double est[6] = {0, 0, 0, 0, 0, 0};
+  si->err_order = 2;
+#define P2(x0, x1, x2) (w0 * (x0) + w1 * (x1) + w2 * (x2))
+  for (int64_t i = 0; i < N; i++) {
+    est[0] = fmax(est[0], fabs(H->rhot[i] - P2(H->rho[i], H->rho1[i], H->rho2[i])) / rp);
+    est[1] = fmax(est[1], fabs(H->ct[i] - P2(H->c[i], H->c1[i], H->c2[i])) / cm);
+  }
+  for (int64_t i = 0; i < nq; i++) {
+    const bcs_ipstate *x = &H->qt[i], *x0 = &H->q[i], *x1 = &H->q1[i], *x2 = &H->q2[i];
+    est[2] = fmax(est[2], fabs(x->phi - P2(x0->phi, x1->phi, x2->phi)));
+    for (int j = 0; j < 3; j++)
+      est[3] = fmax(est[3], fabs(x->lp[j] - P2(x0->lp[j], x1->lp[j], x2->lp[j])));
+    est[4] = fmax(est[4], fabs(x->kappa - P2(x0->kappa, x1->kappa, x2->kappa)));
+  }
+  if (H->has_cavity) {
+    double v = bcs_mech_volume(H->M, H->ut, BCS_REGION_CAVITY) / H->V0_cav;
+    est[5] = fabs(v - P2(H->Vc, H->Vc1, H->Vc2));
+  }
+#undef P2
+  static const char *ename[6] = {"rho/rho_phys", "c/c_max", "phi", "lp", "kappa", "V/V0"};
+  int we = 0;
+  for (int f = 0; f < 6; f++) {
+    double v = fe * est[f] / (H->tol.err_tol * ts);
+    if (v > si->err) {
+      si->err = v;
+      we = f;
+    }
+  }
+  si->err_field = ename[we];
+  if (si->err > 1.0) {
+    snprintf(si->why, sizeof si->why, "estimated error of %s %.3g above tolerance %.3g",
+             ename[we], si->err * H->tol.err_tol * ts, H->tol.err_tol * ts);
+    return BCS_CUT_ERROR;
+  }
+  return -1;
+}
+
 /* Try the step t -> t + dt.  Returns -1 if the step may be accepted (info filled), else
  * the cut reason (info->why says what happened). */
 int hl_try_step(hctx *H, double dt, step_info *si) {
@@ -594,6 +683,7 @@ int hl_try_step(hctx *H, double dt, step_info *si) {
   bcs_err e;
   bcs_err_clear(&e);
   predictor(H, dt);
+  bdf_setup(H, dt);
   int converged = 0;
   double hist[4] = {0, 0, 0, 0}, omega = 1.0, du_prev_abs = 0.0;
   for (int k = 1; k <= H->tol.stagger_max; k++) {
@@ -602,7 +692,7 @@ int hl_try_step(hctx *H, double dt, step_info *si) {
     memcpy(H->rhok, H->rhot, (size_t)N * sizeof(double));
     memcpy(H->ck, H->ct, (size_t)N * sizeof(double));
     int mech_its = 0;
-    int reason = transport_solve(H, dt, k, si, &e);
+    int reason = transport_solve(H, k, si, &e);
     if (reason < 0) reason = mechanics_solve(H, k, du_prev_abs, si, &mech_its, &e);
     if (reason < 0) reason = local_update(H, dt, k, si, &e);
     if (reason >= 0) return reason;

@@ -21,6 +21,7 @@ void bcs_solve_opts_default(bcs_solve_opts *o) {
   o->checkpoint_every = 25;
   o->checkpoint_minutes = 5.0;
   o->tol_scale = 1.0;
+  o->time_order = 0;
   o->fbar = -1;        /* default: on for tet4 */
 }
 

@@ -140,9 +140,12 @@ static void test_results_checkpoint_roundtrip(void **state) {
 
 /* ---------------------------------------------------------------- runs */
 
+static int g_time_order = 0; /* bcs_solve_opts.time_order of run() (0: the default) */
+
 static int run(const char *dir, double until, double max_dt, int stop_after, int resume) {
   bcs_solve_opts o;
   bcs_solve_opts_default(&o);
+  o.time_order = g_time_order;
   o.until_h = until;
   o.max_dt_h = max_dt;
   o.stop_after_steps = stop_after;
@@ -418,6 +421,87 @@ static void test_time_step_convergence(void **state) {
   assert_true(e4 < 0.7 * e1);
 }
 
+/* Fixed steps (error control and change bounds off: tol_scale 1e3, --max-dt h; the first
+ * steps ramp 0.25, 0.5, ... up to h, the same for every h >= 8) of the 4x4x4 box to 96 h:
+ * the observed order of V/V0 and c_centre at 96 h from h = 8, 4, 2 (ratio of successive
+ * differences, 2^p), for backward Euler and BDF2.  Backward Euler must show order 1 (ratio in
+ * [1.5, 2.6]; measured 2.00 and 1.81), BDF2 order 2 (ratio above 3, i.e. order > 1.58;
+ * measured 4.05 and 3.52: the fibre frame and the u-q splitting, still first order, do not
+ * show at these steps), and BDF2 must be at least 1.5x more accurate than backward Euler at
+ * every h against the BDF2 run at h = 1 (measured 20-40x). */
+static double box_fixed(int order, double h, int col) {
+  char dir[4200], name[64];
+  snprintf(name, sizeof name, "healing_fixed_o%d_h%g", order, h);
+  test_tmpdir(dir, sizeof dir, name);
+  box_case b;
+  box_case_default(&b);
+  b.n[0] = b.n[1] = b.n[2] = 4;
+  assert_true(box_run_folder(dir, &b) > 0);
+  bcs_solve_opts o;
+  bcs_solve_opts_default(&o);
+  o.until_h = 96;
+  o.max_dt_h = h;
+  o.tol_scale = 1e3;
+  o.time_order = order;
+  bcs_err e;
+  int rc = bcs_solver_run(dir, &o, &e);
+  if (rc) fprintf(stderr, "%s: %s\n", name, e.msg);
+  assert_int_equal(rc, 0);
+  assert_true(json_has(dir, order == 2 ? "\"time_order\": 2" : "\"time_order\": 1"));
+  double(*rows)[10] = NULL;
+  int n = read_curves(dir, &rows);
+  assert_true(n > 1 && fabs(rows[n - 1][0] - 96.0) < 1e-9);
+  double v = rows[n - 1][col];
+  free(rows);
+  return v;
+}
+
+static void test_time_order(void **state) {
+  (void)state;
+  static const double hs[3] = {8, 4, 2};
+  const int cols[2] = {2, 5}; /* V/V0, c_centre */
+  static const char *cn[2] = {"V/V0", "c_centre"};
+  double x[2][2][3], ref[2];
+  for (int c = 0; c < 2; c++) {
+    for (int o = 0; o < 2; o++)
+      for (int i = 0; i < 3; i++) x[c][o][i] = box_fixed(o + 1, hs[i], cols[c]);
+    ref[c] = box_fixed(2, 1, cols[c]);
+  }
+  for (int c = 0; c < 2; c++) {
+    double rb = (x[c][0][0] - x[c][0][1]) / (x[c][0][1] - x[c][0][2]);
+    double r2 = (x[c][1][0] - x[c][1][1]) / (x[c][1][1] - x[c][1][2]);
+    fprintf(stderr, "%s at 96 h, h = 8/4/2: BE %.8g %.8g %.8g (ratio %.2f), BDF2 %.8g %.8g "
+            "%.8g (ratio %.2f), BDF2 h = 1: %.8g\n", cn[c], x[c][0][0], x[c][0][1], x[c][0][2],
+            rb, x[c][1][0], x[c][1][1], x[c][1][2], r2, ref[c]);
+    assert_true(rb >= 1.5 && rb <= 2.6);
+    assert_true(r2 > 3.0);
+    for (int i = 0; i < 3; i++)
+      assert_true(fabs(x[c][1][i] - ref[c]) * 1.5 < fabs(x[c][0][i] - ref[c]));
+  }
+}
+
+/* Checkpoint/resume and determinism with BDF2: its extra history (the state before the
+ * previous one) is in the checkpoint, so the resumed run is again bitwise the uninterrupted
+ * one; an order-1 resume of an order-2 checkpoint is refused naming the order. */
+static void test_resume_bdf2(void **state) {
+  g_time_order = 2;
+  test_resume_and_determinism(state);
+  char d[4200];
+  test_tmpdir(d, sizeof d, "healing_resumed");
+  g_time_order = 1;
+  bcs_solve_opts o;
+  bcs_solve_opts_default(&o);
+  o.until_h = 200;
+  o.resume = 1;
+  o.time_order = 1;
+  bcs_err e;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_solver_run(d, &o, &e), BCS_ESTATE);
+  fprintf(stderr, "order-1 resume of an order-2 checkpoint: %s\n", e.msg);
+  assert_non_null(strstr(e.msg, "time order 2"));
+  g_time_order = 0;
+}
+
 /* tet10 meshes run through the same loop (4-point rule shared by mechanics and transport),
  * and fields.xdmf declares the quadratic topology. */
 static void test_tet10(void **state) {
@@ -529,6 +613,8 @@ int main(void) {
       cmocka_unit_test(test_threads_identical),
       cmocka_unit_test(test_intact_16_weeks),
       cmocka_unit_test(test_time_step_convergence),
+      cmocka_unit_test(test_time_order),
+      cmocka_unit_test(test_resume_bdf2),
       cmocka_unit_test(test_tet10),
       cmocka_unit_test(test_fbar_locking),
       cmocka_unit_test(test_fbar_resume_mismatch),
