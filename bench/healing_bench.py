@@ -24,7 +24,7 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # environment variables that change a run's result: part of the reuse key and printed
-MODEL_ENV = ("BCS_FBAR", "BCS_TOL_SCALE", "BCS_DATA_DIR", "BCS_STOP_AFTER_STEPS")
+MODEL_ENV = ("BCS_FBAR", "BCS_TOL_SCALE", "BCS_DATA_DIR", "BCS_STOP_AFTER_STEPS", "BCS_TIME_ORDER")
 WEEK = 168.0
 PROG = "bench"
 
@@ -551,8 +551,17 @@ def richardson(hs, fs, assumed=None, lo=0.5, hi=4.0):
     return f3 + (f3 - f2) * h3 ** p / (h2 ** p - h3 ** p), p, note
 
 
+def case_env(c):
+    """The environment of a case FIDELITY[-bdf2][-tolS]: BCS_TOL_SCALE, and BCS_TIME_ORDER=2 for -bdf2."""
+    fid, tol = parse_case(c)
+    env = {"BCS_TOL_SCALE": "%g" % tol}
+    if re.search(r"-bdf2(?:-tol|$)", c):
+        env["BCS_TIME_ORDER"] = "2"
+    return env
+
+
 def parse_case(c):
-    m = re.match(r"^(.+?)(?:-tol([0-9.eE+-]+))?$", c)
+    m = re.match(r"^(.+?)(?:-bdf2)?(?:-tol([0-9.eE+-]+))?$", c)
     fid, tol = m.group(1), m.group(2)
     try:
         tolv = float(tol) if tol else 1.0
@@ -850,7 +859,8 @@ def cmd_speed(argv):
     default_cases = "quick coarse standard standard-tol2 coarse-tol0.5"
     ap = argparse.ArgumentParser(prog=PROG, description=(
         "Speed against error for the reference patient (issue 9): one row per way of running it "
-        "(FIDELITY[-tolS], S = BCS_TOL_SCALE; fidelity quick|coarse|standard|fine, -p2 = tet10, "
+        "(FIDELITY[-bdf2][-tolS], S = BCS_TOL_SCALE, -bdf2 = BDF2 time stepping (BCS_TIME_ORDER=2); "
+        "fidelity quick|coarse|standard|fine, -p2 = tet10, "
         "BCS_FBAR=0 for plain tet4 through the environment), with wall and CPU time, peak memory, "
         "V/V0 at 1 week, 16 days, 4 and 16 weeks, dent depth and nipple displacement, their errors "
         "against the reference, and the Pareto front over (wall time, largest V/V0 error). "
@@ -877,7 +887,7 @@ def cmd_speed(argv):
         fid, tol = parse_case(c)
         args = ["--params", a.params, "--fidelity", fid, "--until", hstr(a.until)] + extra
         runs[c] = R.run("%s_%s_%sh%s" % (tag(a.params), tag(c), hstr(a.until), opts_tag(extra)), args,
-                        {"BCS_TOL_SCALE": "%g" % tol})
+                        case_env(c))
     times = [t for t in (168.0, 384.0, 672.0, 2688.0) if t <= a.until + 1e-9]
     # the reference
     rec = load_json(os.path.join(ROOT, "bench", "converged_reference.json"), {})

@@ -31,6 +31,9 @@ ap.add_argument("--levels", default="quick coarse standard fine")
 ap.add_argument("--times", default="168 384 672")
 ap.add_argument("--out", default="/tmp/bcs_timeconv")
 ap.add_argument("--jobs", type=int, default=2)
+ap.add_argument("--limit", default=None,
+                help="the dt -> 0 values at --times to measure against (e.g. from a backward-"
+                     "Euler run of this script), instead of this run's own extrapolation")
 a = ap.parse_args()
 exe = os.environ.get("BCSPLAN") or os.path.join(os.getcwd(), "build/pipeline/bcsplan")
 if not os.access(exe, os.X_OK):
@@ -119,6 +122,13 @@ if len(dts) >= 2:
         if t in V[n1] and t in V[n2]:
             # first order: x(h) = x0 + C h  ->  x0 = (h2 x(h1) - h1 x(h2)) / (h2 - h1)
             limit[t] = (h2 * V[n1][t] - h1 * V[n2][t]) / (h2 - h1)
+limit_src = "Richardson, order 1, from %g and %g h" % (dts[0][0], dts[1][0]) if len(dts) >= 2 else None
+if a.limit:
+    lv = [float(v) for v in a.limit.split()]
+    if len(lv) != len(times):
+        sys.exit("bench/time_convergence.sh: error: --limit needs one value per --times entry")
+    limit = dict(zip(times, lv))
+    limit_src = "given by --limit"
 if len(dts) >= 3:
     (h1, n1), (h2, n2), (h3, n3) = dts[0], dts[1], dts[2]
     for t in times:
@@ -151,7 +161,7 @@ for n, j, w, _ in results:
             cells.append("%.4f" % v)
     print("| " + " | ".join(cells) + " |")
 if limit:
-    print("| dt -> 0 (Richardson, order 1, from %g and %g h) | | | " % (dts[0][0], dts[1][0])
+    print("| dt -> 0 (%s) | | | " % limit_src
           + " | ".join("%.4f" % limit[t] if t in limit else "n/r" for t in times) + " |")
 print()
 if order:
@@ -159,5 +169,6 @@ if order:
           + ", ".join("%g h %s" % (t, "%.2f" % order[t] if order.get(t) is not None else "n/r")
                       for t in times))
 print("errors in points of V/V0 against the dt -> 0 limit on the same mesh: the time "
-      "discretisation alone (the levels' rows use their own time tolerances on this mesh)")
+      "discretisation alone (the levels' rows use their own time tolerances on this mesh); "
+      "time order %s (env BCS_TIME_ORDER)" % (os.environ.get("BCS_TIME_ORDER") or "1"))
 PYEOF

@@ -139,6 +139,7 @@ void bcs_patient_reference(bcs_patient *p) {
   snprintf(p->fidelity, sizeof p->fidelity, "standard");
   p->until_h = 2688.0;
   p->max_dt_h = 0.0;
+  p->time_order = 1;
   p->intact = 0;
 }
 
@@ -177,6 +178,7 @@ static void patient_body(const bcs_patient *p, bcs_sbuf *b) {
   bcs_sb_printf(b, "  \"k1_MPa\": %.17g,\n", z(p->k1_MPa));
   bcs_sb_printf(b, "  \"until_h\": %.17g,\n", z(p->until_h));
   bcs_sb_printf(b, "  \"max_dt_h\": %.17g,\n", z(p->max_dt_h));
+  if (p->time_order == 2) bcs_sb_printf(b, "  \"time_order\": 2,\n");
   bcs_sb_printf(b, "  \"intact\": %s,\n", p->intact ? "true" : "false");
   /* the parameter set (absent in run folders from before sets, whose hash stays valid) */
   if (p->params_name[0]) {
@@ -344,7 +346,7 @@ static const char *PATIENT_KEYS[] = {
     "cbvp_pct", "side", "location", "clock_h", "distance_mm", "height_mm", "depth_mm",
     "birads", "fibro_frac", "breast_volume_mm3", "cavity_shape", "axes_ratio", "fidelity",
     "breast_radius_mm", "cavity_volume_mm3", "semi_axes_mm", "centre_mm", "E_MPa", "nu",
-    "k0_MPa", "k1_MPa", "until_h", "max_dt_h", "intact", "params", "params_hash",
+    "k0_MPa", "k1_MPa", "until_h", "max_dt_h", "time_order", "intact", "params", "params_hash",
     "cavity_rotation", "mesh_file", "mesh_hash", "bcsplan_version", "input_hash"};
 #define NKEYS (sizeof PATIENT_KEYS / sizeof PATIENT_KEYS[0])
 
@@ -445,6 +447,13 @@ static int parse_patient(json_object *o, const char *path, bcs_patient *p, bcs_e
   BCS_TRY(get_num(o, path, "until_h", &p->until_h, e));
   BCS_TRY(get_num(o, path, "max_dt_h", &p->max_dt_h, e));
   json_object *v;
+  p->time_order = 1; /* absent: backward Euler */
+  if (json_object_object_get_ex(o, "time_order", &v)) {
+    if (!json_object_is_type(v, json_type_int) ||
+        (json_object_get_int(v) != 1 && json_object_get_int(v) != 2))
+      return bcs_fail(e, BCS_ESTATE, "%s: \"time_order\" must be 1 or 2", path);
+    p->time_order = json_object_get_int(v);
+  }
   if (!json_object_object_get_ex(o, "intact", &v) || !json_object_is_type(v, json_type_boolean))
     return bcs_fail(e, BCS_ESTATE, "%s: \"intact\" must be true or false", path);
   p->intact = json_object_get_boolean(v) ? 1 : 0;

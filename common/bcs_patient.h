@@ -38,6 +38,8 @@ typedef struct bcs_patient {
   /* simulation controls */
   double until_h;             /* end time, default 2688 h (16 weeks) */
   double max_dt_h;            /* user cap on the time step, default 0 = automatic */
+  int time_order;             /* 1 backward Euler (default), 2 BDF2 (--time-order); written to
+                               * patient.json only when 2, so default folders keep their hash */
   int intact;                 /* 1: no cavity (intact breast) */
   /* model parameter set (solver/bcs_paramset.h); "" / 0 in run folders from before sets */
   char params_name[128];      /* named set or the user's file name */

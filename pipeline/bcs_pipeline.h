@@ -114,7 +114,8 @@ enum bcs_input_field {
   BCS_IN_UNTIL = 1u << 12,
   BCS_IN_MAX_DT = 1u << 13,
   BCS_IN_INTACT = 1u << 14,
-  BCS_IN_ROTATION = 1u << 15
+  BCS_IN_ROTATION = 1u << 15,
+  BCS_IN_TIME_ORDER = 1u << 16
 };
 
 /* ---- geometry-import inputs (issue 13): options and patient-file keys ----
@@ -202,6 +203,7 @@ typedef struct bcs_patient_input {
   double axes[3];
   char fidelity[24];
   double until_h, max_dt_h;
+  int time_order; /* --time-order 1|2 */
   int intact;
   double rot_axis[3], rot_deg; /* --cavity-rotation X:Y:Z:DEG (axis as given, degrees) */
   /* model parameter set (not bcs_input_field bits) */
@@ -291,8 +293,9 @@ typedef struct bcs_cli {
   int verbose;             /* -v / --verbose: let the stages print details */
   /* solve only (plan/mesh put these into the patient) */
   int resume;
-  int has_until, has_max_dt, has_fidelity;
+  int has_until, has_max_dt, has_fidelity, has_time_order;
   double until_h, max_dt_h;
+  int time_order;
   char fidelity[24];
   /* plan/mesh: the resolved parameter set (written to DIR/params.json by the driver) */
   bcs_paramset params;

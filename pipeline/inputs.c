@@ -42,6 +42,7 @@ static const fdef FIELDS[] = {
     {BCS_IN_FIDELITY, "--fidelity", "fidelity", 1},
     {BCS_IN_UNTIL, "--until", "until", 0},
     {BCS_IN_MAX_DT, "--max-dt", "max_dt", 0},
+    {BCS_IN_TIME_ORDER, "--time-order", "time_order", 0},
     {BCS_IN_INTACT, "--intact", "intact", 4},
     {BCS_IN_ROTATION, "--cavity-rotation", "cavity_rotation", 5},
 };
@@ -341,6 +342,7 @@ static int validate_input(const bcs_patient_input *in, bcs_err *e) {
       case BCS_IN_FIDELITY: snprintf(t, sizeof t, "%.23s", in->fidelity); break;
       case BCS_IN_UNTIL: snprintf(t, sizeof t, "%.17g", in->until_h); break;
       case BCS_IN_MAX_DT: snprintf(t, sizeof t, "%.17g", in->max_dt_h); break;
+      case BCS_IN_TIME_ORDER: snprintf(t, sizeof t, "%d", in->time_order); break;
       case BCS_IN_ROTATION:
         snprintf(t, sizeof t, "%.17g:%.17g:%.17g:%.17g", in->rot_axis[0], in->rot_axis[1],
                  in->rot_axis[2], in->rot_deg);
@@ -621,6 +623,7 @@ static int resolve(const bcs_patient_input *in, const bcs_paramset *given, bcs_p
   if (in->set & BCS_IN_FIDELITY) snprintf(p.fidelity, sizeof p.fidelity, "%s", in->fidelity);
   if (in->set & BCS_IN_UNTIL) p.until_h = in->until_h;
   if (in->set & BCS_IN_MAX_DT) p.max_dt_h = in->max_dt_h;
+  if (in->set & BCS_IN_TIME_ORDER) p.time_order = in->time_order;
   if (in->set & BCS_IN_INTACT) p.intact = in->intact;
   *out = p;
   return BCS_OK;
@@ -808,6 +811,13 @@ static int apply(bcs_patient_input *in, unsigned bit, const char *v, const char 
                         "smallest step of 1e-3 h, where it stops)", fn, x, BCS_MAX_DT_MIN_H);
       in->max_dt_h = x;
       break;
+    case BCS_IN_TIME_ORDER:
+      if (!parse_number(v, &x) || (x != 1.0 && x != 2.0))
+        return bcs_fail(e, BCS_EINPUT, "%s '%s': accepted 1 (backward Euler, the default) or 2 "
+                        "(BDF2: second order in the transport and the point ODEs, see --help)",
+                        fn, v);
+      in->time_order = (int)x;
+      break;
     case BCS_IN_INTACT:
       if (lower_eq(v, "true")) in->intact = 1;
       else if (lower_eq(v, "false")) in->intact = 0;
@@ -934,7 +944,7 @@ int bcs_patient_input_from_json(const void *obj, const char *where, const char *
                      json_object_object_get_ex(o, "cbvp_pct", &tmp);
       rc = bcs_fail(e, BCS_EINPUT, "patient file %s: unknown key \"%s\"; accepted keys: cbvp, "
                     "location, clock, side, distance, depth, density, fibroglandular, "
-                    "breast_volume, cavity, axes, cavity_rotation, fidelity, until, max_dt, "
+                    "breast_volume, cavity, axes, cavity_rotation, fidelity, until, max_dt, time_order, "
                     "intact, params, set, and for imported geometry mesh, region, units, clamp_plane, "
                     "fixed_region, remesh, surface, cavity_surface, chest_point, chest_normal, "
                     "cavity_centre, cavity_semi_axes%s", where, key,
@@ -1047,6 +1057,7 @@ static void merge(bcs_patient_input *file, const bcs_patient_input *cli) {
   if (c & BCS_IN_FIDELITY) memcpy(file->fidelity, cli->fidelity, sizeof file->fidelity);
   if (c & BCS_IN_UNTIL) file->until_h = cli->until_h;
   if (c & BCS_IN_MAX_DT) file->max_dt_h = cli->max_dt_h;
+  if (c & BCS_IN_TIME_ORDER) file->time_order = cli->time_order;
   if (c & BCS_IN_INTACT) file->intact = cli->intact;
   if (c & BCS_IN_ROTATION) {
     memcpy(file->rot_axis, cli->rot_axis, sizeof file->rot_axis);
@@ -1136,6 +1147,11 @@ const char *bcs_usage(void) {
          "                          nipple and risk are not computed\n"
          "  --until H               end time in hours, 1-5376 (default 2688 = 16 weeks)\n"
          "  --max-dt H              cap on the time step, >= 0.01 (default automatic)\n"
+         "  --time-order 1|2        1: backward Euler (default); 2: variable-step BDF2 in the\n"
+         "                          transport and the point ODEs (fibre frame and the u-q\n"
+         "                          splitting stay first order): V/V0 at 1 week 30x closer to\n"
+         "                          the dt -> 0 limit at the same steps, 2-3x at 16 days / 4\n"
+         "                          weeks (bench/time_convergence.sh)\n"
          "  --intact                no cavity (intact breast)\n"
          "  --params NAME|FILE      model parameter set: harbin2023 (default, the calibrated\n"
          "                          model), harbin2025, cbm2023-code (the 2023 code snapshot),\n"
@@ -1697,7 +1713,7 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
     if (patient_cmd) allowed = f != NULL || is_out || is_params || is_set || is_import || is_surface;
     else if (cli->command == BCS_CMD_SOLVE)
       allowed = is_resume || (f && (f->bit == BCS_IN_UNTIL || f->bit == BCS_IN_MAX_DT ||
-                                    f->bit == BCS_IN_FIDELITY));
+                                    f->bit == BCS_IN_FIDELITY || f->bit == BCS_IN_TIME_ORDER));
     else allowed = 0;
     if (!allowed)
       return bcs_fail(e, BCS_EINPUT, "unknown option '%s' for `bcsplan %s` (see bcsplan --help)",
@@ -1766,8 +1782,10 @@ int bcs_inputs_parse(int argc, char **argv, bcs_cli *cli, bcs_patient *p, bcs_er
     cli->has_until = (in.set & BCS_IN_UNTIL) != 0;
     cli->has_max_dt = (in.set & BCS_IN_MAX_DT) != 0;
     cli->has_fidelity = (in.set & BCS_IN_FIDELITY) != 0;
+    cli->has_time_order = (in.set & BCS_IN_TIME_ORDER) != 0;
     cli->until_h = in.until_h;
     cli->max_dt_h = in.max_dt_h;
+    cli->time_order = in.time_order;
     snprintf(cli->fidelity, sizeof cli->fidelity, "%s", in.fidelity);
     return BCS_OK;
   }

@@ -382,6 +382,7 @@ static int run_solve(const bcs_cli *cli, bcs_err *e) {
   bcs_solve_opts_default(&o);
   if (cli->has_until) o.until_h = cli->until_h;
   if (cli->has_max_dt) o.max_dt_h = cli->max_dt_h;
+  if (cli->has_time_order) o.time_order = cli->time_order;
   if (cli->has_fidelity) o.fidelity = cli->fidelity;
   o.resume = cli->resume;
   o.progress = isatty(2);
@@ -557,7 +558,7 @@ int main(int argc, char **argv) {
       }
       if ((rc = run_stiffness(&cli, &e))) return fail(&e, rc);
       if (cli.command == BCS_CMD_MESH) return 0;
-      cli.has_until = cli.has_max_dt = cli.has_fidelity = 0; /* patient.json holds them */
+      cli.has_until = cli.has_max_dt = cli.has_fidelity = cli.has_time_order = 0; /* patient.json holds them */
       fflush(stdout);
       if ((rc = run_solve(&cli, &e))) {
         /* a numerical failure keeps the last good state (solve.json "partial"): report it,

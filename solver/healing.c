@@ -280,8 +280,11 @@ static int init_options(hctx *H, int *stop_after, bcs_err *e) {
   if (H->nthreads > BCS_PARFOR_MAX_THREADS) H->nthreads = BCS_PARFOR_MAX_THREADS;
   H->ck_every = CK_BOUNDARY;
   H->tol_scale = o->tol_scale > 0 ? o->tol_scale : 1.0;
+  /* the option, else patient.json's (--time-order), else env BCS_TIME_ORDER (benchmarks),
+   * else backward Euler */
   H->order = o->time_order;
-  const char *toe = getenv("BCS_TIME_ORDER"); /* benchmarks through the CLI */
+  const char *toe = getenv("BCS_TIME_ORDER");
+  if (H->order == 0 && p->time_order == 2) H->order = 2;
   if (H->order == 0) H->order = (toe && !strcmp(toe, "2")) ? 2 : 1;
   if (H->order != 1 && H->order != 2)
     return bcs_fail(e, BCS_EINPUT, "time order %d: use 1 (backward Euler) or 2 (BDF2)", H->order);

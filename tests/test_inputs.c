@@ -96,6 +96,7 @@ static void assert_patient_equal(const bcs_patient *a, const bcs_patient *b) {
   assert_true(a->k1_MPa == b->k1_MPa);
   assert_true(a->until_h == b->until_h);
   assert_true(a->max_dt_h == b->max_dt_h);
+  assert_int_equal(a->time_order, b->time_order);
   assert_int_equal(a->intact, b->intact);
   assert_string_equal(a->params_name, b->params_name);
   assert_true(a->params_hash == b->params_hash);
@@ -150,6 +151,7 @@ static void test_reference_default(void **state) {
   assert_true(fabs(p.k1_MPa - 0.31666667) < 1e-7);
   assert_string_equal(p.fidelity, "standard");
   assert_true(p.until_h == 2688.0 && p.max_dt_h == 0.0 && p.intact == 0);
+  assert_int_equal(p.time_order, 1);
   /* controls and an explicit right side do not move the reference geometry */
   bcs_patient q = must_parse("plan --side right --fidelity fine-p2 --until 100 --max-dt 2 "
                              "--out d");
@@ -157,6 +159,8 @@ static void test_reference_default(void **state) {
   assert_true(q.semi_axes_mm[0] == ref.semi_axes_mm[0]);
   assert_string_equal(q.fidelity, "fine-p2");
   assert_true(q.until_h == 100 && q.max_dt_h == 2);
+  assert_int_equal(must_parse("plan --time-order 2 --out d").time_order, 2);
+  assert_int_equal(must_parse("plan --time-order 1 --out d").time_order, 1);
   /* the reference cavity fits: 5.29 mm to the chest wall, 10.09 mm to the skin */
   double cl = bcs_cavity_clearance(p.breast_radius_mm, p.centre_mm, p.semi_axes_mm);
   assert_true(fabs(cl - (35.5 - 30.21096)) < 1e-12);
@@ -544,6 +548,9 @@ static void test_bad_inputs(void **state) {
       {"plan --out d --until 6000", {"--until", "5376"}},
       {"plan --out d --until soon", {"--until", "not a number"}},
       {"plan --out d --max-dt 0", {"--max-dt", ">= 0.01"}},
+      {"plan --out d --time-order 3", {"--time-order", "accepted 1"}},
+      {"plan --out d --time-order 1.5", {"--time-order", "accepted 1"}},
+      {"plan --out d --time-order two", {"--time-order", "accepted 1"}},
       {"plan --out d --max-dt -1", {"--max-dt", ">= 0.01"}},
       {"plan --out d --max-dt 1e-300", {"--max-dt", ">= 0.01"}},
       {"plan --out d --until 1e-300", {"--until", "1 <= until"}},
@@ -661,6 +668,9 @@ static void test_commands(void **state) {
   assert_string_equal(cli.dir, "run1");
   assert_true(cli.has_until && cli.until_h == 100 && cli.has_max_dt && cli.max_dt_h == 0.5);
   assert_true(cli.has_fidelity && !strcmp(cli.fidelity, "coarse") && !cli.resume);
+  assert_false(cli.has_time_order);
+  assert_int_equal(parse("solve run1 --time-order 2", &cli, &p, &e), BCS_OK);
+  assert_true(cli.has_time_order && cli.time_order == 2);
   assert_int_equal(parse("solve --resume run2", &cli, &p, &e), BCS_OK);
   assert_true(cli.resume && !strcmp(cli.dir, "run2") && !cli.has_until);
   assert_int_equal(parse("report run3", &cli, &p, &e), BCS_OK);
@@ -852,6 +862,30 @@ static void test_params_inputs(void **state) {
 
 /* ---- patient.json ---- */
 
+/* --time-order 2 is written to patient.json as "time_order": 2 and read back; the default
+ * (1) writes no key, so run folders of backward-Euler runs keep their input hash. */
+static void test_patient_json_time_order(void **state) {
+  (void)state;
+  char path[4200];
+  snprintf(path, sizeof path, "%s/patient_to.json", TMP);
+  for (int order = 1; order <= 2; order++) {
+    bcs_patient p = must_parse("plan --out d --time-order %d", order), q;
+    bcs_err e;
+    bcs_err_clear(&e);
+    assert_int_equal(bcs_patient_write_json(&p, path, &e), BCS_OK);
+    if (bcs_patient_read_json(&q, path, &e)) fail_msg("read back: %s", e.msg);
+    assert_patient_equal(&p, &q);
+    assert_int_equal(q.time_order, order);
+    char *txt = NULL;
+    assert_int_equal(bcs_read_text(path, &txt, NULL, &e), BCS_OK);
+    if (order == 2) assert_non_null(strstr(txt, "\"time_order\": 2"));
+    else assert_null(strstr(txt, "time_order"));
+    free(txt);
+  }
+  bcs_patient d = must_parse("plan --out d"), d1 = must_parse("plan --out d --time-order 1");
+  assert_true(bcs_patient_input_hash(&d) == bcs_patient_input_hash(&d1));
+}
+
 static void test_patient_json_roundtrip(void **state) {
   (void)state;
   const char *lines[] = {
@@ -1035,6 +1069,7 @@ int main(void) {
       cmocka_unit_test(test_patient_file_bad),
       cmocka_unit_test(test_params_inputs),
       cmocka_unit_test(test_patient_json_roundtrip),
+      cmocka_unit_test(test_patient_json_time_order),
       cmocka_unit_test(test_patient_json_hash_and_validation),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
