@@ -1675,9 +1675,14 @@ static void build_html(rp_ctx *c, rp_buf *b) {
     html_num(b, "mesh time", jget_num(c->meshinfo, "t_mesh_s"), "%.2f", "s");
   }
   {
-    char ft[512];
-    fid_text(&c->ref, p->fidelity, ft, sizeof ft);
+    /* a BDF2 run's error is the row "<level>-bdf2" (solve.json "time_order": 2) */
+    char ft[512], lv[80];
+    double to = c->solve ? jget_num(c->solve, "time_order") : NAN;
+    snprintf(lv, sizeof lv, "%s%s", p->fidelity[0] ? p->fidelity : "standard",
+             to == 2.0 ? "-bdf2" : "");
+    fid_text(&c->ref, lv, ft, sizeof ft);
     html_row(b, "fidelity", ft);
+    html_row(b, "time stepping", to == 2.0 ? "BDF2 (--time-order 2)" : "backward Euler");
   }
   if (c->solve) {
     const char *st = jget_str(c->solve, "status");

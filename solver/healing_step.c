@@ -41,6 +41,16 @@
  * singular, and the mechanics needed 50-75 Newton iterations per step: coarse 16 weeks slower
  * than this scheme.)  Env BCS_STAGGER_LOG=1 prints the changes of every stagger iteration.
  *
+ * Time order (bcs_solve_opts.time_order, --time-order): 1 = backward Euler as above; 2 =
+ * variable-step BDF2 for the transport and the point ODEs (bdf_setup), with its own error
+ * estimate (check_error_bdf2).  Measured on the quick-p2 reference mesh, harbin2023, 672 h
+ * (bench/time_convergence.sh): backward Euler's time error of V/V0 at 168 / 384 / 672 h is
+ * -1.4 / -1.2 / -1.0 points at the standard time tolerance (147 steps) and -1.1 / -0.8 / -0.6
+ * at the fine one (289 steps), because it is first order and the per-step estimate does not
+ * see the accumulated lag of the growth phase; BDF2 at the standard tolerance: -0.1 / +0.5 /
+ * -0.3 (127 steps).  Fixed 8 h steps: backward Euler -1.2 / -0.7 / -1.2, BDF2 -0.1 / +0.9 /
+ * -0.4 (what remains first order in BDF2 is the frame and the u-q splitting).
+ *
  * Time-step control: a step is REJECTED and retried with a smaller dt (x0.5, or less when
  * the error estimate asks for it) when any sub-solve fails, the stagger does not converge,
  * a value is non-finite, an element inverts, rho/c/phi turn negative, a change per step
