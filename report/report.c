@@ -188,6 +188,15 @@ static void load_refs(rp_ref *R, rp_msgs *warn) {
                  "a value > 0 in cells/mm^3 at a time > 0 h)");
 }
 
+static double jget_num(json_object *o, const char *k);
+
+/* The level name of a run in fidelity_levels.csv: the fidelity, "-bdf2" appended for a BDF2
+ * run (solve.json "time_order": 2), whose error is measured separately. */
+static void fid_level_of(const char *fidelity, json_object *solve, char *out, size_t n) {
+  double to = solve ? jget_num(solve, "time_order") : NAN;
+  snprintf(out, n, "%s%s", fidelity && fidelity[0] ? fidelity : "standard", to == 2.0 ? "-bdf2" : "");
+}
+
 /* Row of fidelity_levels.csv for the level (exact name, e.g. "standard-p2"), or -1. */
 static int fid_find(const rp_ref *R, const char *level) {
   for (int k = 0; k < R->nfid; k++)
@@ -1082,7 +1091,9 @@ static json_object *build_json(rp_ctx *c) {
   jset(ro, "fidelity", json_object_new_string(p->fidelity));
   {
     const rp_ref *R = &c->ref;
-    int k = fid_find(R, p->fidelity);
+    char lv[80];
+    fid_level_of(p->fidelity, c->solve, lv, sizeof lv);
+    int k = fid_find(R, lv);
     json_object *fe = NULL;
     if (k >= 0) {
       fe = json_object_new_object();
@@ -1677,12 +1688,10 @@ static void build_html(rp_ctx *c, rp_buf *b) {
   {
     /* a BDF2 run's error is the row "<level>-bdf2" (solve.json "time_order": 2) */
     char ft[512], lv[80];
-    double to = c->solve ? jget_num(c->solve, "time_order") : NAN;
-    snprintf(lv, sizeof lv, "%s%s", p->fidelity[0] ? p->fidelity : "standard",
-             to == 2.0 ? "-bdf2" : "");
+    fid_level_of(p->fidelity, c->solve, lv, sizeof lv);
     fid_text(&c->ref, lv, ft, sizeof ft);
     html_row(b, "fidelity", ft);
-    html_row(b, "time stepping", to == 2.0 ? "BDF2 (--time-order 2)" : "backward Euler");
+    html_row(b, "time stepping", strstr(lv, "-bdf2") ? "BDF2 (--time-order 2)" : "backward Euler");
   }
   if (c->solve) {
     const char *st = jget_str(c->solve, "status");

@@ -442,6 +442,22 @@ static void test_fidelity_error_from_file(void **st) {
   json_object_put(j);
   char *html = slurp(dir, "report.html");
   assert_non_null(strstr(html, "V/V0 within 9.2 points of the converged answer"));
+  assert_non_null(strstr(html, "backward Euler"));
+  free(html);
+  /* a BDF2 run (solve.json "time_order": 2) takes the row "<level>-bdf2" */
+  sh("sed -i 's/\"status\"/\"time_order\": 2, \"status\"/' '%s/solve.json'", dir);
+  sh("printf 'level,vv0_err_max_pts,measured\n%s,9.25,be\n%s-bdf2,0.75,bdf2 row\n' > "
+     "'%s/fidelity_levels.csv'", level, level, data);
+  run_report(dir);
+  j = load_json(dir);
+  assert_true(getd(j, "run.fidelity_error.vv0_err_max_pts") == 0.75);
+  char lb[48];
+  snprintf(lb, sizeof lb, "%s-bdf2", level);
+  assert_string_equal(gets_(j, "run.fidelity_error.level"), lb);
+  json_object_put(j);
+  html = slurp(dir, "report.html");
+  assert_non_null(strstr(html, "V/V0 within 0.8 points of the converged answer"));
+  assert_non_null(strstr(html, "BDF2 (--time-order 2)"));
   free(html);
   /* no row for the level */
   sh("printf 'level,vv0_err_max_pts\\nother,1.5\\n' > '%s/fidelity_levels.csv'", data);
