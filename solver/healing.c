@@ -288,6 +288,8 @@ static int init_options(hctx *H, int *stop_after, bcs_err *e) {
   if (H->order == 0) H->order = (toe && !strcmp(toe, "2")) ? 2 : 1;
   if (H->order != 1 && H->order != 2)
     return bcs_fail(e, BCS_EINPUT, "time order %d: use 1 (backward Euler) or 2 (BDF2)", H->order);
+  const char *nte = getenv("BCS_NEG_TOL"); /* measuring the clamp tolerance through the CLI */
+  H->neg_tol = nte && atof(nte) > 0 ? atof(nte) : NEG_TOL;
   const char *tse = getenv("BCS_TOL_SCALE"); /* refinement studies through the CLI */
   if (tse && atof(tse) > 0) H->tol_scale *= atof(tse);
   *stop_after = o->stop_after_steps;

@@ -43,6 +43,11 @@
  * proportional to dt and cutting the step cannot remove it.  The clamped amount is tracked
  * (solve.json "clamped_max") so that it can be checked to be negligible. */
 #define NEG_TOL 1e-3
+/* Measured (env BCS_NEG_TOL=1e-2, quick-p2, BDF2, harbin2023, 16 weeks): the negative cuts go
+ * (12 -> 2 rejected, 75 -> 58 steps, clamped_max 2.8e-3), but the steps they were holding back
+ * in the first week then carry the quick tolerance's time error: V/V0 at 168 h 0.8708 -> 0.8594
+ * (dt -> 0 on that mesh: 0.872).  Kept at 1e-3 until the controller bounds the growth phase's
+ * accumulated error (see README "Time discretisation"). */
 /* Default of bcs_solve_opts.fbar for tet4 meshes (1 = F-bar patches on): plain tet4 locks
  * volumetrically at k1/k0 ~ 50 (bcs_mech.h; t = 0+ cavity contraction of the reference
  * patient at standard fidelity 1.80 % plain, 2.15 % F-bar, 2.18 % tet10; coarse 1.44 % plain,
@@ -112,6 +117,7 @@ typedef struct hctx {
   double steps, rejected, cuts[BCS_CUT_NREASONS], newton, stagger, factorizations, tr_iters;
   double wall_before, rho_peak, rho_peak_t;
   double clamped_max; /* largest negative undershoot clamped to 0 (scaled), see NEG_TOL */
+  double neg_tol;     /* NEG_TOL, or env BCS_NEG_TOL (measuring) */
   double t_local, t_transport, t_mech; /* seconds in the three sub-solves (this session) */
   /* 1 on tet4 meshes: the local update is evaluated once per element, at the mean rho and c of
    * its 4 points, and the result given to all 4.  C is constant in a tet4 (F-bar included), so

@@ -317,7 +317,7 @@ static int transport_solve(hctx *H, int k, step_info *si, bcs_err *e) {
     return BCS_CUT_NAN;
   }
   /* see NEG_TOL */
-  if (ts.min_rho < -NEG_TOL * rp || ts.min_c < -NEG_TOL * cm) {
+  if (ts.min_rho < -H->neg_tol * rp || ts.min_c < -H->neg_tol * cm) {
     int64_t worst = 0; /* the node of the largest scaled undershoot */
     for (int64_t a = 1; a < N; a++)
       if (fmin(H->rhot[a] / rp, H->ct[a] / cm) < fmin(H->rhot[worst] / rp, H->ct[worst] / cm))
@@ -325,7 +325,7 @@ static int transport_solve(hctx *H, int k, step_info *si, bcs_err *e) {
     char where[256];
     hl_node_where(H, worst, where, sizeof where);
     snprintf(si->why, sizeof si->why, "negative density beyond the clamp tolerance (%g of the "
-             "physiological value): min rho = %.3g, min c = %.3g; worst at %s", NEG_TOL,
+             "physiological value): min rho = %.3g, min c = %.3g; worst at %s", H->neg_tol,
              ts.min_rho, ts.min_c, where);
     return BCS_CUT_NEGATIVE;
   }
