@@ -953,10 +953,12 @@ def cmd_speed(argv):
             "1-min load average at the end of each run: %s on %s cores (a load above the core count "
             "inflates wall times, not CPU)." % (", ".join(fmt(x, "%.1f", "?") for x in loads), os.cpu_count()))
     if not a.ref and rec:
-        tb.note("reference V/V0 %s; its own uncertainty (distance to fine tet4): %s points" % (
-            ", ".join("%g h %.4f" % (t, refV[t]) for t in times),
-            ", ".join("%.1f" % (100 * abs(rec["volume_fraction"]["%g" % t]["value"] -
-                                           rec["volume_fraction"]["%g" % t]["fine_tet4"])) for t in times)))
+        te = rec.get("time_error_pts") or {}
+        tb.note("reference V/V0 %s; its own time error (bench/converged_reference.json): %s points; "
+                "its spatial error is not measured" % (
+                    ", ".join("%g h %.4f" % (t, refV[t]) for t in times),
+                    ", ".join("%g h %s" % (t, "%.1f" % te["%g" % t] if te.get("%g" % t) is not None else "n/m")
+                              for t in times)))
     tb.show()
     R.finish()
 

@@ -140,6 +140,17 @@ static int level_sizes(const bcs_patient *p, const char *fidelity, double *k_cav
                     "fidelity '%s' is unknown: use quick, coarse, standard or fine, optionally with "
                     "the suffix -p2 (quadratic tets), e.g. standard-p2",
                     f);
+  /* BCS_MESH_SIZES=K_CAV:H_SKIN:H_FAR replaces the level's sizes (measuring graded meshes;
+   * part of the cache key) */
+  level ov = *lv;
+  const char *ms = getenv("BCS_MESH_SIZES");
+  if (ms && ms[0]) {
+    if (sscanf(ms, "%lf:%lf:%lf", &ov.k_cav, &ov.h_skin, &ov.h_far) != 3 || !(ov.k_cav > 0) ||
+        !(ov.h_skin > 0) || !(ov.h_far > 0))
+      return bcs_fail(e, BCS_EINPUT, "BCS_MESH_SIZES '%s': give K_CAV:H_SKIN:H_FAR, three "
+                      "positive numbers (e.g. 0.115:11:22)", ms);
+    lv = &ov;
+  }
   double fac = ord == 2 ? P2_SIZE_FACTOR : 1.0;
   double hs = lv->h_skin * fac, hf = lv->h_far * fac;
   double hc = hs;
@@ -878,6 +889,8 @@ static unsigned long long cache_key(const bcs_patient *p, const char *fidelity) 
            strncmp(fidelity, "quick", 5) == 0 ? fidelity + 5 : fidelity);
   h = bcs_hash64(lvl, strlen(lvl), h);
   h = bcs_hash64(BCS_MESHER_VERSION, strlen(BCS_MESHER_VERSION), h);
+  const char *ms = getenv("BCS_MESH_SIZES"); /* see level_sizes */
+  if (ms && ms[0]) h = bcs_hash64(ms, strlen(ms), h);
   return (unsigned long long)h;
 }
 
