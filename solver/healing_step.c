@@ -559,13 +559,34 @@ static int check_bounds(const hctx *H, step_info *si) {
 
 /* The error estimate against the linear predictor (two accepted states needed); si->err = the
  * largest estimate / its tolerance. */
+/* The largest of fe * est[f] / tolerance over the six estimated quantities into si->err (and
+ * its name); BCS_CUT_ERROR above 1, else -1. */
+static int error_verdict(const hctx *H, double fe, const double est[6], step_info *si) {
+  const double ts = H->tol_scale;
+  static const char *ename[6] = {"rho/rho_phys", "c/c_max", "phi", "lp", "kappa", "V/V0"};
+  int we = 0;
+  for (int f = 0; f < 6; f++) {
+    double v = fe * est[f] / (H->tol.err_tol * ts);
+    if (v > si->err) {
+      si->err = v;
+      we = f;
+    }
+  }
+  si->err_field = ename[we];
+  if (si->err > 1.0) {
+    snprintf(si->why, sizeof si->why, "estimated error of %s %.3g above tolerance %.3g",
+             ename[we], si->err * H->tol.err_tol * ts, H->tol.err_tol * ts);
+    return BCS_CUT_ERROR;
+  }
+  return -1;
+}
+
 static int check_error_bdf2(const hctx *H, double dt, step_info *si);
 
 static int check_error(const hctx *H, double dt, step_info *si) {
   if (H->bdf && H->have_prev2) return check_error_bdf2(H, dt, si);
   const int64_t N = H->N, nq = H->nq;
   const double rp = H->par[0].rho_phys, cm = H->par[0].c_max;
-  double ts = H->tol_scale;
   double a = dt / H->dt_prev, fe = dt / (dt + H->dt_prev);
   double est[6] = {0, 0, 0, 0, 0, 0};
   si->err_order = 1;
@@ -586,22 +607,7 @@ static int check_error(const hctx *H, double dt, step_info *si) {
     double v = bcs_mech_volume(H->M, H->ut, BCS_REGION_CAVITY) / H->V0_cav;
     est[5] = fabs(v - (H->Vc + a * (H->Vc - H->Vc1)));
   }
-  static const char *ename[6] = {"rho/rho_phys", "c/c_max", "phi", "lp", "kappa", "V/V0"};
-  int we = 0;
-  for (int f = 0; f < 6; f++) {
-    double v = fe * est[f] / (H->tol.err_tol * ts);
-    if (v > si->err) {
-      si->err = v;
-      we = f;
-    }
-  }
-  si->err_field = ename[we];
-  if (si->err > 1.0) {
-    snprintf(si->why, sizeof si->why, "estimated error of %s %.3g above tolerance %.3g",
-             ename[we], si->err * H->tol.err_tol * ts, H->tol.err_tol * ts);
-    return BCS_CUT_ERROR;
-  }
-  return -1;
+  return error_verdict(H, fe, est, si);
 }
 
 /* BDF2 (time_order 2, from the second step on): with omega = dt/dt_prev the variable-step
@@ -647,7 +653,6 @@ static int check_error_bdf2(const hctx *H, double dt, step_info *si) {
   const double w0 = (h + h1) * (h + h1 + h2) / (h1 * (h1 + h2)),
                w1 = -h * (h + h1 + h2) / (h1 * h2), w2 = h * (h + h1) / ((h1 + h2) * h2);
   const double fe = (4.0 / 3.0) * h * h / ((h + h1) * (h + h1 + h2));
-  double ts = H->tol_scale;
   double est[6] = {0, 0, 0, 0, 0, 0};
   si->err_order = 2;
 #define P2(x0, x1, x2) (w0 * (x0) + w1 * (x1) + w2 * (x2))
@@ -667,22 +672,7 @@ static int check_error_bdf2(const hctx *H, double dt, step_info *si) {
     est[5] = fabs(v - P2(H->Vc, H->Vc1, H->Vc2));
   }
 #undef P2
-  static const char *ename[6] = {"rho/rho_phys", "c/c_max", "phi", "lp", "kappa", "V/V0"};
-  int we = 0;
-  for (int f = 0; f < 6; f++) {
-    double v = fe * est[f] / (H->tol.err_tol * ts);
-    if (v > si->err) {
-      si->err = v;
-      we = f;
-    }
-  }
-  si->err_field = ename[we];
-  if (si->err > 1.0) {
-    snprintf(si->why, sizeof si->why, "estimated error of %s %.3g above tolerance %.3g",
-             ename[we], si->err * H->tol.err_tol * ts, H->tol.err_tol * ts);
-    return BCS_CUT_ERROR;
-  }
-  return -1;
+  return error_verdict(H, fe, est, si);
 }
 
 /* Try the step t -> t + dt.  Returns -1 if the step may be accepted (info filled), else
