@@ -100,6 +100,8 @@ static void test_results_checkpoint_roundtrip(void **state) {
   assert_memory_equal(u, u2, 3 * N * sizeof(double));
   assert_int_equal(bcs_results_nsaved(R), 2);
   /* a size mismatch is a clear error */
+  free(curves);
+  curves = NULL;
   bcs_ckpt_var v3[] = {{"scalars", sc2, 4}};
   assert_int_equal(bcs_checkpoint_read(dir, v3, 1, &curves, NULL, &e), BCS_ESTATE);
   assert_non_null(strstr(e.msg, "scalars"));
