@@ -30,9 +30,11 @@ endforeach()
 
 # The "fast" label: tests of a few seconds to a minute each (unit tests, the command line,
 # short coarse runs), which scripts/test.sh also runs in the sanitizer build (build-asan).
+# test_healing (the time loop, BDF2, checkpoint/resume on the box; 83 s under ASan on a loaded
+# 2-core machine) and test_transport_time are in it for the solver's own memory checks.
 set(BCS_FAST_TESTS test_fem_mesh test_inputs test_cli test_material test_paramset
     test_mesher_unit test_report_metrics test_report_run test_report_model test_stiffness
-    test_mech test_transport_space test_transport_cyt)
+    test_mech test_transport_space test_transport_cyt test_transport_time test_healing)
 foreach(t ${BCS_FAST_TESTS})
   if(TEST ${t})
     set_tests_properties(${t} PROPERTIES LABELS fast)
