@@ -350,7 +350,7 @@ static int ckpt_get_scalars(hctx *H, const double *sc, bcs_err *e) {
   int order = sc[j] > 0 ? (int)sc[j] : 1;
   if (!rc && order != H->order)
     rc = bcs_fail(e, BCS_ESTATE, "checkpoint of '%s' was written with time order %d; resume "
-                  "with the same order (BCS_TIME_ORDER=%d) or start again without --resume",
+                  "with the same order (--time-order %d) or start again without --resume",
                   H->dir, order, order);
   j++;
   H->dt_prev2 = sc[j++];
@@ -396,6 +396,13 @@ int hl_checkpoint_io(hctx *H, int write, bcs_err *e) {
   } else {
     char *cv = NULL;
     rc = bcs_checkpoint_read(H->dir, v, nv, &cv, H->R, e);
+    /* a BDF2 run on a backward-Euler checkpoint: the state variables are read first and in
+     * order (nothing else is touched before they all succeed), so the first missing one is
+     * the BDF2 history */
+    if (rc && H->order == 2 && strstr(e->msg, "cannot read /state/rho_prev2"))
+      rc = bcs_fail(e, BCS_ESTATE, "checkpoint of '%s' was written with time order 1 (backward "
+                    "Euler); resume with the same order (--time-order 1) or start again without "
+                    "--resume", H->dir);
     if (!rc) {
       free(H->curves);
       H->curves = cv;

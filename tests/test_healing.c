@@ -501,6 +501,19 @@ static void test_resume_bdf2(void **state) {
   assert_int_equal(bcs_solver_run(d, &o, &e), BCS_ESTATE);
   fprintf(stderr, "order-1 resume of an order-2 checkpoint: %s\n", e.msg);
   assert_non_null(strstr(e.msg, "time order 2"));
+  /* and a BDF2 resume of a backward-Euler checkpoint, naming the order */
+  char d1[4200];
+  test_tmpdir(d1, sizeof d1, "healing_be_ckpt");
+  box_case b;
+  box_case_default(&b);
+  assert_true(box_run_folder(d1, &b) > 0);
+  g_time_order = 1;
+  assert_int_equal(run(d1, 100, 0, 6, 0), BCS_ESTATE); /* stopped after 6 steps */
+  o.time_order = 2;
+  bcs_err_clear(&e);
+  assert_int_equal(bcs_solver_run(d1, &o, &e), BCS_ESTATE);
+  fprintf(stderr, "order-2 resume of an order-1 checkpoint: %s\n", e.msg);
+  assert_non_null(strstr(e.msg, "time order 1"));
   g_time_order = 0;
 }
 
